@@ -11,7 +11,7 @@ import signal
 import sys
 from pathlib import Path
 
-from components.problems import ProblemsError
+from components.problems import Problem, ProblemsError
 
 
 def _load(args) -> tuple:
@@ -45,6 +45,17 @@ def cmd_run(args) -> int:
     from orchestrator.runs import run_scenario
 
     scenario, plan = _load(args)
+    execution = "in_process" if args.in_process else scenario.execution
+    if execution == "in_process" and (args.listen or args.connect):
+        raise ProblemsError(
+            [
+                Problem(
+                    "--listen/--connect",
+                    "an in-process run has no bus",
+                    "drop them, or run on the bus (no --in-process, execution: bus)",
+                )
+            ]
+        )
     progress = None
     bar = None
     if sys.stdout.isatty() and not args.quiet:
@@ -63,7 +74,12 @@ def cmd_run(args) -> int:
 
     try:
         summary = run_scenario(
-            plan, Path(args.out), listen=args.listen, connect=args.connect, progress=progress
+            plan,
+            Path(args.out),
+            listen=args.listen,
+            connect=args.connect,
+            progress=progress,
+            execution=execution,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -93,6 +109,7 @@ def cmd_sweep(args) -> int:
         workers=args.workers,
         overrides=args.set or [],
         record_images=args.record_images,
+        bus=args.bus,
     )
     outcomes = {}
     for row in rows:
@@ -163,6 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--connect", action="append", help="zenoh endpoint to connect to (another host / a router)"
     )
+    p.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run every component in this process with direct calls (no bus; same recording)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser(
@@ -183,6 +205,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--record-images",
         action="store_true",
         help="keep image outputs in the runs' recordings (large: ~10 MB per simulated second)",
+    )
+    p.add_argument(
+        "--bus",
+        action="store_true",
+        help="run each sweep run over the bus (default: in-process, the same recordings)",
     )
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=cmd_sweep)

@@ -146,20 +146,27 @@ class Orchestrator:
             endpoints.append(endpoint.replace("0.0.0.0", "127.0.0.1").replace("[::]", "127.0.0.1"))
         return endpoints + self.connect
 
-    def start(self) -> None:
+    #: how the components are executed, as written into the recording's metadata
+    execution = "bus"
+
+    def _open_outputs(self) -> None:
+        """The output folder and the recording (with its metadata records)."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / "logs").mkdir(exist_ok=True)
+        if self.record:
+            self.recorder = Recorder(
+                self.out_dir / "recording.mcap", self.plan.descriptions, set(self._recorded)
+            )
+            self._record_metadata()
+
+    def start(self) -> None:
+        self._open_outputs()
         self.session = bus.open_session(listen=self.listen, connect=self.connect)
         self._token = self.session.liveliness().declare_token(bus.orchestrator_key(self.run_id))
         self._alive: set[str] = set()
         self._liveliness = self.session.liveliness().declare_subscriber(
             f"hector/{self.run_id}/*/_alive", self._on_liveliness
         )
-        if self.record:
-            self.recorder = Recorder(
-                self.out_dir / "recording.mcap", self.plan.descriptions, set(self._recorded)
-            )
-            self._record_metadata()
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parent.parent)
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
@@ -215,6 +222,7 @@ class Orchestrator:
             "run",
             {
                 "run_id": self.run_id,
+                "execution": self.execution,
                 "scenario": self.scenario.name,
                 "seed": str(self.scenario.seed),
                 "base_step_ns": str(self.scenario.base_step_ns),
@@ -241,7 +249,7 @@ class Orchestrator:
                 world_json=world_json,
                 period_ns=self.plan.periods_ns[name],
             )
-            requests[name] = request.SerializeToString()
+            requests[name] = request
         replies = self._call("setup", requests, max(1.0, deadline - time.monotonic()), t_ns=0)
         self.history: dict[tuple[str, str], _History] = {}
         keep = {}
@@ -292,9 +300,13 @@ class Orchestrator:
                 )
 
     def _call(
-        self, op: str, payloads: dict[str, bytes], timeout_s: float, t_ns: int
-    ) -> dict[str, wire.Reply]:
-        """Send one control query to each named component at once, then collect every reply.
+        self, op: str, requests: dict[str, object], timeout_s: float, t_ns: int
+    ) -> dict[str, list[wire.Port]]:
+        """Send one control query to each named component at once, then collect every reply
+        (each component's output ports).
+
+        ``requests`` maps a component to its request message (``SetupRequest``,
+        ``StepRequest``; ``None`` for ``terminate``), serialised here for the bus.
 
         Each wait blocks in zenoh's reply channel (no Python thread in between) and is bounded:
         the query times out after ``timeout_s`` (a hung component), and zenoh closes it at once
@@ -302,10 +314,12 @@ class Orchestrator:
         """
         assert self.session is not None
         pending = {
-            name: self._querier(name, op, timeout_s).get(payload=payload)
-            for name, payload in payloads.items()
+            name: self._querier(name, op, timeout_s).get(
+                payload=b"" if request is None else request.SerializeToString()
+            )
+            for name, request in requests.items()
         }
-        results: dict[str, wire.Reply] = {}
+        results: dict[str, list[wire.Port]] = {}
         for name, replies in pending.items():
             try:
                 reply = replies.recv()
@@ -332,7 +346,7 @@ class Orchestrator:
                     name,
                     f"component {name!r} failed in {op} at t = {t_ns / 1e9:.3f} s: {message.error}",
                 )
-            results[name] = message
+            results[name] = message.outputs
         return results
 
     def _querier(self, name: str, op: str, timeout_s: float) -> zenoh.Querier:
@@ -350,10 +364,10 @@ class Orchestrator:
             self._queriers[key] = querier
         return querier
 
-    def _store(self, name: str, reply: wire.Reply, step_t_ns: int, stamp: int) -> None:
+    def _store(self, name: str, ports: list[wire.Port], step_t_ns: int, stamp: int) -> None:
         """Keep, record and watch the outputs of one step; ``stamp`` is their sample time."""
         description = self.plan.descriptions[name]
-        for port in reply.outputs:
+        for port in ports:
             key = (name, port.name)
             self.history[key].add(stamp, port.payload)
             if self.recorder is not None and key in self._recorded:
@@ -417,12 +431,12 @@ class Orchestrator:
         if waves is None:  # the due sets repeat with the periods' least common multiple
             waves = self._waves[due] = self.plan.waves(list(due))
         for wave in waves:
-            payloads = {}
+            requests = {}
             for name in wave:
                 request = wire.StepRequest(t_ns=t_ns, dt_ns=self.plan.periods_ns[name])
                 request.inputs.extend(self._inputs_for(name, t_ns))
-                payloads[name] = request.SerializeToString()
-            replies = self._call("step", payloads, self.scenario.step_timeout_s, t_ns)
+                requests[name] = request
+            replies = self._call("step", requests, self.scenario.step_timeout_s, t_ns)
             for name in wave:  # fixed order: deterministic recording
                 period = self.plan.periods_ns[name]
                 feedthrough = self.plan.descriptions[name].feedthrough
@@ -454,7 +468,7 @@ class Orchestrator:
         try:
             if self.session is not None:
                 live = {
-                    n: b""
+                    n: None
                     for n, p in self.processes.items()
                     if p.poll() is None and n not in self._dead
                 }

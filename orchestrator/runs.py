@@ -6,6 +6,7 @@ from pathlib import Path
 
 from orchestrator.engine import ComponentFault, Orchestrator
 from orchestrator.graph import Plan
+from orchestrator.in_process import InProcessOrchestrator
 from orchestrator.metrics import RunMetrics, plot_trajectory, write_summary, write_trajectory
 
 
@@ -16,19 +17,33 @@ def run_scenario(
     connect: list[str] | None = None,
     progress=None,
     run_id: str | None = None,
+    execution: str | None = None,
 ) -> dict:
-    """Run ``plan``; always writes the summary (also after a fault, then re-raises)."""
+    """Run ``plan``; always writes the summary (also after a fault, then re-raises).
+
+    ``execution``: ``"bus"`` (a process per component, Zenoh) or ``"in_process"`` (direct
+    calls, :mod:`orchestrator.in_process`); None = the scenario's ``execution``. Both write
+    the same recording bytes for the same scenario and seed.
+    """
     out_dir = Path(out_dir)
     metrics = RunMetrics(plan.scenario)
-    orchestrator = Orchestrator(
-        plan,
-        out_dir,
-        run_id=run_id,
-        listen=listen,
-        connect=connect,
-        progress=progress,
-        observers=[metrics.observe],
-    )
+    execution = execution or plan.scenario.execution
+    if execution == "in_process":
+        orchestrator = InProcessOrchestrator(
+            plan, out_dir, run_id=run_id, progress=progress, observers=[metrics.observe]
+        )
+    elif execution == "bus":
+        orchestrator = Orchestrator(
+            plan,
+            out_dir,
+            run_id=run_id,
+            listen=listen,
+            connect=connect,
+            progress=progress,
+            observers=[metrics.observe],
+        )
+    else:
+        raise ValueError(f"execution must be 'bus' or 'in_process', got {execution!r}")
     fault = None
     try:
         orchestrator.run(lambda t_ns: metrics.verdict(orchestrator.latest))

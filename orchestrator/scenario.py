@@ -12,6 +12,7 @@ Scenario YAML::
     stop_time: 120.0               # [s] simulated time limit
     step_timeout: 10.0             # [s] per-step deadline of each component
     startup_timeout: 60.0          # [s] for all processes to come up and set up
+    execution: bus                 # bus (a process per component, Zenoh) or in_process
     world: {...}                   # components.world (room, cylinders, start, goal, ...)
     components:
       dyn:                         # instance name
@@ -91,7 +92,10 @@ TOP_LEVEL = {
     "stop_when",
     "robot",
     "record",
+    "execution",
 }
+#: How a scenario's components are executed (``execution``; ``hector run --in-process``).
+EXECUTIONS = ("bus", "in_process")
 
 
 @dataclass(frozen=True)
@@ -187,6 +191,7 @@ class Scenario:
     stop_when: tuple[StopCondition, ...] = ()
     robot: RobotSignals = field(default_factory=RobotSignals)
     record: RecordSettings = field(default_factory=RecordSettings)
+    execution: str = "bus"
     description: str = ""
     source_text: str = ""
     data: dict[str, Any] = field(default_factory=dict)
@@ -327,6 +332,15 @@ def parse_scenario(
     ):
         report("startup_timeout", f"must be a positive number of seconds, got {startup_timeout!r}")
         startup_timeout = 60.0
+
+    execution = data.get("execution", "bus")
+    if execution not in EXECUTIONS:
+        report(
+            "execution",
+            f"must be one of {', '.join(EXECUTIONS)}, got {execution!r}",
+            "bus: one process per component over Zenoh; in_process: direct calls, one process",
+        )
+        execution = "bus"
 
     world, world_problems = parse_world(data.get("world"), base_dir=base_dir, file=file)
     problems.extend(world_problems)
@@ -531,6 +545,7 @@ def parse_scenario(
         stop_when=tuple(stop_when),
         robot=robot,
         record=record,
+        execution=execution,
         description=str(data.get("description", "")),
         source_text=text,
         data=data,

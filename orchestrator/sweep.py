@@ -1,7 +1,8 @@
 """Parameter sweeps: a grid of ``--set`` overrides x trials, run locally in parallel.
 
-Each run is an ordinary ``hector run`` in its own process tree (own run id, own loopback port,
-so runs never see each other) writing ``<out>/<point>/trial<k>/``; trial ``k`` uses seed
+Each run is an ordinary ``hector run`` in its own process tree (``--in-process`` unless the
+sweep asks for the bus; on the bus each run has its own run id and loopback port, so runs never
+see each other) writing ``<out>/<point>/trial<k>/``; trial ``k`` uses seed
 ``seed + k`` for every grid point, so points differ only by their parameters (the paper's
 trial-to-trial variability comes from the seeded initial posture). Results go to
 ``<out>/results.csv`` (one row per run) and, for a two-parameter grid, ``<out>/heatmap.png``:
@@ -95,8 +96,12 @@ def run_sweep(
     overrides: list[str] | None = None,
     log: Callable[[str], None] = print,
     record_images: bool = False,
+    bus: bool = False,
 ) -> list[dict]:
     """Run the grid; return one row per run (axis values, trial, seed and the summary fields).
+
+    Every run is its own ``hector run`` process; by default it executes its components
+    in-process (direct calls: faster, the same recording), with ``bus`` over Zenoh.
 
     Image outputs are left out of the runs' recordings unless ``record_images`` (a 3-minute
     single-cylinder run records ~1.6 GB of fisheye frames, distance images and nearness maps).
@@ -114,6 +119,8 @@ def run_sweep(
             sys.executable, "-m", "orchestrator.cli", "run", str(scenario),
             "--out", str(run_dir), "--seed", str(seed + trial), "--quiet",
         ]  # fmt: skip
+        if not bus:
+            command.append("--in-process")
         settings = [] if record_images else ["record.images=false"]
         for item in (
             settings + list(overrides or []) + [f"{k}={_yaml(v)}" for k, v in point.items()]

@@ -1,14 +1,16 @@
 """The full closed loop of scenarios/single_cylinder.yaml: dynamics, walknet, renderer and
 vision as four processes over Zenoh. Short runs: the first translation phase (80 frames at
-0.2 m/s) and the switch to rotation; determinism of the whole loop."""
+0.2 m/s) and the switch to rotation; determinism of the whole loop; the in-process execution of
+the same loop writes the same recording."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.stream_reader import StreamReader
 
 from orchestrator.graph import check
-from orchestrator.recording import read_messages
+from orchestrator.recording import read_messages, read_metadata
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
 
@@ -16,9 +18,32 @@ SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cy
 MS = 1_000_000
 
 
-def run(out, stop_time, seed=None):
+def run(out, stop_time, seed=None, execution=None):
     scenario = load_scenario(SINGLE_CYLINDER, [f"stop_time={stop_time}"], seed)
-    return run_scenario(check(scenario), out)
+    return run_scenario(check(scenario), out, execution=execution)
+
+
+#: MCAP records that hold file offsets (they move with the metadata's length) or a CRC
+OFFSET_RECORDS = ("ChunkIndex", "MetadataIndex", "SummaryOffset", "Footer", "DataEnd")
+
+
+def mcap_records(path):
+    """Every record of an MCAP file in file order, as comparable tuples; offset and CRC records
+    left out, and the ``run`` metadata without its run id and execution mode."""
+    records = []
+    with open(path, "rb") as stream:
+        for record in StreamReader(stream).records:
+            kind = type(record).__name__
+            if kind in OFFSET_RECORDS:
+                continue
+            if kind == "Metadata" and record.name == "run":
+                fields = {
+                    k: v for k, v in record.metadata.items() if k not in ("run_id", "execution")
+                }
+                records.append((kind, record.name, sorted(fields.items())))
+                continue
+            records.append((kind, sorted(vars(record).items())))
+    return records
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +91,20 @@ def test_same_seed_same_bytes_through_the_whole_loop(tmp_path):
     first, second = payloads(tmp_path / "a"), payloads(tmp_path / "b")
     assert len(first) > 1000
     assert first == second
+
+
+def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path):
+    bus_summary = run(tmp_path / "bus", 1.0, seed=3)
+    local_summary = run(tmp_path / "local", 1.0, seed=3, execution="in_process")
+    assert local_summary["steps"] == bus_summary["steps"]
+    bus_records = mcap_records(tmp_path / "bus" / "recording.mcap")
+    local_records = mcap_records(tmp_path / "local" / "recording.mcap")
+    kinds = [r[0] for r in bus_records]
+    assert kinds.count("Message") > 1000 and kinds.count("Metadata") == 4
+    assert local_records == bus_records  # schemas, channels, every message, its times and bytes
+    run_metadata = {
+        name: read_metadata(tmp_path / name / "recording.mcap")["run"] for name in ("bus", "local")
+    }
+    assert run_metadata["bus"]["execution"] == "bus"
+    assert run_metadata["local"]["execution"] == "in_process"
+    assert run_metadata["bus"]["run_id"] != run_metadata["local"]["run_id"]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from components.problems import ProblemsError
+from orchestrator.recording import read_metadata
 from orchestrator.sweep import Axis, grid, mean_path_lengths, run_sweep
 
 COUNTING = """
@@ -53,6 +54,19 @@ def test_sweep_runs_every_point_and_trial_in_parallel(write_scenario, tmp_path):
         table = list(csv.DictReader(stream))
     assert len(table) == 4 and {"c.initial", "trial", "seed", "outcome"} <= set(table[0])
     assert (tmp_path / "sweep" / "heatmap.png").is_file()
+    for row in rows:  # in-process runs by default
+        metadata = read_metadata(f"{row['run_dir']}/recording.mcap")
+        assert metadata["run"]["execution"] == "in_process"
+
+
+def test_sweep_over_the_bus_gives_the_same_rows(write_scenario, tmp_path):
+    path = write_scenario(COUNTING)
+    axes = [Axis("c.initial", (1.0,))]
+    local = run_sweep(path, axes, tmp_path / "local", trials=1, log=lambda line: None)
+    bus = run_sweep(path, axes, tmp_path / "bus", trials=1, log=lambda line: None, bus=True)
+    assert read_metadata(f"{bus[0]['run_dir']}/recording.mcap")["run"]["execution"] == "bus"
+    keys = ("outcome", "simulated_time_s", "path_length_m", "seed")
+    assert [r.get(k) for r in bus for k in keys] == [r.get(k) for r in local for k in keys]
 
 
 def test_a_failing_point_is_reported_not_fatal(write_scenario, tmp_path):

@@ -1,0 +1,121 @@
+"""Speed of the full closed loop (paper single-cylinder scenario), on the bus and in-process.
+
+Runs ``scenarios/single_cylinder.yaml`` with its default record settings for ``SIM_SECONDS`` of
+simulated time (before the robot reaches the cylinder), once with every component its own
+process over Zenoh and once with every component in this process (``--in-process``). The
+real-time factor is simulated time / wall time of the stepping loop (start-up and the summary
+are left out and printed separately). Bus: each process's CPU seconds during the loop (from
+/proc). In-process: the wall seconds inside each component's calls. Both runs must record the
+same messages (checked).
+
+    python benchmarks/closed_loop.py     # last lines: RESULT closed_loop_real_time_factor=...
+                                         #             RESULT in_process_real_time_factor=...
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from orchestrator.engine import Orchestrator  # noqa: E402
+from orchestrator.graph import check  # noqa: E402
+from orchestrator.in_process import InProcessOrchestrator  # noqa: E402
+from orchestrator.metrics import RunMetrics  # noqa: E402
+from orchestrator.recording import read_messages  # noqa: E402
+from orchestrator.scenario import load_scenario  # noqa: E402
+
+SIM_SECONDS = 12.0
+SCENARIO = ROOT / "scenarios" / "single_cylinder.yaml"
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def process_cpu_seconds(pid: int) -> float:
+    """utime + stime of a process [s] (threads included), from /proc/<pid>/stat."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def own_cpu_seconds() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run(execution: str, out: Path) -> dict:
+    plan = check(load_scenario(SCENARIO, [f"stop_time={SIM_SECONDS}"]))
+    metrics = RunMetrics(plan.scenario)
+    kind = InProcessOrchestrator if execution == "in_process" else Orchestrator
+    orchestrator = kind(plan, out, observers=[metrics.observe])
+    started = time.perf_counter()
+    try:
+        orchestrator.start()
+        ready = time.perf_counter()
+        cpu_before = {n: process_cpu_seconds(p.pid) for n, p in orchestrator.processes.items()}
+        own_before = own_cpu_seconds()
+        outcome, _, end_ns = orchestrator.run_loop(lambda t: metrics.verdict(orchestrator.latest))
+        loop_s = time.perf_counter() - ready
+        cpu = {
+            n: process_cpu_seconds(p.pid) - cpu_before[n] for n, p in orchestrator.processes.items()
+        }
+        cpu["orchestrator" if execution == "bus" else "this process"] = (
+            own_cpu_seconds() - own_before
+        )
+    finally:
+        orchestrator.shutdown()
+    return {
+        "outcome": outcome,
+        "sim_s": end_ns / 1e9,
+        "startup_s": ready - started,
+        "loop_s": loop_s,
+        "cpu": cpu,
+        "calls": getattr(orchestrator, "call_seconds", {}),
+    }
+
+
+def report(name: str, result: dict) -> float:
+    factor = result["sim_s"] / result["loop_s"]
+    print(
+        f"{name}: {result['sim_s']:g} s simulated ({result['outcome']}) in {result['loop_s']:.2f} s"
+        f" of loop wall time = {factor:.2f} x real time (start-up {result['startup_s']:.1f} s)"
+    )
+    total = sum(result["cpu"].values())
+    shares = ", ".join(
+        f"{n} {s:.2f} s ({100 * s / total:.0f} %)"
+        for n, s in sorted(result["cpu"].items(), key=lambda item: -item[1])
+    )
+    print(f"  CPU seconds in the loop: {total:.2f} = {shares}")
+    if result["calls"]:
+        calls = ", ".join(
+            f"{n} {s:.2f} s" for n, s in sorted(result["calls"].items(), key=lambda i: -i[1])
+        )
+        rest = result["loop_s"] - sum(result["calls"].values())
+        print(f"  wall seconds inside component calls: {calls}; engine + recording {rest:.2f} s")
+    return factor
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder)
+        bus = run("bus", out / "bus")
+        local = run("in_process", out / "local")
+        same = list(read_messages(out / "bus" / "recording.mcap")) == list(
+            read_messages(out / "local" / "recording.mcap")
+        )
+    print(f"machine: {os.cpu_count()} cores; scenario {SCENARIO.name}, default record settings")
+    bus_factor = report("bus", bus)
+    local_factor = report("in-process", local)
+    print(f"in-process / bus speed: {local_factor / bus_factor:.2f}; same messages: {same}")
+    if not same:
+        raise SystemExit("the two runs recorded different messages")
+    print(f"RESULT closed_loop_real_time_factor={bus_factor:.2f}")
+    print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
+
+
+if __name__ == "__main__":
+    main()
