@@ -70,7 +70,7 @@ def main() -> None:
             mu = vision.emd.step(receptors, DT_NS / 1e9)
             t3 = clock()
             heading = vision.controller(mu, goal_direction(pose, vision.goal_xy))
-            vision.gaze.step(heading.gamma, yaw_from_pose(pose))
+            vision.gaze.step(heading, yaw_from_pose(pose))
             t4 = clock()
             if repeat > 0:  # the first pass warms caches
                 stages["remap"].append(t1 - t0)

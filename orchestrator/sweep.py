@@ -114,30 +114,15 @@ def run_sweep(
 
     def one(job) -> dict:
         point, trial = job
-        run_dir = out_dir / point_name(point) / f"trial{trial}"
-        command = [
-            sys.executable, "-m", "orchestrator.cli", "run", str(scenario),
-            "--out", str(run_dir), "--seed", str(seed + trial), "--quiet",
-        ]  # fmt: skip
-        if not bus:
-            command.append("--in-process")
-        settings = [] if record_images else ["record.images=false"]
-        for item in (
-            settings + list(overrides or []) + [f"{k}={_yaml(v)}" for k, v in point.items()]
-        ):
-            command += ["--set", item]
-        done = subprocess.run(command, capture_output=True, text=True, stdin=subprocess.DEVNULL)
-        row = {**point, "trial": trial, "seed": seed + trial, "run_dir": str(run_dir)}
-        summary_path = run_dir / "summary.json"
-        if summary_path.is_file():
-            summary = json.loads(summary_path.read_text())
-            row.update({f: summary.get(f) for f in FIELDS})
-        else:
-            row["outcome"] = "error"
-        if done.returncode != 0:  # 1: a component fault (summary says so), 2: invalid input
-            row["error"] = (done.stderr.strip().splitlines() or ["?"])[-1]
-            if row.get("outcome") != "fault":
-                row["outcome"] = "error"
+        row = run_one(
+            scenario,
+            out_dir / point_name(point) / f"trial{trial}",
+            seed + trial,
+            list(overrides or []) + [f"{k}={_yaml(v)}" for k, v in point.items()],
+            record_images=record_images,
+            bus=bus,
+        )
+        row = {**point, "trial": trial, **row}
         log(f"{point_name(point)} trial {trial}: {row['outcome']}")
         return row
 
@@ -145,6 +130,44 @@ def run_sweep(
         rows = list(pool.map(one, jobs))
     write_results(out_dir, axes, rows)
     return rows
+
+
+def run_one(
+    scenario: Path,
+    run_dir: Path,
+    seed: int,
+    overrides: list[str],
+    record_images: bool = False,
+    bus: bool = False,
+) -> dict:
+    """One ``hector run`` of ``scenario`` in its own process, writing ``run_dir``; returns the
+    row: seed, run_dir, the summary fields (:data:`FIELDS`) and, if it failed, ``error``.
+
+    Image outputs stay out of the recording unless ``record_images``; the components run
+    in-process unless ``bus``.
+    """
+    command = [
+        sys.executable, "-m", "orchestrator.cli", "run", str(scenario),
+        "--out", str(run_dir), "--seed", str(seed), "--quiet",
+    ]  # fmt: skip
+    if not bus:
+        command.append("--in-process")
+    settings = [] if record_images else ["record.images=false"]
+    for item in settings + list(overrides):
+        command += ["--set", item]
+    done = subprocess.run(command, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    row = {"seed": seed, "run_dir": str(run_dir)}
+    summary_path = Path(run_dir) / "summary.json"
+    if summary_path.is_file():
+        summary = json.loads(summary_path.read_text())
+        row.update({f: summary.get(f) for f in FIELDS})
+    else:
+        row["outcome"] = "error"
+    if done.returncode != 0:  # 1: a component fault (summary says so), 2: invalid input
+        row["error"] = (done.stderr.strip().splitlines() or ["?"])[-1]
+        if row.get("outcome") != "fault":
+            row["outcome"] = "error"
+    return row
 
 
 def _yaml(value) -> str:

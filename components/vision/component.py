@@ -39,6 +39,8 @@ from components.protocol import (
     resolve_parameters,
 )
 from components.vision.controller import (
+    AVERAGINGS,
+    CAD_READINGS,
     REDUCTIONS,
     ActiveGaze,
     ControllerConfig,
@@ -47,7 +49,7 @@ from components.vision.controller import (
     goal_direction,
     yaw_from_pose,
 )
-from components.vision.emd import EMDArray, EMDConfig
+from components.vision.emd import DISCRETISATIONS, EMDArray, EMDConfig
 from components.vision.retina import Retina, RetinaConfig
 
 PERIOD_NS = 50_000_000
@@ -62,6 +64,28 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
         "mean",
         "1",
         "eq. 2 over azimuth: 'mean' (1/n, paper, default; n0 = 12 at 2-3 m) or 'sum' (x n)",
+    ),
+    (
+        "cad_reading",
+        "str",
+        "negated_scaled",
+        "1",
+        "eq. 3: 'negated_scaled' (-psi 2pi/theta), 'opposite_scaled' (wrap(psi+pi) theta/2pi), "
+        "'opposite' (wrap(psi+pi))",
+    ),
+    (
+        "averaging",
+        "str",
+        "gamma_circular",
+        "1",
+        "what the last averaging_frames average: 'gamma_circular', 'gamma_arithmetic', 'comanv'",
+    ),
+    (
+        "filters",
+        "str",
+        "zoh",
+        "1",
+        "EMD filter discretisation: 'zoh' (exact step-invariant) or 'recursive' (tau/(tau+dt))",
     ),
     ("tau_hp", "float64", 0.020, "s", "time constant of the photoreceptor high-pass"),
     ("tau_lp", "float64", 0.035, "s", "time constant of the EMD delay low-pass"),
@@ -83,7 +107,7 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
 
 SCALAR_OUTPUTS: tuple[tuple[str, str, str], ...] = (
     ("gamma", "rad", "heading direction gamma of this frame (eq. 5), + left"),
-    ("gamma_mean", "rad", "circular mean of gamma over the last averaging window"),
+    ("gamma_mean", "rad", "average heading of the last averaging window (the rotation target)"),
     ("cad", "rad", "collision avoidance direction CAD_fov (eq. 3), + left"),
     ("can", "1", "collision avoidance necessity used in eq. 5 (0 if goal outside view)"),
     ("can_measured", "1", "|COMANV| before the goal-outside-view rule"),
@@ -179,8 +203,16 @@ class Vision(Component):
         world: Any = None,
     ) -> Mapping[str, Any] | None:
         p = resolve_parameters(self.describe(parameters), parameters)
-        if p["comanv_reduction"] not in REDUCTIONS:
-            raise ValueError(f"parameter 'comanv_reduction' must be one of {REDUCTIONS}")
+        for name, choices in (
+            ("comanv_reduction", REDUCTIONS),
+            ("cad_reading", CAD_READINGS),
+            ("averaging", AVERAGINGS),
+            ("filters", DISCRETISATIONS),
+        ):
+            if p[name] not in choices:
+                raise ValueError(
+                    f"parameter {name!r} must be one of {', '.join(choices)}, got {p[name]!r}"
+                )
         self.params = p
         self.lens = EquisolidLens(p["lens_width"], p["lens_height"], p["lens_fov_deg"])
         retina_config = RetinaConfig(
@@ -191,7 +223,7 @@ class Vision(Component):
         )
         self.retina = Retina(self.lens, retina_config)
         n = retina_config.n_receptors
-        self.emd = EMDArray((n, n), EMDConfig(p["tau_hp"], p["tau_lp"]))
+        self.emd = EMDArray((n, n), EMDConfig(p["tau_hp"], p["tau_lp"], p["filters"]))
         self.controller = DirectionController(
             self.retina.azimuth,
             ControllerConfig(
@@ -199,6 +231,7 @@ class Vision(Component):
                 threshold=p["threshold"],
                 fov=math.radians(retina_config.fov_deg),
                 reduction=p["comanv_reduction"],
+                cad_reading=p["cad_reading"],
             ),
         )
         self.gaze = ActiveGaze(
@@ -209,7 +242,9 @@ class Vision(Component):
                 turn_gain=p["turn_gain"],
                 max_turn_rate=p["max_turn_rate"],
                 centre_tolerance=math.radians(p["centre_tolerance_deg"]),
-            )
+                averaging=p["averaging"],
+            ),
+            self.controller,
         )
         self.intensity_scale = float(p["intensity_scale"])
         goal = getattr(world, "goal", None) if world is not None else None
@@ -226,7 +261,7 @@ class Vision(Component):
         pose = np.asarray(inputs["body_pose"], dtype=np.float64)
         alpha = goal_direction(pose, self.goal_xy)
         heading = self.controller(nearness, alpha)
-        forward, turn, phase = self.gaze.step(heading.gamma, yaw_from_pose(pose))
+        forward, turn, phase = self.gaze.step(heading, yaw_from_pose(pose))
         f64 = np.float64
         return {
             "command": np.array([forward, turn], f64),

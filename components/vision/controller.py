@@ -14,11 +14,26 @@ like yaw), 0 straight ahead along the optical axis / body heading.
   counts) and a 2 cycles/m texture, ``"mean"`` puts the paper's n0 = 12 between 3 m and 2 m
   from the single cylinder's centre, where avoidance must start (README: measured CAN
   scale; DESIGN.md section 6, whose probe used a lossier high-pass discretisation).
-* ``CAD_fov = -atan2(COMANV_y, COMANV_x) * 2 pi / theta`` (eq. 3), theta = horizontal field
-  of view of the array (174 deg): the direction away from the nearness centre of mass,
-  stretched so that the array's half-field maps to a half turn. Since every azimuth lies in
-  (-theta/2, theta/2), COMANV_x >= 0 and |CAD_fov| < pi. A nearness centroid to the left
-  (COMANV_y > 0) gives CAD_fov < 0, a turn to the right.
+* ``CAD_fov`` (eq. 3), "the inverse of the COMANV vector, scaled to the horizontal field of
+  view theta of the photoreceptor array" (theta = 174 deg), psi = atan2(COMANV_y, COMANV_x).
+  The text admits more than one formula; ``cad_reading`` picks one (:data:`CAD_READINGS`):
+
+  - ``"negated_scaled"``: ``CAD = -psi * 2 pi / theta``, the printed formula read literally
+    (the COMANV angle reflected about the optical axis, the array's half-field stretched onto
+    a half turn). An object straight ahead gives CAD ~ 0 (no turn) however near it is, one at
+    the edge of the view a turn of ~180 deg.
+  - ``"opposite_scaled"``: ``CAD = wrap(psi + pi) * theta / (2 pi)``: the opposite vector
+    -COMANV (the "inverse" vector; CAD is the direction opposite to COMANV in Bertrand et al.
+    2015, the model the paper implements), its full-circle angle compressed into the field of
+    view. An object just left of straight ahead gives a turn of nearly theta/2 = 87 deg to the
+    right, one at the side a milder turn (45 deg at the edge of the view); exactly ahead the
+    sign is decided by the map's small left/right asymmetry.
+  - ``"opposite"``: ``CAD = wrap(psi + pi)``: the opposite vector without scaling (Bertrand et
+    al.'s panoramic formula; for a forward field of view it means turning ~180 deg away from
+    an object ahead).
+
+  Since every azimuth lies in (-theta/2, theta/2), COMANV_x >= 0, so in every reading a
+  nearness centroid to the left (COMANV_y > 0) gives CAD_fov < 0, a turn to the right.
 * ``CAN = |COMANV|`` (eq. 4), in the units of mu_r ((10-bit counts)^2).
 * ``W(CAN) = 1 / (1 + (CAN / n0)^-g)`` (eq. 6), with W(0) = 0 and, for n0 = 0 and CAN > 0,
   W = 1 (the limits of eq. 6), computed as a logistic in ``g ln(CAN / n0)`` (no overflow).
@@ -28,8 +43,13 @@ like yaw), 0 straight ahead along the optical axis / body heading.
 
 (d) Active gaze (:class:`ActiveGaze`): translation phase of ``translation_frames`` frames at
 ``forward_speed`` with no turning, while collecting gamma; the heading target is the body yaw
-at the last translation frame plus the circular mean of gamma over the last
-``averaging_frames`` frames. Then a rotation phase on the spot: turn rate
+at the last translation frame plus the average heading of the last ``averaging_frames``
+frames. "While averaging the heading direction gamma" leaves open what is averaged;
+``averaging`` picks it (:data:`AVERAGINGS`): ``"gamma_circular"`` (the circular mean of
+gamma), ``"gamma_arithmetic"`` (the plain mean of gamma in (-pi, pi]), or ``"comanv"`` (the
+mean COMANV vector of the window, then eqs. 3-6 once with the last frame's alpha; with the
+opposite-vector readings a head-on obstacle makes the per-frame CAD flip between about +87 and
+-87 deg, which a mean of gamma cancels and a mean vector does not). Then a rotation phase on the spot: turn rate
 ``clip(turn_gain * wrap(target - yaw), +-max_turn_rate)`` until
 ``|wrap(target - yaw)| < centre_tolerance``, then the next translation phase starts at that
 same frame. Circular mean = ``atan2(mean sin gamma, mean cos gamma)``: equal to the arithmetic
@@ -50,6 +70,10 @@ from components.world import yaw_from_pose
 TRANSLATION = 0
 ROTATION = 1
 REDUCTIONS = ("sum", "mean")
+#: readings of eq. 3 (module docstring)
+CAD_READINGS = ("negated_scaled", "opposite_scaled", "opposite")
+#: what the active gaze averages over the last frames of a translation (module docstring)
+AVERAGINGS = ("gamma_circular", "gamma_arithmetic", "comanv")
 
 
 def wrap_angle(angle: float) -> float:
@@ -85,14 +109,32 @@ def weight(can: float, threshold: float, gain: float) -> float:
     return e / (1.0 + e)
 
 
+def collision_avoidance_direction(
+    comanv_x: float, comanv_y: float, fov: float, reading: str
+) -> float:
+    """CAD_fov [rad, + left] of eq. 3 from COMANV, in one of :data:`CAD_READINGS`; ``fov``
+    is the array's horizontal field of view theta [rad]."""
+    psi = math.atan2(comanv_y, comanv_x)
+    if reading == "negated_scaled":
+        return -psi * (2.0 * math.pi / fov)
+    opposite = wrap_angle(psi + math.pi)
+    if reading == "opposite_scaled":
+        return opposite * (fov / (2.0 * math.pi))
+    if reading == "opposite":
+        return opposite
+    raise ValueError(f"cad_reading must be one of {CAD_READINGS}, got {reading!r}")
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Eqs. 2-6. gain g [1], threshold n0 [mu_r units], fov theta [rad], eq. 2 reduction."""
+    """Eqs. 2-6. gain g [1], threshold n0 [mu_r units], fov theta [rad], eq. 2 reduction,
+    eq. 3 reading."""
 
     gain: float = 1.0
     threshold: float = 12.0
     fov: float = math.radians(174.0)
     reduction: str = "mean"
+    cad_reading: str = "negated_scaled"
 
     def __post_init__(self) -> None:
         if self.gain < 0:
@@ -103,6 +145,8 @@ class ControllerConfig:
             raise ValueError("fov must be in (0, 2 pi] rad")
         if self.reduction not in REDUCTIONS:
             raise ValueError(f"reduction must be one of {REDUCTIONS}, got {self.reduction!r}")
+        if self.cad_reading not in CAD_READINGS:
+            raise ValueError(f"cad_reading must be one of {CAD_READINGS}, got {self.cad_reading!r}")
 
 
 @dataclass(frozen=True)
@@ -136,10 +180,14 @@ class DirectionController:
         return float(x), float(y)
 
     def __call__(self, nearness: np.ndarray, alpha: float) -> Heading:
-        cfg = self.config
         cx, cy = self.comanv(nearness)
+        return self.heading(cx, cy, alpha)
+
+    def heading(self, cx: float, cy: float, alpha: float) -> Heading:
+        """Eqs. 3-6 for a COMANV (cx, cy) and goal direction alpha [rad]."""
+        cfg = self.config
         can_measured = math.hypot(cx, cy)
-        cad = -math.atan2(cy, cx) * (2.0 * math.pi / cfg.fov)
+        cad = collision_avoidance_direction(cx, cy, cfg.fov, cfg.cad_reading)
         can = can_measured if abs(alpha) <= cfg.fov / 2.0 else 0.0
         w = weight(can, cfg.threshold, cfg.gain)
         gamma = wrap_angle(w * cad + (1.0 - w) * alpha)
@@ -160,8 +208,11 @@ class GazeConfig:
     turn_gain: float = 2.0
     max_turn_rate: float = 0.4
     centre_tolerance: float = math.radians(2.0)
+    averaging: str = "gamma_circular"
 
     def __post_init__(self) -> None:
+        if self.averaging not in AVERAGINGS:
+            raise ValueError(f"averaging must be one of {AVERAGINGS}, got {self.averaging!r}")
         if self.translation_frames < 1:
             raise ValueError("translation_frames must be >= 1")
         if not 1 <= self.averaging_frames <= self.translation_frames:
@@ -175,22 +226,45 @@ class GazeConfig:
 class ActiveGaze:
     """Stage (d): alternate translation and on-the-spot rotation phases (module docstring).
 
-    :meth:`step` takes this frame's gamma and body yaw and returns
-    ``(forward speed [m/s], turn rate [rad/s, + = counter-clockwise], phase)``.
+    :meth:`step` takes this frame's :class:`Heading` and body yaw and returns
+    ``(forward speed [m/s], turn rate [rad/s, + = counter-clockwise], phase)``. With
+    ``averaging="comanv"`` it needs the :class:`DirectionController` that evaluates eqs. 3-6 on
+    the window's mean COMANV; :attr:`averaged` is the heading that set the last target.
     """
 
-    def __init__(self, config: GazeConfig | None = None):
+    def __init__(
+        self, config: GazeConfig | None = None, controller: DirectionController | None = None
+    ):
         self.config = config if config is not None else GazeConfig()
+        if self.config.averaging == "comanv" and controller is None:
+            raise ValueError("averaging 'comanv' needs the DirectionController (eqs. 3-6)")
+        self.controller = controller
         self.phase = TRANSLATION
         self.frames_in_phase = 0
         self.target_yaw = 0.0
         self.gamma_mean = 0.0
-        self._gammas: deque[float] = deque(maxlen=self.config.averaging_frames)
+        self.averaged: Heading | None = None
+        self._window: deque[Heading] = deque(maxlen=self.config.averaging_frames)
 
     def yaw_error(self, yaw: float) -> float:
         return wrap_angle(self.target_yaw - yaw)
 
-    def step(self, gamma: float, yaw: float) -> tuple[float, float, int]:
+    def _average(self) -> float:
+        """The window's average heading [rad] (``averaging``)."""
+        window = self._window
+        if self.config.averaging == "comanv":
+            cx = sum(h.comanv[0] for h in window) / len(window)
+            cy = sum(h.comanv[1] for h in window) / len(window)
+            self.averaged = self.controller.heading(cx, cy, window[-1].alpha)
+            return self.averaged.gamma
+        self.averaged = window[-1]
+        if self.config.averaging == "gamma_arithmetic":
+            return sum(h.gamma for h in window) / len(window)
+        sin_mean = sum(math.sin(h.gamma) for h in window) / len(window)
+        cos_mean = sum(math.cos(h.gamma) for h in window) / len(window)
+        return math.atan2(sin_mean, cos_mean)
+
+    def step(self, heading: Heading, yaw: float) -> tuple[float, float, int]:
         cfg = self.config
         if self.phase == ROTATION:
             error = self.yaw_error(yaw)
@@ -200,13 +274,11 @@ class ActiveGaze:
                 return 0.0, rate, ROTATION
             self.phase = TRANSLATION  # centred: this frame starts the next translation
             self.frames_in_phase = 0
-            self._gammas.clear()
+            self._window.clear()
         self.frames_in_phase += 1
-        self._gammas.append(gamma)
+        self._window.append(heading)
         if self.frames_in_phase == cfg.translation_frames:
-            sin_mean = sum(math.sin(g) for g in self._gammas) / len(self._gammas)
-            cos_mean = sum(math.cos(g) for g in self._gammas) / len(self._gammas)
-            self.gamma_mean = math.atan2(sin_mean, cos_mean)
+            self.gamma_mean = self._average()
             self.target_yaw = wrap_angle(yaw + self.gamma_mean)
             self.phase = ROTATION  # from the next frame on
             self.frames_in_phase = 0

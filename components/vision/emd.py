@@ -25,6 +25,19 @@ at the frame times. With ``a = exp(-dt / tau)``:
   discretisation with feedthrough in the delay filter would correlate mostly "now" with "now"
   and lose most of the motion signal.
 
+The other discretisation in common use in EMD code (``filters="recursive"``, e.g. the
+first-order recursive filters of many Reichardt-detector implementations) is the backward-Euler
+form with ``a = tau / (tau + dt)``::
+
+      hp[k] = a_hp * (hp[k-1] + x[k] - x[k-1])
+      lp[k] = lp[k-1] + (1 - a_lp) * (hp[k] - lp[k-1])
+
+Its low-pass has feedthrough; in the EMD difference the "now x now" products cancel, so it
+correlates ``a_lp lp[k-1]`` with the current signal. At 20 Hz with the paper's time constants
+(a_hp = 0.286, a_lp = 0.412 instead of 0.082 and 0.240) it sits much closer to the continuous-time
+detector and gives a different absolute scale of mu_r (hence of CAN and of what n0 means):
+DESIGN.md section 6 measured ~1/14 of the ZOH response at walking-speed temporal frequencies.
+
 Initial state: on the first frame ``x[k-1] := x[0]`` and all filter states are zero, i.e. the
 scene is taken to have been static forever, so there is no switch-on transient.
 
@@ -48,22 +61,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: discretisations of the two first-order filters (module docstring)
+DISCRETISATIONS = ("zoh", "recursive")
+
 
 @dataclass(frozen=True)
 class EMDConfig:
-    """Time constants of the EMD array [s] (paper: tau_hp = 0.020, tau_lp = 0.035)."""
+    """Time constants of the EMD array [s] (paper: tau_hp = 0.020, tau_lp = 0.035) and the
+    filters' discretisation (:data:`DISCRETISATIONS`)."""
 
     tau_hp: float = 0.020
     tau_lp: float = 0.035
+    discretisation: str = "zoh"
 
     def __post_init__(self) -> None:
         if not self.tau_hp > 0 or not self.tau_lp > 0:
             raise ValueError("tau_hp and tau_lp must be > 0 s")
+        if self.discretisation not in DISCRETISATIONS:
+            raise ValueError(
+                f"discretisation must be one of {DISCRETISATIONS}, got {self.discretisation!r}"
+            )
 
     def coefficients(self, dt: float) -> tuple[float, float]:
-        """(a_hp, a_lp) = (exp(-dt / tau_hp), exp(-dt / tau_lp)) for a frame interval dt [s]."""
+        """(a_hp, a_lp) for a frame interval dt [s]: exp(-dt / tau) (``zoh``) or
+        tau / (tau + dt) (``recursive``)."""
         if not dt > 0:
             raise ValueError(f"frame interval must be > 0 s, got {dt}")
+        if self.discretisation == "recursive":
+            return self.tau_hp / (self.tau_hp + dt), self.tau_lp / (self.tau_lp + dt)
         return math.exp(-dt / self.tau_hp), math.exp(-dt / self.tau_lp)
 
 
@@ -121,14 +146,23 @@ class EMDArray:
             np.copyto(self.previous, x, casting="unsafe")
         self.frames += 1
         hp, lp, tmp = self.hp, self.lp, self._tmp
-        # delay filter first: it sees the high-pass output of the previous frame (ZOH, no D term)
-        lp *= a_lp
-        np.multiply(hp, b_lp, out=tmp)
-        lp += tmp
-        # high-pass: hp[k] = a hp[k-1] + x[k] - x[k-1]
-        hp *= a_hp
-        np.subtract(x, self.previous, out=tmp, casting="unsafe")
-        hp += tmp
+        if self.config.discretisation == "zoh":
+            # delay filter first: it sees the previous frame's high-pass output (no D term)
+            lp *= a_lp
+            np.multiply(hp, b_lp, out=tmp)
+            lp += tmp
+            # high-pass: hp[k] = a hp[k-1] + x[k] - x[k-1]
+            hp *= a_hp
+            np.subtract(x, self.previous, out=tmp, casting="unsafe")
+            hp += tmp
+        else:  # recursive (backward Euler): hp[k] = a (hp[k-1] + x[k] - x[k-1])
+            np.subtract(x, self.previous, out=tmp, casting="unsafe")
+            hp += tmp
+            hp *= a_hp
+            # lp[k] = a lp[k-1] + (1 - a) hp[k]
+            lp *= a_lp
+            np.multiply(hp, b_lp, out=tmp)
+            lp += tmp
         np.copyto(self.previous, x, casting="unsafe")
         # horizontal pairs (c, c+1): + for motion towards column 0 (+azimuth, left)
         hpairs, htmp = self._h_pairs, self._h_tmp

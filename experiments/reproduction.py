@@ -1,0 +1,352 @@
+"""The reproduction study of Meyer et al. 2016, Fig. 3 (docs/reproduction.md has the results).
+
+Every run is one ``hector run`` (in-process, images left out of the recording) through
+:func:`orchestrator.sweep.run_one`; rows are appended to ``<out>/<study>/results.csv`` as runs
+finish, and a rerun of the same command skips the runs already in that file, so a study cut
+short resumes where it stopped.
+
+    python experiments/reproduction.py screen  --seeds 3     # every candidate reading at B, C, D
+    python experiments/reproduction.py claims  --candidates opposite_comanv --seeds 10
+    python experiments/reproduction.py grid    --candidate opposite_comanv --trials 3
+    python experiments/reproduction.py cluttered --candidates opposite_comanv --trials 3
+    python experiments/reproduction.py posture --seeds 20    # initial heading spread
+    python experiments/reproduction.py table   --study screen   # markdown tables of a study
+
+Points (paper Fig. 3B-D, single cylinder): B = (g 10, n0 0) must reach the goal on long,
+erratic paths; C = (g 10, n0 20) must collide; D = (g 1, n0 12) must reach the goal without
+collision on a short path (<= 13 m here; the direct path is 10 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import statistics
+import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from orchestrator.sweep import FIELDS, run_one  # noqa: E402
+
+SINGLE = ROOT / "scenarios" / "single_cylinder.yaml"
+CLUTTERED = ROOT / "scenarios" / "cluttered.yaml"
+
+#: the readings of the paper's ambiguous text, as vision parameter overrides
+CANDIDATES: dict[str, dict[str, str]] = {
+    "negated_gamma": {"cad_reading": "negated_scaled", "averaging": "gamma_circular"},
+    "negated_comanv": {"cad_reading": "negated_scaled", "averaging": "comanv"},
+    "opposite_gamma": {"cad_reading": "opposite_scaled", "averaging": "gamma_circular"},
+    "opposite_comanv": {"cad_reading": "opposite_scaled", "averaging": "comanv"},
+    "negated_gamma_recursive": {
+        "cad_reading": "negated_scaled",
+        "averaging": "gamma_circular",
+        "filters": "recursive",
+    },
+    "opposite_comanv_recursive": {
+        "cad_reading": "opposite_scaled",
+        "averaging": "comanv",
+        "filters": "recursive",
+    },
+    "unscaled_opposite_comanv": {"cad_reading": "opposite", "averaging": "comanv"},
+}
+#: Fig. 3E starts of scenarios/cluttered.yaml (goal (10, 0))
+STARTS = {"S1": "[-10, 7.5]", "S2": "[-10, 0]", "S3": "[-10, -7.5]"}
+#: the paper's three single-cylinder claims: name -> (gain g, threshold n0)
+POINTS = {"B": (10.0, 0.0), "C": (10.0, 20.0), "D": (1.0, 12.0)}
+COLUMNS = ("study", "candidate", "scenario", "point", "gain", "threshold", "start", "seed")
+SHORT_PATH_M = 13.0
+
+
+def overrides_of(candidate: str) -> list[str]:
+    return [f"vision.{key}={value}" for key, value in CANDIDATES[candidate].items()]
+
+
+class Study:
+    """Runs jobs in parallel and appends each finished run to ``results.csv`` at once."""
+
+    def __init__(self, out: Path, name: str):
+        self.folder = out / name
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.results = self.folder / "results.csv"
+        self.lock = threading.Lock()
+        self.keys = list(COLUMNS) + list(FIELDS) + ["run_dir", "error"]
+        self.done = {row["run_dir"] for row in read_rows(self.results)}
+
+    def run(self, jobs: list[dict], workers: int) -> None:
+        todo = [j for j in jobs if str(j["run_dir"]) not in self.done]
+        print(f"{self.folder.name}: {len(jobs)} runs, {len(jobs) - len(todo)} already done")
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(self._one, job): job for job in todo}
+            for index, future in enumerate(as_completed(futures), 1):
+                row = future.result()
+                print(
+                    f"[{index}/{len(todo)}] {row['candidate']} {row['point']} seed {row['seed']}: "
+                    f"{row['outcome']} path {_num(row.get('path_length_m'))} m "
+                    f"t {_num(row.get('simulated_time_s'))} s "
+                    f"clearance {_num(row.get('min_camera_clearance_m'))} m",
+                    flush=True,
+                )
+
+    def _one(self, job: dict) -> dict:
+        row = run_one(job["scenario"], Path(job["run_dir"]), job["seed"], job["overrides"])
+        row = {**{k: job.get(k, "") for k in COLUMNS}, **row}
+        row["scenario"] = Path(job["scenario"]).stem
+        with self.lock:
+            new = not self.results.is_file()
+            with open(self.results, "a", newline="") as stream:
+                writer = csv.DictWriter(stream, fieldnames=self.keys, extrasaction="ignore")
+                if new:
+                    writer.writeheader()
+                writer.writerow(row)
+        return row
+
+
+def _num(value) -> str:
+    try:
+        return f"{float(value):.2f}"
+    except (TypeError, ValueError):
+        return "-"
+
+
+def read_rows(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
+def single_cylinder_jobs(study: str, out: Path, candidates, points, seeds) -> list[dict]:
+    jobs = []
+    for candidate in candidates:
+        for point in points:
+            gain, threshold = POINTS[point]
+            for seed in seeds:
+                jobs.append(
+                    {
+                        "study": study,
+                        "candidate": candidate,
+                        "point": point,
+                        "gain": gain,
+                        "threshold": threshold,
+                        "seed": seed,
+                        "scenario": SINGLE,
+                        "run_dir": out / study / candidate / point / f"seed{seed}",
+                        "overrides": overrides_of(candidate)
+                        + [f"vision.gain={gain}", f"vision.threshold={threshold}"],
+                    }
+                )
+    # long runs first (B wanders for minutes, C collides early): the pool stays busy
+    order = {"B": 0, "D": 1, "C": 2}
+    return sorted(jobs, key=lambda j: order.get(j["point"], 3))
+
+
+def score(rows: list[dict]) -> dict[str, dict]:
+    """Per (candidate, point): runs, goal count, collision count, mean path of goal runs."""
+    table: dict[tuple[str, str], dict] = {}
+    for row in rows:
+        entry = table.setdefault(
+            (row["candidate"], row["point"]), {"runs": 0, "goal": 0, "collision": 0, "paths": []}
+        )
+        entry["runs"] += 1
+        if row["outcome"] == "goal_reached":
+            entry["goal"] += 1
+            entry["paths"].append(float(row["path_length_m"]))
+        elif row["outcome"] == "collision":
+            entry["collision"] += 1
+    return table
+
+
+def claims_met(table, candidate: str) -> dict[str, bool]:
+    def get(point):
+        return table.get((candidate, point))
+
+    b, c, d = get("B"), get("C"), get("D")
+    result = {}
+    if b:
+        result["B"] = b["goal"] == b["runs"]
+    if c:
+        result["C"] = c["collision"] == c["runs"]
+    if d:
+        result["D"] = (
+            d["goal"] == d["runs"] and bool(d["paths"]) and max(d["paths"]) <= SHORT_PATH_M
+        )
+    return result
+
+
+def print_table(rows: list[dict]) -> None:
+    table = score(rows)
+    candidates = sorted({c for c, _ in table}, key=list(CANDIDATES).index)
+    print("| candidate | B: g 10, n0 0 | C: g 10, n0 20 | D: g 1, n0 12 | claims met |")
+    print("| --- | --- | --- | --- | --- |")
+    for candidate in candidates:
+        cells = []
+        for point in ("B", "C", "D"):
+            entry = table.get((candidate, point))
+            if entry is None:
+                cells.append("-")
+                continue
+            paths = entry["paths"]
+            path = (
+                f", {statistics.median(paths):.1f} m ({min(paths):.1f}-{max(paths):.1f})"
+                if paths
+                else ""
+            )
+            other = entry["runs"] - entry["goal"] - entry["collision"]
+            cells.append(
+                f"{entry['goal']}/{entry['runs']} goal{path}, {entry['collision']} coll."
+                + (f", {other} limit" if other else "")
+            )
+        met = claims_met(table, candidate)
+        cells.append(" ".join(p for p, ok in met.items() if ok) or "none")
+        print(f"| {candidate} | " + " | ".join(cells) + " |")
+
+
+def cmd_screen(args) -> None:
+    seeds = range(args.seed, args.seed + args.seeds)
+    candidates = args.candidates or list(CANDIDATES)
+    jobs = single_cylinder_jobs(args.study, args.out, candidates, args.points, seeds)
+    study = Study(args.out, args.study)
+    study.run(jobs, args.workers)
+    print_table(read_rows(study.results))
+
+
+def cmd_grid(args) -> None:
+    gains = [float(g) for g in range(1, 11)] if not args.gains else args.gains
+    thresholds = [float(n) for n in range(0, 21)] if not args.thresholds else args.thresholds
+    jobs = []
+    for gain in gains:
+        for threshold in thresholds:
+            for trial in range(args.trials):
+                seed = args.seed + trial
+                point = f"g{gain:g}_n{threshold:g}"
+                jobs.append(
+                    {
+                        "study": args.study,
+                        "candidate": args.candidate,
+                        "point": point,
+                        "gain": gain,
+                        "threshold": threshold,
+                        "seed": seed,
+                        "scenario": SINGLE,
+                        "run_dir": args.out / args.study / point / f"seed{seed}",
+                        "overrides": overrides_of(args.candidate)
+                        + [f"vision.gain={gain}", f"vision.threshold={threshold}"],
+                    }
+                )
+    # low thresholds wander longest: start them first
+    jobs.sort(key=lambda j: j["threshold"])
+    study = Study(args.out, args.study)
+    study.run(jobs, args.workers)
+
+
+def cmd_cluttered(args) -> None:
+    """Fig. 3E: starts S1-S3 x trials; the run stops on physical contact only
+    (collision_margin 0), and the summary's camera clearance gives the 0.5 m camera rule."""
+    jobs = []
+    for candidate in args.candidates or ["negated_gamma"]:
+        for start, position in STARTS.items():
+            for trial in range(args.trials):
+                seed = args.seed + trial
+                jobs.append(
+                    {
+                        "study": args.study,
+                        "candidate": candidate,
+                        "point": start,
+                        "gain": 1.0,
+                        "threshold": 12.0,
+                        "start": start,
+                        "seed": seed,
+                        "scenario": CLUTTERED,
+                        "run_dir": args.out / args.study / candidate / start / f"seed{seed}",
+                        "overrides": overrides_of(candidate)
+                        + [f"world.start.position={position}", "world.collision_margin=0.0"],
+                    }
+                )
+    study = Study(args.out, args.study)
+    study.run(jobs, args.workers)
+    print_cluttered(read_rows(study.results))
+
+
+def print_cluttered(rows: list[dict]) -> None:
+    print("| candidate | start | seed | outcome (contact rule) | camera rule (0.5 m) | path [m] |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for row in rows:
+        clearance = float(row["min_camera_clearance_m"] or math.inf)
+        camera = "collision" if clearance < 0.5 else row["outcome"]
+        print(
+            f"| {row['candidate']} | {row['point']} | {row['seed']} | {row['outcome']} | "
+            f"{camera} (min {clearance:.2f} m) | {_num(row['path_length_m'])} |"
+        )
+
+
+def cmd_table(args) -> None:
+    rows = read_rows(args.out / args.study / "results.csv")
+    if rows and rows[0]["scenario"] == "cluttered":
+        print_cluttered(rows)
+    else:
+        print_table(rows)
+
+
+def cmd_posture(args) -> None:
+    """Spread of the body yaw after the seeded initial posture settles, and after the first
+    translation phase, over seeds (dynamics + walknet only, scripted straight walk)."""
+    import numpy as np
+
+    from components.dynamics.component import Dynamics
+    from components.world import World, yaw_from_pose
+
+    yaws = []
+    for seed in range(args.seed, args.seed + args.seeds):
+        dynamics = Dynamics()
+        outputs = dynamics.setup({}, seed, 0, World())
+        yaws.append(math.degrees(yaw_from_pose(np.asarray(outputs["body_pose"]))))
+        dynamics.terminate()
+    spread = np.std(yaws)
+    print(
+        f"initial body yaw after settling, {len(yaws)} seeds: mean {np.mean(yaws):+.3f} deg, "
+        f"std {spread:.3f} deg, range {min(yaws):+.3f} .. {max(yaws):+.3f} deg"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "runs" / "reproduction")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in ("screen", "claims"):
+        p = sub.add_parser(name)
+        p.add_argument("--candidates", nargs="*", choices=list(CANDIDATES))
+        p.add_argument("--points", nargs="*", default=["B", "C", "D"], choices=list(POINTS))
+        p.add_argument("--seeds", type=int, default=3)
+        p.add_argument("--study", default=name)
+        p.set_defaults(func=cmd_screen)
+    p = sub.add_parser("grid")
+    p.add_argument("--candidate", required=True, choices=list(CANDIDATES))
+    p.add_argument("--gains", nargs="*", type=float)
+    p.add_argument("--thresholds", nargs="*", type=float)
+    p.add_argument("--trials", type=int, default=3)
+    p.add_argument("--study", default="grid")
+    p.set_defaults(func=cmd_grid)
+    p = sub.add_parser("cluttered")
+    p.add_argument("--candidates", nargs="*", choices=list(CANDIDATES))
+    p.add_argument("--trials", type=int, default=3)
+    p.add_argument("--study", default="cluttered")
+    p.set_defaults(func=cmd_cluttered)
+    p = sub.add_parser("posture")
+    p.add_argument("--seeds", type=int, default=20)
+    p.set_defaults(func=cmd_posture)
+    p = sub.add_parser("table")
+    p.add_argument("--study", required=True)
+    p.set_defaults(func=cmd_table)
+    args = parser.parse_args()
+    args.func(args)
+
+
+if __name__ == "__main__":
+    main()
