@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from components.dynamics import robot_model as rm
 from components.dynamics.component import Dynamics
+from components.robot import model as rm
 
 DT_NS = 10_000_000  # the component's default period
 SIM_SECONDS = 10.0

@@ -2,7 +2,7 @@
 
 Frames: world frame z up, ground plane z = 0 (see :mod:`components.world`). Body frame: x forward,
 y left, z up, origin on the body axis at the hind leg mounts (see ``hector.urdf``). Joint vectors
-use :data:`components.dynamics.robot_model.JOINT_NAMES` order. Time in integer nanoseconds; the
+use :data:`components.robot.model.JOINT_NAMES` order. Time in integer nanoseconds; the
 physics runs in fixed substeps of ``physics_step`` inside :meth:`Dynamics.step` (FMI ``doStep``:
 the outputs are those at ``t + dt``).
 """
@@ -19,7 +19,6 @@ from typing import Any
 import dartpy as dart
 import numpy as np
 
-from components.dynamics import robot_model as rm
 from components.protocol import (
     NS_PER_S,
     Causality,
@@ -30,6 +29,7 @@ from components.protocol import (
     resolve_parameters,
     seconds_to_ns,
 )
+from components.robot import model as rm
 from components.world import WALL_NAMES, World
 
 N_LEGS = len(rm.LEG_NAMES)

@@ -1,6 +1,6 @@
 """The Walknet co-simulation component: HECTOR's decentralised walking controller at 100 Hz.
 
-Ports (all in the canonical 18-joint order of :data:`components.dynamics.robot_model.JOINT_NAMES`,
+Ports (all in the canonical 18-joint order of :data:`components.robot.model.JOINT_NAMES`,
 legs L1 R1 L2 R2 L3 R3):
 
 * input ``command`` float64 (2,) = [forward speed m/s, turn rate rad/s, + = counter-clockwise],
@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from components.dynamics import robot_model
 from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.robot import model as robot_model
 from components.walknet.controller import WalknetController, WalknetParameters
 
 PERIOD_NS = 10_000_000  # 100 Hz, the HECTOR Walknet rate
@@ -49,7 +49,7 @@ def parameter_variables() -> tuple[Variable, ...]:
             PARAM,
             dtype="str",
             start="",
-            description="URDF of the robot (empty: the packaged components/dynamics/hector.urdf)",
+            description="URDF of the robot (empty: the packaged components/robot/hector.urdf)",
         )
     )
     return tuple(variables)

@@ -70,7 +70,7 @@ from typing import Any
 
 import numpy as np
 
-from components.dynamics.robot_model import LEG_NAMES, RobotModel
+from components.robot.model import LEG_NAMES, RobotModel
 from components.walknet.kinematics import N_LEGS, HexapodKinematics
 
 

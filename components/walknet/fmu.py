@@ -2,7 +2,7 @@
 
 ``export_fmu(out)`` packages :mod:`components.walknet.fmu_slave` (an ``Fmi2Slave`` wrapping
 :class:`components.walknet.component.Walknet`) together with a copy of exactly the modules it
-imports (``components.protocol``, ``components.walknet``, ``components.dynamics.robot_model``
+imports (``components.protocol``, ``components.walknet``, ``components.robot.model``
 and the robot description ``hector.urdf``) into the FMU's ``resources/`` folder. The FMU runs in
 any host that can load pythonfmu's binary and whose Python has numpy (pythonfmu's requirement:
 the FMU embeds the host's libpython, it does not bundle an interpreter).
@@ -23,9 +23,9 @@ COMPONENTS = HERE.parent
 PACKAGED_FILES: tuple[str, ...] = (
     "__init__.py",
     "protocol.py",
-    "dynamics/__init__.py",
-    "dynamics/robot_model.py",
-    "dynamics/hector.urdf",
+    "robot/__init__.py",
+    "robot/model.py",
+    "robot/hector.urdf",
     "walknet/__init__.py",
     "walknet/component.py",
     "walknet/controller.py",

@@ -14,7 +14,7 @@ and ``dt_ns = round(h 1e9)``: inputs at ``t``, outputs at ``t + h``. Before the 
 outputs hold the standing posture (what ``setup`` returns).
 
 Built by :func:`components.walknet.fmu.export_fmu`; the FMU carries its own copy of the
-``components`` modules it needs (walknet, protocol, robot_model and hector.urdf) in resources/.
+``components`` modules it needs (walknet, protocol, robot.model and robot/hector.urdf) in resources/.
 """
 
 from __future__ import annotations

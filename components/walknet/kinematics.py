@@ -1,7 +1,7 @@
 """Vectorised analytic leg kinematics of HECTOR, derived from the robot description.
 
 One source of truth: every constant here is computed from the URDF through
-:mod:`components.dynamics.robot_model` (joint origins, axes, limits, foot point). Nothing about
+:mod:`components.robot.model` (joint origins, axes, limits, foot point). Nothing about
 the geometry is typed in by hand.
 
 Frames and units: positions are in the **body frame** (x forward, y left, z up, origin at the
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from components.dynamics.robot_model import RobotModel
+from components.robot.model import RobotModel
 
 N_LEGS = 6
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from components.dynamics import robot_model as rm
 from components.dynamics.component import Dynamics, quaternion_from_matrix
 from components.protocol import Causality, resolve_parameters
+from components.robot import model as rm
 from components.world import Cylinder, Mesh, Pose2D, Room, World
 
 pytest.importorskip("dartpy")

@@ -117,3 +117,59 @@ def test_goal_outside_view_means_can_zero_in_the_component():
     assert float(out["gamma"]) == pytest.approx(float(out["alpha"]))
     assert abs(float(out["alpha"])) > math.radians(170)
     assert out["nearness"].dtype == np.float32 and out["nearness"].shape == (116, 116)
+
+
+def test_averaging_readings_over_a_flipping_head_on_obstacle():
+    """Per-frame CAD flipping between about -87 and +87 deg (opposite reading, obstacle almost
+    straight ahead, the left side nearer by 4 % on every other frame and the right by 3 % on
+    the others): a mean of gamma cancels it, the mean COMANV keeps the (left) side."""
+    from components.vision.controller import (
+        ActiveGaze,
+        ControllerConfig,
+        DirectionController,
+        GazeConfig,
+    )
+    from components.vision.retina import Retina
+
+    azimuth = Retina().azimuth
+    controller = DirectionController(
+        azimuth, ControllerConfig(gain=1.0, threshold=0.0, cad_reading="opposite_scaled")
+    )
+    left_heavy = np.zeros((116, 116), np.float32)
+    left_heavy[:, 38], left_heavy[:, 77] = 52.0, 50.0
+    right_heavy = left_heavy[:, ::-1].copy()
+    right_heavy[:, 38], right_heavy[:, 77] = 50.0, 51.5
+    maps = [left_heavy, right_heavy] * 30
+    targets = {}
+    for averaging in ("gamma_circular", "gamma_arithmetic", "comanv"):
+        gaze = ActiveGaze(
+            GazeConfig(translation_frames=60, averaging_frames=60, averaging=averaging),
+            controller,
+        )
+        for nearness in maps:
+            gaze.step(controller(nearness, 0.0), 0.0)
+        assert gaze.phase == 1  # the translation ended at frame 60
+        targets[averaging] = math.degrees(gaze.gamma_mean)
+    per_frame = [math.degrees(controller(m, 0.0).cad) for m in (left_heavy, right_heavy)]
+    assert per_frame[0] < -80 and per_frame[1] > 80
+    assert targets["gamma_arithmetic"] == pytest.approx((per_frame[0] + per_frame[1]) / 2)
+    assert abs(targets["gamma_arithmetic"]) < 1.0 and abs(targets["gamma_circular"]) < 1.0
+    assert targets["comanv"] < -80  # the mean vector is left-heavy: a hard right turn
+    with pytest.raises(ValueError, match="needs the DirectionController"):
+        ActiveGaze(GazeConfig(averaging="comanv"))
+
+
+def test_reading_parameters_are_validated_and_reach_the_pipeline():
+    vision = Vision()
+    vision.setup(
+        {"cad_reading": "opposite_scaled", "averaging": "comanv", "filters": "recursive"},
+        0,
+        0,
+        None,
+    )
+    assert vision.controller.config.cad_reading == "opposite_scaled"
+    assert vision.gaze.config.averaging == "comanv"
+    assert vision.emd.config.discretisation == "recursive"
+    for name, bad in (("cad_reading", "inverse"), ("averaging", "median"), ("filters", "tustin")):
+        with pytest.raises(ValueError, match=f"parameter '{name}' must be one of"):
+            Vision().setup({name: bad}, 0, 0, None)

@@ -110,3 +110,61 @@ def test_goal_direction_and_yaw():
     assert goal_direction(pose(), None) == 0.0
     assert wrap_angle(-math.pi) == pytest.approx(math.pi)
     assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+
+
+def two_column_map(left_col, right_col, left_value=50.0, right_value=50.0):
+    mu = np.zeros((116, 116), np.float32)
+    mu[:, left_col] = left_value
+    mu[:, right_col] = right_value
+    return mu
+
+
+# columns 38 and 77 sit at +30.0 and -28.5 deg; 38 and 115 - 38 = 77 are mirror images
+LEFT, RIGHT = 38, 115 - 38
+
+
+@pytest.mark.parametrize(
+    ("reading", "left_deg", "ahead_deg"),
+    [
+        ("negated_scaled", -62.07, 0.0),  # -psi * 360 / 174
+        ("opposite_scaled", -72.50, 87.0),  # wrap(psi + 180) * 174 / 360
+        ("opposite", -150.0, 180.0),  # wrap(psi + 180)
+    ],
+)
+def test_each_eq3_reading_on_left_right_and_symmetric_maps(reading, left_deg, ahead_deg):
+    controller = DirectionController(AZIMUTH, ControllerConfig(cad_reading=reading))
+    phi = math.degrees(AZIMUTH[LEFT])
+    assert phi == pytest.approx(30.0, abs=0.76)
+    left = controller(column_map(LEFT), 0.0)
+    right = controller(column_map(RIGHT), 0.0)
+    expected_left = {
+        "negated_scaled": -phi * 360 / 174,
+        "opposite_scaled": (phi - 180) * 174 / 360,
+        "opposite": phi - 180,
+    }[reading]
+    assert math.degrees(left.cad) == pytest.approx(expected_left, abs=1e-4)
+    assert math.degrees(left.cad) == pytest.approx(left_deg, abs=1.6)  # obstacle left: turn right
+    phi_right = math.degrees(AZIMUTH[RIGHT])
+    expected_right = {
+        "negated_scaled": -phi_right * 360 / 174,
+        "opposite_scaled": (phi_right + 180) * 174 / 360,
+        "opposite": phi_right + 180,
+    }[reading]
+    assert math.degrees(right.cad) == pytest.approx(expected_right, abs=1e-4)
+    assert right.cad > 0  # obstacle right: turn left
+    # head-on: a mirror-symmetric map (columns 38 and 77 at +-29.25 deg about the centre)
+    symmetric = controller(two_column_map(LEFT, RIGHT), 0.0)
+    assert abs(symmetric.comanv[1]) < 1e-4 * symmetric.comanv[0]
+    assert abs(math.degrees(symmetric.cad)) == pytest.approx(ahead_deg, abs=0.05)
+    # a slight excess on the left decides the side: turn right in every reading
+    tilted = controller(two_column_map(LEFT, RIGHT, left_value=52.0), 0.0)
+    assert tilted.cad < 0
+    if reading != "negated_scaled":  # the opposite readings turn hard for an object ahead
+        assert math.degrees(tilted.cad) < -0.9 * ahead_deg
+    else:
+        assert math.degrees(tilted.cad) > -3.0  # the reflected angle stays near 0
+
+
+def test_unknown_reading_is_rejected():
+    with pytest.raises(ValueError, match="cad_reading"):
+        ControllerConfig(cad_reading="inverse")

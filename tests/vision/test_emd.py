@@ -106,3 +106,38 @@ def test_filters_are_the_exact_zoh_discretisation(dt):
         expected_lp.append(a_lp * expected_lp[-1] + (1 - a_lp) * expected_hp[k - 1])
     assert np.allclose(hp, expected_hp, rtol=1e-5)
     assert np.allclose(lp, expected_lp, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.01])
+def test_recursive_filters_are_the_backward_euler_forms(dt):
+    emd = EMDArray((2, 2), EMDConfig(tau_hp=0.02, tau_lp=0.035, discretisation="recursive"))
+    a_hp, a_lp = 0.02 / (0.02 + dt), 0.035 / (0.035 + dt)
+    emd.step(np.zeros((2, 2), np.float32), dt)
+    hp, lp = [], []
+    for _ in range(6):
+        emd.step(np.full((2, 2), 100.0, np.float32), dt)
+        hp.append(float(emd.hp[0, 0]))
+        lp.append(float(emd.lp[0, 0]))
+    expected_hp = [100.0 * a_hp ** (k + 1) for k in range(6)]  # a (hp + x[k] - x[k-1])
+    expected_lp, previous = [], 0.0
+    for k in range(6):  # with feedthrough: lp[k] = a lp[k-1] + (1 - a) hp[k]
+        previous = a_lp * previous + (1 - a_lp) * expected_hp[k]
+        expected_lp.append(previous)
+    assert np.allclose(hp, expected_hp, rtol=1e-5)
+    assert np.allclose(lp, expected_lp, rtol=1e-5)
+
+
+def test_recursive_filters_detect_motion_with_the_same_signs_on_a_smaller_scale():
+    zoh_h, _, zoh_mu, _ = run(grating("azimuth", +30.0, 40))
+    emd = EMDArray((N, N), EMDConfig(discretisation="recursive"))
+    h = []
+    for k, x in enumerate(grating("azimuth", +30.0, 40)):
+        emd.step(x, DT)
+        if k >= 10:
+            h.append(emd.h.copy())
+    recursive_h = np.mean(h, axis=0)
+    assert np.all(recursive_h[:, 5:-5] > 0)  # leftward motion -> h > 0, as with ZOH
+    ratio = recursive_h.mean() / zoh_h.mean()
+    assert (
+        0.02 < ratio < 0.1
+    )  # ~1/20 here: a different absolute scale of mu_r (hence of what n0 means)

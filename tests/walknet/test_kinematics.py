@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from components.dynamics import robot_model
+from components.robot import model as robot_model
 from components.walknet.controller import WalknetController, WalknetParameters
 from components.walknet.kinematics import HexapodKinematics
 

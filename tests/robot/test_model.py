@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from components.dynamics import robot_model as rm
+from components.robot import model as rm
 
 dart = pytest.importorskip("dartpy")
 
