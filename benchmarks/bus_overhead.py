@@ -4,7 +4,7 @@ N null components (each its own process, one scalar output) step in lockstep for
 per-step overhead per component is the stepping loop's wall time / (K * N). For comparison, the
 same run measures a bare Zenoh query round trip (Python, empty payload) to a child process.
 
-    python benchmarks/bus_overhead.py        # last line: RESULT bus_overhead_us_per_component_step=...
+    python benchmarks/bus_overhead.py        # last line: RESULT lockstep_tick_over_round_trip=...
 """
 
 from __future__ import annotations
@@ -111,7 +111,12 @@ def main() -> None:
     print(
         f"per component step: {per_component:.1f} us = {per_component / round_trip:.2f} x bare round trip"
     )
+    print(
+        f"lockstep tick = {per_tick / round_trip:.2f} x bare round trip "
+        "(1 = the parallel steps cost one round trip)"
+    )
     print(f"RESULT bus_overhead_us_per_component_step={per_component:.1f}")
+    print(f"RESULT lockstep_tick_over_round_trip={per_tick / round_trip:.2f}")
 
 
 if __name__ == "__main__":
