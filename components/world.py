@@ -14,7 +14,8 @@ Scenario YAML (every field optional except where noted)::
       random_cylinders: {count: 30, radius: [0.25, 1.0], height: 10, seed: 1, clear_radius: 1.5,
                          keep_clear: [[-10, 7.5]]}   # start, goal and these points stay free
       meshes:
-        - {path: forest.obj, position: [0, 0, 0], yaw: 0, scale: 1.0}
+        - {path: forest.obj, position: [0, 0, 0], yaw: 0, scale: 1.0,
+           texture: {seed: 11, vertical_stretch: 4}}   # optional: this mesh's own texture
       texture: {frequency: 2.0, octaves: 4, seed: 0, contrast: 1.0}
       ground: {friction: 1.0, texture: true}
       start: {position: [-5, 0], yaw: 0}          # robot body, yaw in degrees in YAML
@@ -22,11 +23,13 @@ Scenario YAML (every field optional except where noted)::
       collision_margin: 0.5   # camera closer than this to an obstacle surface = collision
 
 ``yaw`` values are given in degrees in YAML and stored in radians. Mesh paths are resolved
-relative to the scenario file.
+relative to the scenario file. A mesh's ``texture`` (see :class:`MeshTexture`) replaces the world
+texture on that mesh; the fields it leaves out are the world texture's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Mapping
@@ -62,14 +65,33 @@ class Cylinder:
 
 
 @dataclass(frozen=True)
+class MeshTexture:
+    """A mesh's own Perlin texture, used on that mesh instead of ``world.texture`` (e.g. bark on
+    tree trunks). ``frequency``, ``octaves``, ``seed`` and ``contrast`` mean what they mean in
+    :class:`Texture` (``frequency`` across the grain, i.e. horizontally on vertical faces);
+    ``vertical_stretch`` makes the noise's lattice cells that many times longer along world z
+    than across (a vertical grain, like bark furrows; 1 = isotropic). The renderer maps it
+    triplanarly like every mesh texture (see ``components/renderer/scene.py``).
+    """
+
+    frequency: float = 2.0
+    octaves: int = 4
+    seed: int = 0
+    contrast: float = 1.0
+    vertical_stretch: float = 1.0
+
+
+@dataclass(frozen=True)
 class Mesh:
-    """A static triangle mesh from a file (OBJ/PLY/GLB/STL), placed by position, yaw and scale."""
+    """A static triangle mesh from a file (OBJ/PLY/GLB/STL), placed by position, yaw and scale;
+    ``texture`` None = the world texture."""
 
     path: str  # absolute path after validation
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m]
     yaw: float = 0.0  # [rad]
     scale: float = 1.0
     name: str = ""
+    texture: MeshTexture | None = None
 
 
 @dataclass(frozen=True)
@@ -178,16 +200,7 @@ class World:
                 {"center": list(c.center), "radius": c.radius, "height": c.height, "name": c.name}
                 for c in self.cylinders
             ],
-            "meshes": [
-                {
-                    "path": m.path,
-                    "position": list(m.position),
-                    "yaw": math.degrees(m.yaw),
-                    "scale": m.scale,
-                    "name": m.name,
-                }
-                for m in self.meshes
-            ],
+            "meshes": [_mesh_dict(m) for m in self.meshes],
             "texture": {
                 "frequency": self.texture.frequency,
                 "octaves": self.texture.octaves,
@@ -206,6 +219,25 @@ class World:
 
 
 WALL_NAMES = ("wall_+x", "wall_-x", "wall_+y", "wall_-y")
+
+
+def _mesh_dict(mesh: Mesh) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "path": mesh.path,
+        "position": list(mesh.position),
+        "yaw": math.degrees(mesh.yaw),
+        "scale": mesh.scale,
+        "name": mesh.name,
+    }
+    if mesh.texture is not None:  # left out when absent: worlds without one keep their dict
+        out["texture"] = {
+            "frequency": mesh.texture.frequency,
+            "octaves": mesh.texture.octaves,
+            "seed": mesh.texture.seed,
+            "contrast": mesh.texture.contrast,
+            "vertical_stretch": mesh.texture.vertical_stretch,
+        }
+    return out
 
 
 def yaw_from_pose(pose) -> float:
@@ -424,6 +456,7 @@ def parse_world(
             cylinders.extend(placed)
 
     meshes: list[Mesh] = []
+    mesh_textures: list[tuple[int, Any, str]] = []  # (index into meshes, raw, path): read below
     raw_meshes = data.get("meshes", []) or []
     if not isinstance(raw_meshes, list):
         reader.problem("meshes", "must be a list", "write - {path: file.obj}")
@@ -431,7 +464,7 @@ def parse_world(
     for i, m in enumerate(raw_meshes):
         path = f"meshes[{i}]."
         m = reader.mapping(m, path.rstrip("."))
-        reader.unknown(m, {"path", "position", "yaw", "scale", "name"}, path)
+        reader.unknown(m, {"path", "position", "yaw", "scale", "name", "texture"}, path)
         file_path = m.get("path")
         if not isinstance(file_path, str):
             reader.problem(f"{path}path", "is required (a mesh file)", "give path: scene.obj")
@@ -450,23 +483,13 @@ def parse_world(
                 name=str(m.get("name") or f"mesh_{i}"),
             )
         )
+        if "texture" in m:
+            mesh_textures.append((len(meshes) - 1, m["texture"], f"{path}texture"))
 
-    t = reader.mapping(data.get("texture"), "texture")
-    reader.unknown(t, {"frequency", "octaves", "seed", "contrast"}, "texture.")
-    octaves = t.get("octaves", 4)
-    if not isinstance(octaves, int) or isinstance(octaves, bool) or not 1 <= octaves <= 8:
-        reader.problem("texture.octaves", f"must be an integer in 1..8, got {octaves!r}")
-        octaves = 4
-    texture_seed = t.get("seed", 0)
-    if not isinstance(texture_seed, int) or isinstance(texture_seed, bool):
-        reader.problem("texture.seed", f"must be an integer, got {texture_seed!r}")
-        texture_seed = 0
-    texture = Texture(
-        frequency=reader.number(t, "frequency", "texture.", 2.0, positive=True),
-        octaves=octaves,
-        seed=texture_seed,
-        contrast=reader.number(t, "contrast", "texture.", 1.0, positive=True),
-    )
+    texture = Texture(**_read_texture(reader, data.get("texture"), "texture", Texture()))
+    for index, raw, path in mesh_textures:
+        fields = _read_texture(reader, raw, path, texture, grain=True)
+        meshes[index] = dataclasses.replace(meshes[index], texture=MeshTexture(**fields))
     ground = reader.mapping(data.get("ground"), "ground")
     reader.unknown(ground, {"friction", "texture"}, "ground.")
     friction = reader.number(ground, "friction", "ground.", 1.0, positive=True)
@@ -496,6 +519,43 @@ def parse_world(
             if abs(x - room.center[0]) >= hx or abs(y - room.center[1]) >= hy:
                 reader.problem(label, f"{[x, y]} lies outside the room", "move it inside")
     return world, reader.problems
+
+
+def _read_texture(
+    reader: _Reader, raw: Any, path: str, defaults: Texture, grain: bool = False
+) -> dict[str, Any]:
+    """The fields of a ``texture`` mapping at ``path`` (``texture`` or ``meshes[i].texture``),
+    those left out taken from ``defaults``; ``grain`` also reads ``vertical_stretch``."""
+    t = reader.mapping(raw, path)
+    allowed = {"frequency", "octaves", "seed", "contrast"} | (
+        {"vertical_stretch"} if grain else set()
+    )
+    reader.unknown(t, allowed, f"{path}.")
+    octaves = t.get("octaves", defaults.octaves)
+    if not isinstance(octaves, int) or isinstance(octaves, bool) or not 1 <= octaves <= 8:
+        reader.problem(f"{path}.octaves", f"must be an integer in 1..8, got {octaves!r}")
+        octaves = defaults.octaves
+    seed = t.get("seed", defaults.seed)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        reader.problem(f"{path}.seed", f"must be an integer, got {seed!r}")
+        seed = defaults.seed
+    fields = {
+        "frequency": reader.number(t, "frequency", f"{path}.", defaults.frequency, positive=True),
+        "octaves": octaves,
+        "seed": seed,
+        "contrast": reader.number(t, "contrast", f"{path}.", defaults.contrast, positive=True),
+    }
+    if grain:
+        stretch = reader.number(t, "vertical_stretch", f"{path}.", 1.0, positive=True)
+        if stretch > 0 and not 1 / 64 <= stretch <= 64:
+            reader.problem(
+                f"{path}.vertical_stretch",
+                f"must be in 1/64..64, got {stretch}",
+                "e.g. 4 for a vertical grain",
+            )
+            stretch = 1.0
+        fields["vertical_stretch"] = stretch
+    return fields
 
 
 def place_random_cylinders(

@@ -17,7 +17,12 @@ Surfaces and their texture (see :mod:`components.renderer.textures`):
 * cylinders: side unrolled (u = angle, v = height) plus a top cap as a polar band above the side
   (v from h to h + r), solid noise at the 3-D surface points, so the side has no seam;
 * ground without a room: a square of half-size ``max_distance`` with a periodic tile;
-* meshes: triplanar periodic tile.
+* meshes: triplanar periodic tile, the world texture's, or the mesh's own (``Mesh.texture``, e.g.
+  bark: a tile whose lattice cells are ``vertical_stretch`` times longer along the tile's v, which
+  every vertical face's projection maps to world z). One batch per distinct texture. The engine
+  keeps one tile period per shader program, so every mesh tile shares the world tile's period
+  ``P`` (16 m at the default 2 cells/m): a mesh texture's frequencies are rounded to whole
+  lattice cells per ``P`` (within 1 / (2 P) cells/m of the asked values).
 """
 
 from __future__ import annotations
@@ -30,13 +35,14 @@ import numpy as np
 from components.renderer.textures import (
     NoiseSpec,
     TextureCache,
+    _intensity,
     periodic_tile,
     resolved_octaves,
     solid_noise,
     texture_size,
     tile_cells,
 )
-from components.world import Cylinder, Room, World, mesh_vertices_world
+from components.world import Cylinder, Mesh, MeshTexture, Room, World, mesh_vertices_world
 
 #: intensity [0..1] of a surface drawn without texture (ground.texture: false).
 PLAIN_GREY = 0.5
@@ -98,7 +104,7 @@ def build_scene(
     else:
         batches.append(_ground(spec, world.ground_textured, options, cache))
     if world.meshes:
-        batches.append(_meshes(world, spec, options, cache))
+        batches.extend(_meshes(world, spec, options, cache))
     scene = Scene(batches=batches)
     scene.triangles = sum(len(b.vertices) // 3 for b in batches)
     scene.texels = sum(int(b.layers.size) for b in batches)
@@ -268,11 +274,17 @@ def _cylinder_box(
 
 
 # ------------------------------------------------------------------------------ ground, meshes
-def _tile(spec: NoiseSpec, options: SceneOptions, cache: TextureCache) -> tuple[np.ndarray, float]:
-    """The periodic tile (1, size, size) and its period [m]."""
+def _tile_layout(spec: NoiseSpec, options: SceneOptions) -> tuple[int, float, int]:
+    """Lattice cells, period [m] and size [texels] of the world texture's periodic tile."""
     cells = tile_cells(spec)
     period = cells / spec.frequency
     size = texture_size(period, options.texels_per_m, min(options.max_texture_px, 2048))
+    return cells, period, size
+
+
+def _tile(spec: NoiseSpec, options: SceneOptions, cache: TextureCache) -> tuple[np.ndarray, float]:
+    """The periodic tile (1, size, size) and its period [m]."""
+    cells, period, size = _tile_layout(spec, options)
     tile = cache.get(("tile", spec, size, cells), lambda: periodic_tile(spec, size, cells))
     return tile[None], period
 
@@ -288,12 +300,63 @@ def _ground(spec: NoiseSpec, textured: bool, options: SceneOptions, cache: Textu
     return Batch("ground", "uv", _quads(corners, uv, 0.0), layers, True, True, period)
 
 
-def _meshes(world: World, spec: NoiseSpec, options: SceneOptions, cache: TextureCache) -> Batch:
+def grained_tile(
+    texture: MeshTexture, period: float, size: int, cache: TextureCache
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """A square uint16 tile (size, size) spanning ``period`` [m] both ways that repeats
+    seamlessly, with ``texture.frequency * period`` lattice cells along u (columns) and
+    ``vertical_stretch`` times fewer along v (rows), each rounded to a whole number (>= 1); and
+    those two cell counts. Same noise (vnoise, fBm, intensity mapping) as
+    :func:`~components.renderer.textures.periodic_tile`, which it equals for a stretch of 1."""
+    spec = NoiseSpec.from_world_texture(texture)
+    cells_u = max(1, round(period * texture.frequency))
+    cells_v = max(1, round(period * texture.frequency / texture.vertical_stretch))
+
+    def make() -> np.ndarray:
+        import vnoise
+
+        # octaves must fit the texel density in the finer of the two directions
+        finest = NoiseSpec(max(cells_u, cells_v) / period, spec.octaves, spec.seed)
+        octaves = resolved_octaves(finest, size / period)
+        u = (np.arange(size) + 0.5) / size * cells_u
+        v = (np.arange(size) + 0.5) / size * cells_v
+        generator = vnoise.Noise(int(spec.seed) & 0xFFFFFFFF)
+        noise = generator.noise3(
+            u, v, np.array([0.5]), octaves=octaves, repeat_x=cells_u, repeat_y=cells_v
+        )
+        noise = noise[:, :, 0].T  # (u, v) -> rows = v
+        return _intensity(noise - noise.mean(), float(noise.std()), spec.contrast)
+
+    recipe = ("grained_tile", spec, size, cells_u, cells_v)
+    return cache.get(recipe, make), (cells_u, cells_v)
+
+
+def _meshes(
+    world: World, spec: NoiseSpec, options: SceneOptions, cache: TextureCache
+) -> list[Batch]:
+    """One triplanar batch per distinct mesh texture (world texture first), all with the world
+    tile's period (the engine sets one period per shader program)."""
+    groups: dict[MeshTexture | None, list[Mesh]] = {}
+    for mesh in sorted(world.meshes, key=lambda m: m.texture is not None):
+        groups.setdefault(mesh.texture, []).append(mesh)
+    _, period, size = _tile_layout(spec, options)
+    batches = []
+    for index, (texture, meshes) in enumerate(groups.items()):
+        if texture is None:
+            name, layers = "meshes", _tile(spec, options, cache)[0]
+        else:
+            name, layers = f"meshes_{index}", grained_tile(texture, period, size, cache)[0][None]
+        vertices = _mesh_triangles(meshes)
+        batches.append(Batch(name, "triplanar", vertices, layers, True, True, period))
+    return batches
+
+
+def _mesh_triangles(meshes: list[Mesh]) -> np.ndarray:
+    """Vertices (x, y, z, nx, ny, nz) float32 of the meshes' triangles, flat face normals."""
     from components.world import load_mesh_triangles
 
-    layers, period = _tile(spec, options, cache)
     parts = []
-    for mesh in world.meshes:
+    for mesh in meshes:
         vertices = mesh_vertices_world(mesh)
         _, faces = load_mesh_triangles(mesh.path)
         triangles = vertices[faces]  # (m, 3, 3)
@@ -302,5 +365,4 @@ def _meshes(world: World, spec: NoiseSpec, options: SceneOptions, cache: Texture
         normals = np.where(length > 0, normals / np.where(length > 0, length, 1), [0, 0, 1])
         normals = np.repeat(normals[:, None], 3, axis=1)
         parts.append(np.concatenate([triangles, normals], axis=2).reshape(-1, 6))
-    vertices = np.concatenate(parts).astype(np.float32)
-    return Batch("meshes", "triplanar", vertices, layers, True, True, period)
+    return np.concatenate(parts).astype(np.float32)
