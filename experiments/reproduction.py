@@ -9,6 +9,7 @@ short resumes where it stopped.
     python experiments/reproduction.py claims  --candidates opposite_comanv --seeds 10
     python experiments/reproduction.py grid    --candidate opposite_comanv --trials 3
     python experiments/reproduction.py cluttered --candidates opposite_comanv --trials 3
+    python experiments/reproduction.py forest  --candidates opposite_comanv --trials 5
     python experiments/reproduction.py posture --seeds 20    # initial heading spread
     python experiments/reproduction.py table   --study screen   # markdown tables of a study
 
@@ -35,6 +36,7 @@ from orchestrator.sweep import FIELDS, run_one  # noqa: E402
 
 SINGLE = ROOT / "scenarios" / "single_cylinder.yaml"
 CLUTTERED = ROOT / "scenarios" / "cluttered.yaml"
+FOREST = ROOT / "scenarios" / "forest.yaml"
 
 #: the readings of the paper's ambiguous text, as vision parameter overrides
 CANDIDATES: dict[str, dict[str, str]] = {
@@ -272,6 +274,31 @@ def cmd_cluttered(args) -> None:
     print_cluttered(read_rows(study.results))
 
 
+def cmd_forest(args) -> None:
+    """Fig. 3F stand-in: trials from the one start; contact-only stop, as for cluttered."""
+    jobs = []
+    for candidate in args.candidates or ["opposite_comanv"]:
+        for trial in range(args.trials):
+            seed = args.seed + trial
+            jobs.append(
+                {
+                    "study": args.study,
+                    "candidate": candidate,
+                    "point": "S",
+                    "gain": 1.0,
+                    "threshold": 12.0,
+                    "start": "S",
+                    "seed": seed,
+                    "scenario": FOREST,
+                    "run_dir": args.out / args.study / candidate / f"seed{seed}",
+                    "overrides": overrides_of(candidate) + ["world.collision_margin=0.0"],
+                }
+            )
+    study = Study(args.out, args.study)
+    study.run(jobs, args.workers)
+    print_cluttered(read_rows(study.results))
+
+
 def print_cluttered(rows: list[dict]) -> None:
     print("| candidate | start | seed | outcome (contact rule) | camera rule (0.5 m) | path [m] |")
     print("| --- | --- | --- | --- | --- | --- |")
@@ -286,7 +313,7 @@ def print_cluttered(rows: list[dict]) -> None:
 
 def cmd_table(args) -> None:
     rows = read_rows(args.out / args.study / "results.csv")
-    if rows and rows[0]["scenario"] == "cluttered":
+    if rows and rows[0]["scenario"] in ("cluttered", "forest"):
         print_cluttered(rows)
     else:
         print_table(rows)
@@ -338,6 +365,11 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=3)
     p.add_argument("--study", default="cluttered")
     p.set_defaults(func=cmd_cluttered)
+    p = sub.add_parser("forest")
+    p.add_argument("--candidates", nargs="*", choices=list(CANDIDATES))
+    p.add_argument("--trials", type=int, default=5)
+    p.add_argument("--study", default="forest")
+    p.set_defaults(func=cmd_forest)
     p = sub.add_parser("posture")
     p.add_argument("--seeds", type=int, default=20)
     p.set_defaults(func=cmd_posture)

@@ -68,7 +68,7 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
     (
         "cad_reading",
         "str",
-        "negated_scaled",
+        "opposite_scaled",
         "1",
         "eq. 3: 'negated_scaled' (-psi 2pi/theta), 'opposite_scaled' (wrap(psi+pi) theta/2pi), "
         "'opposite' (wrap(psi+pi))",
@@ -76,7 +76,7 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
     (
         "averaging",
         "str",
-        "gamma_circular",
+        "comanv",
         "1",
         "what the last averaging_frames average: 'gamma_circular', 'gamma_arithmetic', 'comanv'",
     ),

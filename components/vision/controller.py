@@ -134,7 +134,7 @@ class ControllerConfig:
     threshold: float = 12.0
     fov: float = math.radians(174.0)
     reduction: str = "mean"
-    cad_reading: str = "negated_scaled"
+    cad_reading: str = "opposite_scaled"
 
     def __post_init__(self) -> None:
         if self.gain < 0:
@@ -208,7 +208,7 @@ class GazeConfig:
     turn_gain: float = 2.0
     max_turn_rate: float = 0.4
     centre_tolerance: float = math.radians(2.0)
-    averaging: str = "gamma_circular"
+    averaging: str = "comanv"
 
     def __post_init__(self) -> None:
         if self.averaging not in AVERAGINGS:

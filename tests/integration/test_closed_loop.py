@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from mcap.stream_reader import StreamReader
 
+from components.world import yaw_from_pose
 from orchestrator.graph import check
 from orchestrator.recording import read_messages, read_metadata
 from orchestrator.runs import run_scenario
@@ -108,3 +109,24 @@ def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path):
     assert run_metadata["bus"]["execution"] == "bus"
     assert run_metadata["local"]["execution"] == "in_process"
     assert run_metadata["bus"]["run_id"] != run_metadata["local"]["run_id"]
+
+
+def test_head_on_approach_turns_away_before_the_collision_circle(tmp_path, read_recording):
+    """The paper's operating point (g = 1, n0 = 12) with the default readings, a short head-on
+    approach: the body starts 3.6 m in front of the cylinder's centre (camera ~3 m), facing it.
+    The first decision (after 4 s, camera ~2.2 m away) must turn the robot away, and the camera
+    must stay outside the 1.5 m collision circle (paper, Fig. 3)."""
+    scenario = load_scenario(
+        SINGLE_CYLINDER,
+        ["stop_time=14", "record.images=false", "world.start.position=[-3.6, 0]"],
+    )
+    summary = run_scenario(check(scenario), tmp_path, execution="in_process")
+    assert summary["outcome"] == "time_limit"  # no collision (the run stops on one)
+    values = read_recording(tmp_path / "recording.mcap")
+    camera = np.array([v[:2] for _, v in values["/dynamics/camera_pose"]])
+    assert np.hypot(camera[:, 0], camera[:, 1]).min() > 1.5
+    first_turn = dict(values["/vision/gamma_mean"])[80 * 50 * MS - 50 * MS]  # set at frame 80
+    assert abs(np.degrees(float(first_turn))) > 20.0
+    poses = values["/dynamics/body_pose"]
+    start_yaw, end_yaw = (yaw_from_pose(poses[i][1]) for i in (0, -1))
+    assert abs(np.degrees(end_yaw - start_yaw)) > 20.0  # it walked on in a new direction

@@ -32,6 +32,8 @@ def test_description():
     p = resolve_parameters(d, {})
     assert p["gain"] == 1.0 and p["threshold"] == 12.0 and p["translation_frames"] == 80
     assert p["tau_hp"] == 0.02 and p["tau_lp"] == 0.035 and p["comanv_reduction"] == "mean"
+    # the defaults chosen by the reproduction study (docs/reproduction.md)
+    assert (p["cad_reading"], p["averaging"], p["filters"]) == ("opposite_scaled", "comanv", "zoh")
     custom = Vision.describe({"lens_width": 640, "lens_height": 480, "n_receptors": 60})
     assert custom.inputs["image"].shape == (480, 640)
     assert custom.outputs["nearness"].shape == (60, 60)

@@ -51,7 +51,9 @@ def test_weight_limits_without_nan():
 
 @pytest.mark.parametrize("col", [10, 40, 58, 80, 110])
 def test_comanv_and_cad_of_a_single_azimuth(col):
-    controller = DirectionController(AZIMUTH, ControllerConfig(reduction="mean"))
+    controller = DirectionController(
+        AZIMUTH, ControllerConfig(reduction="mean", cad_reading="negated_scaled")
+    )
     phi = AZIMUTH[col]
     result = controller(column_map(col), 0.0)
     assert math.atan2(result.comanv[1], result.comanv[0]) == pytest.approx(phi, abs=1e-6)
