@@ -10,6 +10,7 @@ short resumes where it stopped.
     python experiments/reproduction.py grid    --candidate opposite_comanv --trials 3
     python experiments/reproduction.py cluttered --candidates opposite_comanv --trials 3
     python experiments/reproduction.py forest  --candidates opposite_comanv --trials 5
+    python experiments/reproduction.py worlds  --worlds 100   # random cluttered worlds, S2
     python experiments/reproduction.py posture --seeds 20    # initial heading spread
     python experiments/reproduction.py table   --study screen   # markdown tables of a study
 
@@ -299,6 +300,65 @@ def cmd_forest(args) -> None:
     print_cluttered(read_rows(study.results))
 
 
+def cmd_worlds(args) -> None:
+    """Random cluttered worlds: the cluttered room with layout seeds 0..N-1 (start S2), one run
+    each, for every candidate; contact-only stop, camera rule from the clearance."""
+    jobs = []
+    for candidate in args.candidates or ["negated_gamma", "opposite_comanv"]:
+        for world_seed in range(args.first, args.first + args.worlds):
+            jobs.append(
+                {
+                    "study": args.study,
+                    "candidate": candidate,
+                    "point": f"world{world_seed}",
+                    "gain": 1.0,
+                    "threshold": 12.0,
+                    "start": "S2",
+                    "seed": args.seed,
+                    "scenario": CLUTTERED,
+                    "run_dir": args.out / args.study / candidate / f"world{world_seed}",
+                    "overrides": overrides_of(candidate)
+                    + [
+                        f"world.random_cylinders.seed={world_seed}",
+                        "world.collision_margin=0.0",
+                    ],
+                }
+            )
+    # interleave the candidates so that a study cut short has both
+    jobs.sort(key=lambda j: (j["point"], j["candidate"]))
+    study = Study(args.out, args.study)
+    study.run(jobs, args.workers)
+    print_worlds(read_rows(study.results))
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def print_worlds(rows: list[dict]) -> None:
+    print("| candidate | worlds | goal (contact rule) | 95 % CI | goal (camera rule) | 95 % CI |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for candidate in sorted({r["candidate"] for r in rows}, key=list(CANDIDATES).index):
+        mine = [r for r in rows if r["candidate"] == candidate]
+        contact = sum(r["outcome"] == "goal_reached" for r in mine)
+        camera = sum(
+            r["outcome"] == "goal_reached" and float(r["min_camera_clearance_m"]) >= 0.5
+            for r in mine
+        )
+        n = len(mine)
+        cells = []
+        for k in (contact, camera):
+            low, high = wilson_interval(k, n)
+            cells += [f"{k}/{n} = {100 * k / n:.0f} %", f"{100 * low:.0f}-{100 * high:.0f} %"]
+        print(f"| {candidate} | {n} | " + " | ".join(cells) + " |")
+
+
 def print_cluttered(rows: list[dict]) -> None:
     print("| candidate | start | seed | outcome (contact rule) | camera rule (0.5 m) | path [m] |")
     print("| --- | --- | --- | --- | --- | --- |")
@@ -313,7 +373,9 @@ def print_cluttered(rows: list[dict]) -> None:
 
 def cmd_table(args) -> None:
     rows = read_rows(args.out / args.study / "results.csv")
-    if rows and rows[0]["scenario"] in ("cluttered", "forest"):
+    if rows and rows[0]["point"].startswith("world"):
+        print_worlds(rows)
+    elif rows and rows[0]["scenario"] in ("cluttered", "forest"):
         print_cluttered(rows)
     else:
         print_table(rows)
@@ -370,6 +432,12 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=5)
     p.add_argument("--study", default="forest")
     p.set_defaults(func=cmd_forest)
+    p = sub.add_parser("worlds")
+    p.add_argument("--candidates", nargs="*", choices=list(CANDIDATES))
+    p.add_argument("--worlds", type=int, default=100)
+    p.add_argument("--first", type=int, default=0, help="first layout seed")
+    p.add_argument("--study", default="worlds")
+    p.set_defaults(func=cmd_worlds)
     p = sub.add_parser("posture")
     p.add_argument("--seeds", type=int, default=20)
     p.set_defaults(func=cmd_posture)
