@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass
+from decimal import Decimal
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -26,3 +30,95 @@ class ProblemsError(ValueError):
     def __init__(self, problems: list[Problem]):
         self.problems = list(problems)
         super().__init__("\n".join(p.line() for p in self.problems))
+
+
+# --------------------------------------------------------------------------- value checks
+#: Simulated time is integer nanoseconds in an int64 (the wire's ``t_ns``, ``period_ns``...).
+INT64_MAX = 2**63 - 1
+#: Seeds: any integer 0 .. 2**63 - 1 (an int64 on the wire, numpy's ``default_rng`` takes it).
+SEED_MAX = 2**63 - 1
+_FLOAT_TEXT = re.compile(r"^([-+]?)(\d*)(?:\.(\d*))?(?:[eE]([-+]?)(\d+))?$")
+
+
+def yaml_float_text(value: Any) -> str | None:
+    """How to write ``value`` (a string that reads as a float to Python but as a string to
+    YAML 1.1, e.g. ``1e300``) so that YAML reads a float (``1.0e+300``); None if it is not one."""
+    if not isinstance(value, str):
+        return None
+    match = _FLOAT_TEXT.match(value.strip())
+    if not match or not (match.group(2) or match.group(3)):
+        return None
+    sign, whole, fraction, exp_sign, exponent = match.groups()
+    text = f"{sign}{whole or '0'}.{fraction or '0'}"
+    if exponent is not None:
+        text += f"e{exp_sign or '+'}{exponent}"
+    return text
+
+
+def number_fix(value: Any, fix: str) -> str:
+    """The fix for a value that is not a number: for ``'1e300'`` say that YAML needs a dot."""
+    text = yaml_float_text(value)
+    if text is not None:
+        return f"a float needs a dot and a signed exponent in YAML: write {text}"
+    return fix
+
+
+def check_duration(value: Any, allow_zero: bool = False) -> tuple[int | None, str, str]:
+    """``value`` [s] as integer nanoseconds: ``(ns, "", "")``, or ``(None, message, fix)``.
+
+    A duration must be a finite number of seconds that is a whole number of nanoseconds, > 0
+    (>= 0 with ``allow_zero``) and at most int64 nanoseconds (about 292 years); it is never
+    rounded (``1e-12`` is an error, not 0).
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None, f"must be a number of seconds, got {value!r}", number_fix(value, "e.g. 0.01")
+    if not math.isfinite(value):
+        return None, f"must be a finite number of seconds, got {value}", "e.g. 0.01"
+    lowest = ">= 0" if allow_zero else "> 0"
+    if value < 0 or (value == 0 and not allow_zero):
+        return None, f"must be {lowest} s, got {value}", "e.g. 0.01"
+    exact = Decimal(value if isinstance(value, int) else repr(value)) * 10**9
+    if exact != exact.to_integral_value():
+        ns = int(exact.to_integral_value())
+        if ns == 0 and not allow_zero:
+            return None, f"{value} s is below 1 ns (it would round to 0)", "use at least 1e-09 s"
+        return (
+            None,
+            f"{value} s is not a whole number of nanoseconds",
+            f"round it to whole ns, e.g. {_seconds_text(ns)}",
+        )
+    ns = int(exact)
+    if ns > INT64_MAX:
+        return (
+            None,
+            f"{value} s does not fit in int64 nanoseconds (at most {INT64_MAX / 1e9:.4g} s)",
+            "use a smaller value",
+        )
+    return ns, "", ""
+
+
+def _seconds_text(ns: int) -> str:
+    return f"{Decimal(ns) / 10**9:f}".rstrip("0").rstrip(".") or "0"
+
+
+def check_seed(value: Any) -> tuple[int | None, str, str]:
+    """A seed: an integer 0 .. 2**63 - 1 (:data:`SEED_MAX`); ``(seed, "", "")`` or
+    ``(None, message, fix)``."""
+    fix = "e.g. 0; any integer from 0 to 2**63 - 1"
+    if isinstance(value, bool) or not isinstance(value, int):
+        text = yaml_float_text(value)
+        if isinstance(value, float) and value.is_integer() and 0 <= value <= SEED_MAX:
+            fix = f"write it without a dot: {int(value)}"
+        elif text is not None and float(text).is_integer() and 0 <= float(text) <= SEED_MAX:
+            fix = f"write it as a whole number: {int(float(text))}"
+        return None, f"must be an integer from 0 to 2**63 - 1, got {value!r}", fix
+    if not 0 <= value <= SEED_MAX:
+        return None, f"must be an integer from 0 to 2**63 - 1, got {value}", fix
+    return value, "", ""
+
+
+def one_line(error: BaseException | str, limit: int = 300) -> str:
+    """An exception's message on one line (a multi-line message is joined with ``; ``)."""
+    text = str(error) or type(error).__name__
+    text = "; ".join(part.strip(" -") for part in text.splitlines() if part.strip())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
