@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from components.fmu.check import check_fmu
 from components.protocol import Causality, Component, ComponentDescription, Variable
 
 _TYPES = {"Real": "float64", "Integer": "int32", "Boolean": "bool"}
@@ -45,9 +46,10 @@ class FmuComponent(Component):
         path = (parameters or {}).get("fmu")
         if not isinstance(path, str):
             raise ValueError("an FMU component needs the parameter 'fmu' (path to the .fmu file)")
+        problem = check_fmu(path)
+        if problem is not None:
+            raise ValueError(f"{path}: {problem[0]}")
         model = _model_description(path)
-        if model.coSimulation is None:
-            raise ValueError(f"{path} is not a co-simulation FMU (no <CoSimulation> element)")
         variables = [
             Variable("fmu", Causality.PARAMETER, "str", start=path, description="FMU file")
         ]
