@@ -22,9 +22,11 @@ Scenario YAML (every field optional except where noted)::
       goal: {position: [5, 0], radius: 0.5}
       collision_margin: 0.5   # camera closer than this to an obstacle surface = collision
 
-``yaw`` values are given in degrees in YAML and stored in radians. Mesh paths are resolved
-relative to the scenario file. A mesh's ``texture`` (see :class:`MeshTexture`) replaces the world
-texture on that mesh; the fields it leaves out are the world texture's.
+``yaw`` values are given in degrees in YAML and stored in radians. Every number must be finite;
+seeds are integers 0 .. 2**63 - 1. Mesh paths are resolved relative to the scenario file, and
+each mesh file must read as a triangle mesh (checked when the world is parsed). A mesh's
+``texture`` (see :class:`MeshTexture`) replaces the world texture on that mesh; the fields it
+leaves out are the world texture's.
 """
 
 from __future__ import annotations
@@ -39,7 +41,14 @@ from typing import Any
 
 import numpy as np
 
-from components.problems import Problem, ProblemsError
+from components.problems import (
+    Problem,
+    ProblemsError,
+    check_seed,
+    number_fix,
+    one_line,
+    yaml_float_text,
+)
 
 
 @dataclass(frozen=True)
@@ -273,6 +282,32 @@ def load_mesh_triangles(path: str) -> tuple[np.ndarray, np.ndarray]:
     return _MESH_CACHE[path]
 
 
+MESH_FIX = "give a triangle mesh file (OBJ, PLY, STL, GLB, ...)"
+
+
+def mesh_file_problem(path: str) -> str | None:
+    """None if ``path`` reads as a triangle mesh with finite vertices (then it is cached for
+    :func:`load_mesh_triangles`), else what is wrong, on one line."""
+    if Path(path).suffix.lower() in (".obj", ".off"):  # text formats: trimesh needs UTF-8 here
+        try:
+            Path(path).read_bytes().decode("utf-8")
+        except UnicodeDecodeError as error:
+            return f"not a mesh: not UTF-8 text (byte offset {error.start}), e.g. a binary file"
+        except OSError as error:
+            return f"cannot read the file: {error.strerror or error}"
+    try:
+        vertices, faces = load_mesh_triangles(path)
+    except Exception as error:  # trimesh raises whatever its format readers raise
+        return f"not a readable mesh: {one_line(error)}"
+    if len(faces) == 0 or len(vertices) == 0:
+        _MESH_CACHE.pop(path, None)
+        return "not a mesh: no triangles in it"
+    if not np.all(np.isfinite(vertices)):
+        _MESH_CACHE.pop(path, None)
+        return "not a usable mesh: it has non-finite vertex coordinates"
+    return None
+
+
 # --------------------------------------------------------------------------- parsing
 class _Reader:
     """Collects problems while reading nested YAML data."""
@@ -293,7 +328,14 @@ class _Reader:
             self.problem(f"{path}{key}", "is required", f"give {key} as a number")
             return default
         if isinstance(value, bool) or not isinstance(value, int | float):
-            self.problem(f"{path}{key}", f"must be a number, got {value!r}", "write a plain number")
+            self.problem(
+                f"{path}{key}",
+                f"must be a number, got {value!r}",
+                number_fix(value, "write a plain number"),
+            )
+            return default
+        if not math.isfinite(value):
+            self.problem(f"{path}{key}", f"must be a finite number, got {value}", "e.g. 1.0")
             return default
         if positive and value <= 0:
             self.problem(f"{path}{key}", f"must be > 0, got {value}", "use a positive value")
@@ -306,13 +348,26 @@ class _Reader:
         ok = (
             isinstance(value, list | tuple)
             and len(value) == length
+            and all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in value
+            )
+        )
+        numbers = (  # the right shape, but with NaN or inf in it
+            isinstance(value, list | tuple)
+            and len(value) == length
             and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
         )
         if not ok:
+            example = f"write e.g. {list(default) if default is not None else [0.0] * length}"
+            if isinstance(value, list | tuple):
+                example = next(
+                    (number_fix(v, example) for v in value if yaml_float_text(v)), example
+                )
             self.problem(
                 f"{path}{key}",
-                f"must be a list of {length} numbers, got {value!r}",
-                f"write e.g. {list(default) if default is not None else [0.0] * length}",
+                f"must be a list of {length} {'finite ' if numbers else ''}numbers, got {value!r}",
+                example,
             )
             return tuple(default) if default is not None else (0.0,) * length
         return tuple(float(v) for v in value)
@@ -325,6 +380,13 @@ class _Reader:
             return {}
         return data
 
+    def seed(self, data: Mapping, key: str, path: str, default: int) -> int:
+        seed, message, fix = check_seed(data.get(key, default))
+        if seed is None:
+            self.problem(f"{path}{key}", message, fix)
+            return default
+        return seed
+
     def unknown(self, data: Mapping, allowed: set[str], path: str) -> None:
         for key in data:
             if key not in allowed:
@@ -334,13 +396,23 @@ class _Reader:
 
 
 def parse_world(
-    data: Any, base_dir: str | Path = ".", file: str = "", prefix: str = "world."
+    data: Any,
+    base_dir: str | Path = ".",
+    file: str = "",
+    prefix: str = "world.",
+    check_files: bool = True,
 ) -> tuple[World | None, list[Problem]]:
-    """Read a ``world`` mapping into a :class:`World`, collecting every problem (no exceptions)."""
+    """Read a ``world`` mapping into a :class:`World`, collecting every problem (no exceptions).
+
+    ``check_files``: also read every mesh file (a file that is not a readable triangle mesh is a
+    problem here, not an error when a component loads it)."""
     reader = _Reader(prefix, file)
     if data is None:
         return None, []
-    data = reader.mapping(data, prefix.rstrip("."))
+    if not isinstance(data, Mapping):
+        name = prefix.rstrip(".") or "world"
+        fix = "write world: {room: ..., cylinders: [...], start: ..., goal: ...}"
+        return None, [Problem(name, f"must be a mapping, got {type(data).__name__}", fix, file)]
     reader.unknown(
         data,
         {
@@ -417,10 +489,7 @@ def parse_world(
                 "e.g. [0.25, 1]",
             )
         height = reader.number(rc, "height", "random_cylinders.", 10.0, positive=True)
-        seed = rc.get("seed", 0)
-        if not isinstance(seed, int) or isinstance(seed, bool):
-            reader.problem("random_cylinders.seed", f"must be an integer, got {seed!r}")
-            seed = 0
+        seed = reader.seed(rc, "seed", "random_cylinders.", 0)
         clear = reader.number(rc, "clear_radius", "random_cylinders.", 1.5, minimum=0.0)
         if room is None and "region" not in rc:
             reader.problem(
@@ -474,6 +543,10 @@ def parse_world(
             resolved = Path(base_dir) / resolved
         if not resolved.is_file():
             reader.problem(f"{path}path", f"file not found: {resolved}", "check the path")
+        elif check_files:
+            problem = mesh_file_problem(str(resolved.resolve()))
+            if problem is not None:
+                reader.problem(f"{path}path", f"{resolved}: {problem}", MESH_FIX)
         meshes.append(
             Mesh(
                 path=str(resolved.resolve()),
@@ -535,10 +608,7 @@ def _read_texture(
     if not isinstance(octaves, int) or isinstance(octaves, bool) or not 1 <= octaves <= 8:
         reader.problem(f"{path}.octaves", f"must be an integer in 1..8, got {octaves!r}")
         octaves = defaults.octaves
-    seed = t.get("seed", defaults.seed)
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        reader.problem(f"{path}.seed", f"must be an integer, got {seed!r}")
-        seed = defaults.seed
+    seed = reader.seed(t, "seed", f"{path}.", defaults.seed)
     fields = {
         "frequency": reader.number(t, "frequency", f"{path}.", defaults.frequency, positive=True),
         "octaves": octaves,
@@ -600,7 +670,7 @@ def place_random_cylinders(
 
 def world_from_dict(data: Mapping[str, Any]) -> World:
     """Parse a world dict that is known to be valid (e.g. :meth:`World.to_dict` output)."""
-    world, problems = parse_world(dict(data), prefix="world.")
+    world, problems = parse_world(dict(data), prefix="world.", check_files=False)
     if problems:
         raise ProblemsError(problems)
     assert world is not None
