@@ -7,11 +7,12 @@ fault, 2 invalid input (scenario problems are printed one per line), 130 interru
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
 
-from components.problems import Problem, ProblemsError
+from components.problems import SEED_MAX, Problem, ProblemsError
 
 
 def _load(args) -> tuple:
@@ -41,10 +42,54 @@ def cmd_graph(args) -> int:
     return 0
 
 
+def _check_out(out: str) -> None:
+    """``--out`` must be (or become) a writable directory: a one-line problem, not a traceback
+    after the run has started."""
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        reason = error.strerror or str(error)
+        if path.exists() and not path.is_dir():
+            reason = "it is a file, not a directory"
+        raise ProblemsError(
+            [Problem("--out", f"cannot create the directory {out}: {reason}", "name a directory")]
+        ) from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise ProblemsError(
+            [Problem("--out", f"the directory {out} is not writable", "name a writable directory")]
+        )
+
+
+def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> None:
+    """Zenoh endpoints (``--listen``, ``--connect``) must be ``<protocol>/<address>``."""
+    import zenoh
+
+    from components.bus import session_config
+
+    problems = []
+    for option, endpoints in (("--listen", listen), ("--connect", connect)):
+        for endpoint in endpoints or []:
+            try:
+                session_config(**{option[2:]: [endpoint]})
+            except zenoh.ZError:
+                problems.append(
+                    Problem(
+                        option,
+                        f"{endpoint!r} is not a zenoh endpoint",
+                        "write <protocol>/<address>, e.g. tcp/0.0.0.0:7447",
+                    )
+                )
+    if problems:
+        raise ProblemsError(problems)
+
+
 def cmd_run(args) -> int:
     from orchestrator.runs import run_scenario
 
     scenario, plan = _load(args)
+    _check_endpoints(args.listen, args.connect)
+    _check_out(args.out)
     execution = "in_process" if args.in_process else scenario.execution
     if execution == "in_process" and (args.listen or args.connect):
         raise ProblemsError(
@@ -99,13 +144,30 @@ def cmd_sweep(args) -> int:
     from orchestrator.sweep import Axis, run_sweep
 
     axes = [Axis.parse(text) for text in args.vary]
-    _load(args)  # validate the scenario once, with the first grid point, before starting
+    scenario, _ = _load(args)  # validate the scenario (with --set and --seed) before starting
+    problems = []
+    if args.trials < 1:
+        problems.append(Problem("--trials", f"must be >= 1, got {args.trials}", "e.g. --trials 3"))
+    elif scenario.seed + args.trials - 1 > SEED_MAX:
+        problems.append(
+            Problem(
+                "--seed",
+                f"trial seeds {scenario.seed} .. {scenario.seed} + {args.trials - 1} go past "
+                "2**63 - 1",
+                "use a smaller --seed",
+            )
+        )
+    if args.workers < 1:
+        problems.append(Problem("--workers", f"must be >= 1, got {args.workers}", "e.g. 2"))
+    if problems:
+        raise ProblemsError(problems)
+    _check_out(args.out)
     rows = run_sweep(
         Path(args.scenario),
         axes,
         Path(args.out),
         trials=args.trials,
-        seed=args.seed,
+        seed=scenario.seed,
         workers=args.workers,
         overrides=args.set or [],
         record_images=args.record_images,
@@ -158,8 +220,8 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="KEY=VALUE",
             help="override: stop_time=5 (top-level field) or vision.gain=2 (parameter of a component)",
         )
-        if with_run:
-            p.add_argument("--seed", type=int, help="run seed (default: the scenario's seed)")
+        if with_run:  # checked with the scenario (an integer 0 .. 2**63 - 1), one line if not
+            p.add_argument("--seed", help="run seed (default: the scenario's seed)")
 
     p = sub.add_parser("validate", help="check a scenario file and its wiring")
     scenario_args(p, True)
@@ -199,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="swept override: vision.gain=1,5,10 or vision.threshold=0:20:4 (stop included)",
     )
     p.add_argument("--trials", type=int, default=3, help="runs per grid point (seeds seed..)")
-    p.add_argument("--seed", type=int, default=0, help="seed of trial 0 (default 0)")
+    p.add_argument("--seed", default="0", help="seed of trial 0 (default 0)")
     p.add_argument("--workers", type=int, default=1, help="runs at the same time (default 1)")
     p.add_argument(
         "--record-images",

@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 from functools import reduce
 
-from components.problems import Problem, ProblemsError
+from components.problems import INT64_MAX, Problem, ProblemsError, one_line
 from components.protocol import ComponentDescription, Variable, resolve_parameters
 from components.runner import load_class
 from orchestrator.scenario import Connection, Scenario
@@ -91,8 +91,10 @@ def check(scenario: Scenario) -> Plan:
                 where, f"cannot import the component ({error})", "check the class/component name"
             )
             continue
-        except (ValueError, TypeError, AttributeError, OSError) as error:
-            report(where, f"cannot describe the component: {error}", "check its parameters")
+        except Exception as error:  # a user class or a model file may raise anything
+            report(
+                where, f"cannot describe the component: {one_line(error)}", "check its parameters"
+            )
             continue
         descriptions[name] = description
         try:
@@ -101,7 +103,22 @@ def check(scenario: Scenario) -> Plan:
             for part in str(error).split("; "):
                 report(f"{where}.parameters", part, "see `hector describe` / the component README")
         period = spec.period_ns or description.period_ns
-        if period % scenario.base_step_ns:
+        if isinstance(period, bool) or not isinstance(period, int) or not 0 < period <= INT64_MAX:
+            report(
+                f"{where}.period",
+                f"the component's period {period!r} ns is not a positive int64 of nanoseconds",
+                "give it a period: in seconds",
+            )
+            continue
+        if scenario.stop_time_ns > INT64_MAX - period:
+            report(
+                "stop_time",
+                f"stop_time + the period of {name} ({period / 1e9:g} s) overflows int64 "
+                "nanoseconds (the last step's outputs are stamped after stop_time)",
+                "use a smaller stop_time",
+            )
+            continue
+        if scenario.base_step_ns and period % scenario.base_step_ns:
             report(
                 f"{where}.period",
                 f"period {period / 1e9:g} s is not a multiple of base_step {scenario.base_step_ns / 1e9:g} s",

@@ -2,12 +2,16 @@
 
 Every problem is collected and reported at once, one line each, with the file, the field, what is
 wrong and how to fix it (:class:`components.problems.ProblemsError`); no traceback for user error.
+The file is read as UTF-8 YAML with a loader that rejects a key given twice; every duration
+(``base_step``, ``stop_time``, the timeouts, ``period``, ``delay``) must be a whole number of
+nanoseconds in int64 and every seed an integer 0 .. 2**63 - 1 (``components.problems``); FMU files
+are checked by ``components.fmu.check`` and mesh files by ``components.world``.
 
 Scenario YAML::
 
     name: single_cylinder          # optional, defaults to the file name
     description: ...
-    seed: 0                        # run seed (overridden by --seed)
+    seed: 0                        # run seed 0 .. 2**63 - 1 (overridden by --seed)
     base_step: 0.01                # [s] every period and delay is a multiple of it
     stop_time: 120.0               # [s] simulated time limit
     step_timeout: 10.0             # [s] per-step deadline of each component
@@ -42,7 +46,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import operator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,7 +53,8 @@ from typing import Any
 
 import yaml
 
-from components.problems import Problem, ProblemsError
+from components.fmu.check import check_fmu
+from components.problems import Problem, ProblemsError, check_duration, check_seed, number_fix
 from components.world import World, parse_world
 
 #: Built-in components: instance type name -> (module run with ``python -m``, class spec).
@@ -197,18 +201,142 @@ class Scenario:
     data: dict[str, Any] = field(default_factory=dict)
 
 
-def _duration_ns(reader, data, key, default, problems_path, positive=True) -> int:
-    value = data.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        reader(problems_path, f"must be a number of seconds, got {value!r}", "e.g. 0.01")
+def _duration_ns(report, data, key, default, field_name, positive=True) -> int:
+    """``data[key]`` [s] as integer nanoseconds (see :func:`components.problems.check_duration`);
+    0 after reporting a problem."""
+    ns, message, fix = check_duration(data.get(key, default), allow_zero=not positive)
+    if ns is None:
+        report(field_name, message, fix)
         return 0
-    if value < 0 or (positive and value == 0):
-        reader(problems_path, f"must be {'> 0' if positive else '>= 0'} s, got {value}", "")
-        return 0
-    ns = round(value * 1e9)
-    if abs(ns - value * 1e9) > 1e-3:
-        reader(problems_path, f"{value} s is not a whole number of nanoseconds", "round it")
-    return int(ns)
+    return ns
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that rejects a key given twice in one mapping (PyYAML keeps the last
+    one silently) and reads timestamps as plain strings (a scenario has no dates; a ``date``
+    would not survive the JSON the run sends to components)."""
+
+    def construct_document(self, node):
+        self.duplicates = []
+        self._find_duplicates(node, "", set())
+        if self.duplicates:
+            raise _DuplicateKeys(self.duplicates)
+        return super().construct_document(node)
+
+    def _find_duplicates(self, node, path: str, seen: set[int]) -> None:
+        if id(node) in seen:  # an alias of a node checked already
+            return
+        seen.add(id(node))
+        if isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                self._find_duplicates(item, f"{path}[{i}]", seen)
+        elif isinstance(node, yaml.MappingNode):
+            first: dict[Any, Any] = {}
+            for key_node, value_node in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":  # << merges: overriding is allowed
+                    continue
+                if isinstance(key_node, yaml.ScalarNode):
+                    try:
+                        key = self.construct_object(key_node)
+                        hash(key)
+                    except (yaml.YAMLError, TypeError):
+                        key = (key_node.tag, key_node.value)
+                    name = str(key_node.value)
+                else:
+                    key, name = (key_node.tag, id(key_node)), "?"
+                where = f"{path}.{name}" if path else name
+                if key in first:
+                    self.duplicates.append((where, first[key].start_mark, key_node.start_mark))
+                else:
+                    first[key] = key_node
+                self._find_duplicates(value_node, where, seen)
+
+
+_ScenarioLoader.add_constructor("tag:yaml.org,2002:timestamp", yaml.SafeLoader.construct_yaml_str)
+
+
+class _DuplicateKeys(yaml.YAMLError):
+    def __init__(self, duplicates):
+        self.duplicates = duplicates
+        super().__init__(f"{len(duplicates)} duplicate keys")
+
+
+def _duplicate_problems(error: _DuplicateKeys, file: str, prefix: str = "") -> list[Problem]:
+    def at(mark, other) -> str:
+        column = f", column {mark.column + 1}" if mark.line == other.line else ""
+        return f"line {mark.line + 1}{column}"
+
+    return [
+        Problem(
+            f"{prefix}: {where}" if prefix else where,
+            f"key given twice, on {at(one, two)} and {at(two, one)} (YAML would keep only the "
+            "last)",
+            "remove or rename one of them",
+            file,
+        )
+        for where, one, two in error.duplicates
+    ]
+
+
+def read_yaml(text: str, file: str = "") -> Any:
+    """Parse YAML text (a scenario, a ``--set`` value) with :class:`_ScenarioLoader`; every
+    problem (syntax, a key given twice, a character YAML does not allow) is a ProblemsError."""
+    try:
+        return yaml.load(text, Loader=_ScenarioLoader)  # a SafeLoader subclass: safe
+    except _DuplicateKeys as error:
+        raise ProblemsError(_duplicate_problems(error, file)) from None
+    except yaml.reader.ReaderError as error:
+        offset = len(text[: error.position].encode("utf-8", "surrogatepass"))
+        line = text.count("\n", 0, error.position) + 1
+        code = error.character if isinstance(error.character, int) else ord(error.character)
+        raise ProblemsError(
+            [
+                Problem(
+                    "(file)",
+                    f"not YAML text: character {code:#06x} at byte offset {offset} "
+                    f"(line {line}) is not allowed in YAML",
+                    "a scenario is a UTF-8 YAML text file",
+                    file,
+                )
+            ]
+        ) from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(yaml)"
+        reason = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ProblemsError(
+            [Problem(where, f"invalid YAML: {reason}", "fix the syntax", file)]
+        ) from None
+    except RecursionError:
+        raise ProblemsError(
+            [Problem("(yaml)", "nested too deeply", "flatten the structure", file)]
+        ) from None
+
+
+def read_scenario_text(path: Path) -> str:
+    """The text of a scenario file: UTF-8, else a one-line problem naming the byte offset."""
+    file = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise ProblemsError(
+            [Problem("(file)", f"cannot read the file: {error.strerror or error}", "", file)]
+        ) from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = raw.count(b"\n", 0, error.start) + 1
+        raise ProblemsError(
+            [
+                Problem(
+                    "(file)",
+                    f"not UTF-8 text: byte {raw[error.start]:#04x} at byte offset {error.start} "
+                    f"(line {line}) is invalid UTF-8 ({error.reason})",
+                    "a scenario is a UTF-8 YAML text file; re-save it as UTF-8",
+                    file,
+                )
+            ]
+        ) from None
 
 
 def apply_overrides(data: dict[str, Any], overrides: list[str], file: str) -> list[Problem]:
@@ -224,21 +352,37 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], file: str) -> li
             )
             continue
         try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError:
-            value = text
+            value = yaml.load(text, Loader=_ScenarioLoader)  # a SafeLoader subclass: safe
+        except _DuplicateKeys as error:
+            problems.extend(_duplicate_problems(error, file, f"--set {key}"))
+            continue
+        except (yaml.YAMLError, RecursionError):
+            value = text  # not YAML: the text as a string (validation says what is wrong)
         parts = key.split(".")
         components = data.get("components") if isinstance(data.get("components"), dict) else {}
         if len(parts) >= 2 and parts[0] in components:
             spec = components[parts[0]]
             if not isinstance(spec, dict):
                 continue  # reported by validation
-            target = spec.setdefault("parameters", {})
+            if spec.get("parameters") is None:
+                spec["parameters"] = {}
+            target = spec["parameters"]
             if not isinstance(target, dict):
-                continue
-            for part in parts[1:-1]:
+                continue  # reported by validation
+            for i, part in enumerate(parts[1:-1], start=1):
                 target = target.setdefault(part, {})
-            target[parts[-1]] = value
+                if not isinstance(target, dict):
+                    problems.append(
+                        Problem(
+                            f"--set {key}",
+                            f"{'.'.join(parts[: i + 1])} is {target!r}, not a mapping",
+                            f"set {'.'.join(parts[: i + 1])} itself",
+                            file,
+                        )
+                    )
+                    break
+            else:
+                target[parts[-1]] = value
             continue
         if parts[0] not in TOP_LEVEL:
             problems.append(
@@ -267,16 +411,8 @@ def load_scenario(
     file = str(path)
     if not path.is_file():
         raise ProblemsError([Problem("(file)", "scenario file not found", "check the path", file)])
-    text = path.read_text()
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(yaml)"
-        reason = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise ProblemsError(
-            [Problem(where, f"invalid YAML: {reason}", "fix the syntax", file)]
-        ) from None
+    text = read_scenario_text(path)
+    data = read_yaml(text, file)
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -285,10 +421,42 @@ def load_scenario(
         )
     data = copy.deepcopy(data)
     problems = apply_overrides(data, overrides or [], file)
-    scenario = parse_scenario(data, file=file, base_dir=path.parent, problems=problems, text=text)
+    seed_override = None
     if seed is not None:
-        scenario = dataclasses.replace(scenario, seed=int(seed))
+        seed_override, message, fix = check_seed(_integer_text(seed))
+        if seed_override is None:
+            problems.append(Problem("--seed", message, fix, file))
+    scenario = parse_scenario(data, file=file, base_dir=path.parent, problems=problems, text=text)
+    if seed_override is not None:
+        scenario = dataclasses.replace(scenario, seed=seed_override)
     return scenario
+
+
+def _integer_text(value: Any) -> Any:
+    """``--seed`` as given on the command line (a string): an int if it is one, else as is."""
+    if isinstance(value, str):
+        try:
+            return int(value.strip(), 10)
+        except ValueError:
+            return value
+    return value
+
+
+def _not_json(value: Any, path: str = ""):
+    """(field, value) of every value or key in ``value`` that JSON cannot carry (the run sends
+    the scenario's data and the parameters to components as JSON), e.g. ``!!binary`` or ``!!set``."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            where = f"{path}.{key}" if path else str(key)
+            if not isinstance(key, str | int | float | bool) and key is not None:
+                yield where, key
+            else:
+                yield from _not_json(item, where)
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            yield from _not_json(item, f"{path}[{i}]")
+    elif not isinstance(value, str | int | float | bool) and value is not None:
+        yield path or "(top level)", value
 
 
 def parse_scenario(
@@ -310,28 +478,15 @@ def parse_scenario(
     if not isinstance(name, str) or not name:
         report("name", f"must be a non-empty string, got {name!r}")
         name = "scenario"
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        report("seed", f"must be an integer >= 0, got {seed!r}", "e.g. seed: 0")
+    seed, message, fix = check_seed(data.get("seed", 0))
+    if seed is None:
+        report("seed", message, fix)
         seed = 0
     base_step_ns = _duration_ns(report, data, "base_step", 0.01, "base_step")
     stop_time_ns = _duration_ns(report, data, "stop_time", 10.0, "stop_time")
-    step_timeout = data.get("step_timeout", 10.0)
-    if (
-        isinstance(step_timeout, bool)
-        or not isinstance(step_timeout, int | float)
-        or step_timeout <= 0
-    ):
-        report("step_timeout", f"must be a positive number of seconds, got {step_timeout!r}")
-        step_timeout = 10.0
-    startup_timeout = data.get("startup_timeout", 60.0)
-    if (
-        isinstance(startup_timeout, bool)
-        or not isinstance(startup_timeout, int | float)
-        or startup_timeout <= 0
-    ):
-        report("startup_timeout", f"must be a positive number of seconds, got {startup_timeout!r}")
-        startup_timeout = 60.0
+    # timeouts are wall-clock seconds, checked like every duration (finite, whole ns, int64)
+    step_timeout = _duration_ns(report, data, "step_timeout", 10.0, "step_timeout") / 1e9
+    startup_timeout = _duration_ns(report, data, "startup_timeout", 60.0, "startup_timeout") / 1e9
 
     execution = data.get("execution", "bus")
     if execution not in EXECUTIONS:
@@ -404,6 +559,10 @@ def parse_scenario(
             if not fmu_path.is_file():
                 report(f"{where}.fmu", f"FMU file not found: {fmu_path}", "check the path")
                 continue
+            fmu_problem = check_fmu(str(fmu_path))
+            if fmu_problem is not None:
+                report(f"{where}.fmu", f"{fmu_path}: {fmu_problem[0]}", fmu_problem[1])
+                continue
             target = str(fmu_path.resolve())
         parameters = spec.get("parameters") or {}
         if not isinstance(parameters, dict):
@@ -462,8 +621,12 @@ def parse_scenario(
         if op not in OPERATORS:
             report(f"{where}.op", f"unknown operator {op!r}", f"use one of {' '.join(OPERATORS)}")
         value = s.get("value")
-        if not isinstance(value, int | float):
-            report(f"{where}.value", f"must be a number or true/false, got {value!r}")
+        if not isinstance(value, int | float) or value != value:  # value != value: NaN
+            report(
+                f"{where}.value",
+                f"must be a number or true/false, got {value!r}",
+                number_fix(value, "e.g. value: 1.5"),
+            )
         elif ref and op in OPERATORS:
             stop_when.append(StopCondition(ref, op, float(value)))
 
@@ -529,6 +692,11 @@ def parse_scenario(
                     every[ref] = n
             record = RecordSettings(images, tuple(r for r in exclude if r), every)
 
+    reported = {p.field for p in problems}
+    for where, value in _not_json(data):
+        if where in reported:
+            continue
+        report(where, f"{value!r} is not a plain YAML value", "use numbers, strings, lists, maps")
     if problems:
         raise ProblemsError(problems)
     return Scenario(

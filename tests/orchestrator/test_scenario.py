@@ -30,7 +30,7 @@ MALFORMED = [
         "base_step: fast\ncomponents: {a: {component: counter}}\n",
         "base_step: must be a number of seconds",
     ),
-    ("seed: -3\ncomponents: {a: {component: counter}}\n", "seed: must be an integer >= 0"),
+    ("seed: -3\ncomponents: {a: {component: counter}}\n", "seed: must be an integer from 0 to"),
     (
         "components: {a: {component: teleporter}}\n",
         "components.a.component: unknown component 'teleporter'",
