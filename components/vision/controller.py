@@ -49,7 +49,8 @@ frames. "While averaging the heading direction gamma" leaves open what is averag
 gamma), ``"gamma_arithmetic"`` (the plain mean of gamma in (-pi, pi]), or ``"comanv"`` (the
 mean COMANV vector of the window, then eqs. 3-6 once with the last frame's alpha; with the
 opposite-vector readings a head-on obstacle makes the per-frame CAD flip between about +87 and
--87 deg, which a mean of gamma cancels and a mean vector does not). Then a rotation phase on the spot: turn rate
+-87 deg, which a mean of gamma cancels and a mean vector does not; the default, chosen by
+docs/reproduction.md). Then a rotation phase on the spot: turn rate
 ``clip(turn_gain * wrap(target - yaw), +-max_turn_rate)`` until
 ``|wrap(target - yaw)| < centre_tolerance``, then the next translation phase starts at that
 same frame. Circular mean = ``atan2(mean sin gamma, mean cos gamma)``: equal to the arithmetic
