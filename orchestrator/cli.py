@@ -157,22 +157,45 @@ def cmd_sweep(args) -> int:
                 "use a smaller --seed",
             )
         )
-    if args.workers < 1:
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
         problems.append(Problem("--workers", f"must be >= 1, got {args.workers}", "e.g. 2"))
+    if args.scheduler is not None and args.workers is not None:
+        problems.append(
+            Problem("--workers", "the cluster of --scheduler has its own workers", "drop --workers")
+        )
+    if args.scheduler is not None and not args.scheduler.strip():
+        problems.append(Problem("--scheduler", "is empty", "e.g. --scheduler tcp://host:8786"))
+    if args.run_timeout is not None and not args.run_timeout > 0:
+        problems.append(
+            Problem("--run-timeout", f"must be > 0, got {args.run_timeout}", "e.g. 600")
+        )
     if problems:
         raise ProblemsError(problems)
     _check_out(args.out)
-    rows = run_sweep(
-        Path(args.scenario),
-        axes,
-        Path(args.out),
-        trials=args.trials,
-        seed=scenario.seed,
-        workers=args.workers,
-        overrides=args.set or [],
-        record_images=args.record_images,
-        bus=args.bus,
-    )
+    try:
+        rows = run_sweep(
+            Path(args.scenario),
+            axes,
+            Path(args.out),
+            trials=args.trials,
+            seed=scenario.seed,
+            workers=workers,
+            overrides=args.set or [],
+            record_images=args.record_images,
+            bus=args.bus,
+            scheduler=args.scheduler,
+            progress=True,
+            retry_failed=args.retry_failed,
+            timeout=args.run_timeout,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: queued runs cancelled, finished rows in {args.out}/results.csv "
+            "(rerun the same command to resume)",
+            file=sys.stderr,
+        )
+        return 130
     outcomes = {}
     for row in rows:
         outcomes[row["outcome"]] = outcomes.get(row["outcome"], 0) + 1
@@ -258,11 +281,32 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         required=True,
         metavar="KEY=VALUES",
-        help="swept override: vision.gain=1,5,10 or vision.threshold=0:20:4 (stop included)",
+        help="swept override: vision.gain=1,5,10, vision.threshold=0:20:4 (stop included) or "
+        "world.start.position='[0,0];[-1,0.5]' (;-separated YAML values)",
     )
     p.add_argument("--trials", type=int, default=3, help="runs per grid point (seeds seed..)")
     p.add_argument("--seed", default="0", help="seed of trial 0 (default 0)")
-    p.add_argument("--workers", type=int, default=1, help="runs at the same time (default 1)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="worker processes of the local Dask cluster (default: the number of CPU cores)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on an existing Dask cluster: tcp://HOST:8786 (default: a local cluster)",
+    )
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="also rerun the stored runs that failed (error, fault); finished ones are kept",
+    )
+    p.add_argument(
+        "--run-timeout",
+        type=float,
+        metavar="SECONDS",
+        help="wall-time limit of one run (an error row when exceeded; default: none)",
+    )
     p.add_argument(
         "--record-images",
         action="store_true",

@@ -1,26 +1,37 @@
-"""Parameter sweeps: a grid of ``--set`` overrides x trials, run locally in parallel.
+"""Parameter sweeps: a grid of ``--set`` overrides x trials, one Dask task per run.
 
-Each run is an ordinary ``hector run`` in its own process tree (``--in-process`` unless the
-sweep asks for the bus; on the bus each run has its own run id and loopback port, so runs never
-see each other) writing ``<out>/<point>/trial<k>/``; trial ``k`` uses seed
-``seed + k`` for every grid point, so points differ only by their parameters (the paper's
-trial-to-trial variability comes from the seeded initial posture). Results go to
-``<out>/results.csv`` (one row per run) and, for a two-parameter grid, ``<out>/heatmap.png``:
-the mean path length of the runs that reached the goal, blank where any run collided or failed
-(the layout of Meyer et al. 2016, Fig. 3A), plus ``<out>/<point>/trajectories.png`` per point.
+Every grid point x trial is one task on a ``dask.distributed`` cluster (by default a
+``LocalCluster`` of worker processes on this machine, one thread each; or an existing
+scheduler's cluster). A task is one ordinary ``hector run`` in its own process
+(:func:`run_one`: ``--in-process`` unless the sweep asks for the bus; on the bus each run has
+its own run id and loopback port, so runs never see each other) writing
+``<out>/<point>/trial<k>/``; trial ``k`` uses seed ``seed + k`` for every grid point, so points
+differ only by their parameters (the paper's trial-to-trial variability comes from the seeded
+initial posture).
+
+Outputs: the workers write each run's folder under the sweep's ``--out`` path, which must be
+the same path on every worker host (a shared file system on a multi-host cluster); each task
+returns its row to the client, which writes ``<out>/results.csv`` as rows arrive (so a sweep
+cut short keeps what finished) and, at the end, ``<out>/heatmap.png`` for a two-parameter grid
+(the layout of Meyer et al. 2016, Fig. 3A) and ``<out>/<point>/trajectories.png`` per point.
+
+Resuming: every run has a key, the sha256 of the scenario file's content, the overrides, the
+seed and the recording setting; a finished task writes ``sweep_run.json`` (key and row) into
+its folder, and a rerun of the same sweep skips the runs whose folder holds their key.
 Recordings of sweep runs leave out image outputs unless asked (``record_images``).
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import itertools
 import json
 import math
+import os
 import subprocess
 import sys
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +49,8 @@ FIELDS = (
     "final_goal_distance_m",
     "collided_with",
 )
+MARKER = "sweep_run.json"  # in each run's folder: {"key": ..., "row": ...} once the run is done
+FAILED = ("error", "fault")
 
 
 @dataclass(frozen=True)
@@ -49,16 +62,19 @@ class Axis:
 
     @classmethod
     def parse(cls, text: str) -> Axis:
-        """``vision.gain=1,2,5`` (a list) or ``vision.threshold=0:20:4`` (start:stop:step,
-        stop included)."""
+        """``vision.gain=1,2,5`` (a list of YAML values), ``vision.threshold=0:20:4``
+        (start:stop:step, stop included; integers if all three are) or, for values that
+        contain commas, a ``;``-separated list: ``world.start.position=[0,0];[-1,0.5]``.
+        Commas inside brackets never split, so ``[0,0],[-1,0.5]`` works as well."""
         key, sep, spec = text.partition("=")
         if not sep or not key or not spec:
             raise ProblemsError(
                 [Problem("--vary", f"{text!r} is not KEY=V1,V2,... or KEY=START:STOP:STEP")]
             )
-        if spec.count(":") == 2:
+        if ";" not in spec and spec.count(":") == 2 and "[" not in spec and "{" not in spec:
+            parts = spec.split(":")
             try:
-                start, stop, step = (float(v) for v in spec.split(":"))
+                start, stop, step = (float(v) for v in parts)
             except ValueError:
                 raise ProblemsError(
                     [Problem(f"--vary {key}", f"{spec!r} is not START:STOP:STEP numbers")]
@@ -68,14 +84,54 @@ class Axis:
                     [Problem(f"--vary {key}", "needs step > 0 and stop >= start", "e.g. 0:20:1")]
                 )
             count = int(math.floor((stop - start) / step + 1e-9)) + 1
-            values = tuple(round(start + i * step, 12) for i in range(count))
+            if all(_is_int(v) for v in parts):
+                values = tuple(int(start) + i * int(step) for i in range(count))
+            else:
+                values = tuple(round(start + i * step, 12) for i in range(count))
         else:
-            values = tuple(yaml.safe_load(v) for v in spec.split(","))
+            items = spec.split(";") if ";" in spec else _split_commas(spec)
+            try:
+                values = tuple(yaml.safe_load(v) for v in items if v.strip())
+            except yaml.YAMLError as error:
+                raise ProblemsError(
+                    [
+                        Problem(
+                            f"--vary {key}", f"not a list of YAML values: {error}".splitlines()[0]
+                        )
+                    ]
+                ) from None
+            if not values:
+                raise ProblemsError([Problem(f"--vary {key}", f"{spec!r} has no values")])
         return cls(key.strip(), values)
 
 
+def _is_int(text: str) -> bool:
+    try:
+        int(text.strip())
+    except ValueError:
+        return False
+    return True
+
+
+def _split_commas(spec: str) -> list[str]:
+    """Split at the commas outside brackets and braces."""
+    items, depth, current = [], 0, ""
+    for char in spec:
+        if char in "[{":
+            depth += 1
+        elif char in "]}":
+            depth -= 1
+        if char == "," and depth <= 0:
+            items.append(current)
+            current = ""
+        else:
+            current += char
+    return items + [current]
+
+
 def point_name(point: dict) -> str:
-    return "_".join(f"{key}={value}" for key, value in point.items()).replace("/", "-")
+    text = "_".join(f"{key}={_yaml(value)}" for key, value in point.items())
+    return text.replace("/", "-").replace(" ", "")
 
 
 def grid(axes: list[Axis]) -> list[dict]:
@@ -84,6 +140,59 @@ def grid(axes: list[Axis]) -> list[dict]:
         dict(zip([a.key for a in axes], values, strict=True))
         for values in itertools.product(*[a.values for a in axes])
     ]
+
+
+def run_key(scenario: Path, overrides: list[str], seed: int, record_images: bool) -> str:
+    """sha256 of what decides a run's outputs: the scenario file's content, the overrides
+    (in order), the seed and whether images are recorded."""
+    content = hashlib.sha256(Path(scenario).read_bytes()).hexdigest()
+    text = json.dumps(
+        {"scenario": content, "overrides": list(overrides), "seed": seed, "images": record_images},
+        sort_keys=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def completed_row(run_dir: Path, key: str) -> dict | None:
+    """The stored row of a run folder whose marker holds ``key`` (else None)."""
+    try:
+        marker = json.loads((Path(run_dir) / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(marker, dict) or marker.get("key") != key:
+        return None
+    if (
+        not (Path(run_dir) / "summary.json").is_file()
+        and marker.get("row", {}).get("outcome") not in FAILED
+    ):
+        return None  # the outputs were deleted
+    return marker.get("row")
+
+
+def sweep_task(job: dict) -> dict:
+    """One Dask task: run one job (:func:`run_one`), store its marker, return its row.
+
+    ``job``: scenario, run_dir, seed, overrides, record_images, bus, key, timeout."""
+    run_dir = Path(job["run_dir"])
+    (run_dir / MARKER).unlink(missing_ok=True)
+    try:
+        row = run_one(
+            Path(job["scenario"]),
+            run_dir,
+            job["seed"],
+            job["overrides"],
+            record_images=job["record_images"],
+            bus=job["bus"],
+            timeout=job.get("timeout"),
+        )
+    except Exception as error:  # noqa: BLE001 - a run's failure is its row, never the sweep's
+        row = {"seed": job["seed"], "run_dir": str(run_dir), "outcome": "error"}
+        row["error"] = f"{type(error).__name__}: {error}"
+    row["key"] = job["key"]
+    row["host"] = os.uname().nodename
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / MARKER).write_text(json.dumps({"key": job["key"], "row": row}, default=str))
+    return row
 
 
 def run_sweep(
@@ -97,39 +206,173 @@ def run_sweep(
     log: Callable[[str], None] = print,
     record_images: bool = False,
     bus: bool = False,
+    scheduler=None,
+    progress: bool = False,
+    retry_failed: bool = False,
+    timeout: float | None = None,
 ) -> list[dict]:
-    """Run the grid; return one row per run (axis values, trial, seed and the summary fields).
+    """Run the grid on Dask; return one row per run (axis values, trial, seed, key and the
+    summary fields), in grid order.
 
-    Every run is its own ``hector run`` process; by default it executes its components
-    in-process (direct calls: faster, the same recording), with ``bus`` over Zenoh.
+    ``scheduler``: None for a ``LocalCluster`` of ``workers`` processes (one thread each),
+    a scheduler address (``tcp://host:8786``) or a ``distributed.Client``. Runs whose folder
+    holds their key (:func:`run_key`) are not run again (failed ones are with
+    ``retry_failed``). Every run is its own ``hector run`` process; by default it executes
+    its components in-process (direct calls: faster, the same recording), with ``bus`` over
+    Zenoh; ``timeout`` limits a run's wall time (seconds).
 
     Image outputs are left out of the runs' recordings unless ``record_images`` (a 3-minute
     single-cylinder run records ~1.6 GB of fisheye frames, distance images and nearness maps).
+
+    On KeyboardInterrupt the queued tasks are cancelled, the finished rows stay in
+    ``results.csv`` and the interrupt propagates.
     """
-    out_dir = Path(out_dir)
+    scenario = Path(scenario).resolve()
+    out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
-    jobs = [
-        (point, trial) for point in grid(axes) for trial in range(trials)
-    ]  # fmt: skip
+    jobs = []
+    for point in grid(axes):
+        for trial in range(trials):
+            run_overrides = list(overrides or []) + [f"{k}={_yaml(v)}" for k, v in point.items()]
+            run_dir = out_dir / point_name(point) / f"trial{trial}"
+            job = {
+                "scenario": str(scenario),
+                "run_dir": str(run_dir),
+                "seed": seed + trial,
+                "overrides": run_overrides,
+                "record_images": record_images,
+                "bus": bus,
+                "timeout": timeout,
+            }
+            job["key"] = run_key(scenario, run_overrides, seed + trial, record_images)
+            jobs.append((point, trial, job))
+    rows: dict[int, dict] = {}
+    todo = []
+    for index, (point, trial, job) in enumerate(jobs):
+        stored = completed_row(Path(job["run_dir"]), job["key"])
+        if stored is not None and not (retry_failed and stored.get("outcome") in FAILED):
+            rows[index] = {**point, "trial": trial, **stored}
+        else:
+            todo.append(index)
+    log(f"{len(jobs)} runs: {len(rows)} already complete, {len(todo)} to run")
+    results = ResultsFile(out_dir / "results.csv", axes)
+    results.start([rows[i] for i in sorted(rows)])
+    try:
+        if todo:
+            _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress)
+    finally:
+        ordered = [rows[i] for i in sorted(rows)]
+        results.rewrite(ordered)
+    write_figures(out_dir, axes, ordered, scenario)
+    return ordered
 
-    def one(job) -> dict:
-        point, trial = job
-        row = run_one(
-            scenario,
-            out_dir / point_name(point) / f"trial{trial}",
-            seed + trial,
-            list(overrides or []) + [f"{k}={_yaml(v)}" for k, v in point.items()],
-            record_images=record_images,
-            bus=bus,
-        )
-        row = {**point, "trial": trial, **row}
-        log(f"{point_name(point)} trial {trial}: {row['outcome']}")
-        return row
 
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        rows = list(pool.map(one, jobs))
-    write_results(out_dir, axes, rows)
-    return rows
+def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = client = None
+    try:
+        if scheduler is None:
+            import logging
+
+            cluster = LocalCluster(
+                n_workers=max(1, workers),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            client = Client(cluster)
+        elif isinstance(scheduler, str):
+            client = Client(scheduler, timeout=30)
+        else:
+            client = scheduler
+        futures = {}
+        for index in todo:
+            future = client.submit(
+                sweep_task, jobs[index][2], key=f"hector-run-{jobs[index][2]['key']}", pure=False
+            )
+            futures[future] = index
+        bar = _progress_bar(len(jobs), len(jobs) - len(todo), progress)
+        failed = sum(1 for r in rows.values() if r.get("outcome") in FAILED)
+        try:
+            for future in as_completed(list(futures)):
+                index = futures[future]
+                point, trial, job = jobs[index]
+                try:
+                    row = future.result()
+                except Exception as error:  # noqa: BLE001 - e.g. a worker that died (KilledWorker)
+                    row = {"seed": job["seed"], "run_dir": job["run_dir"], "outcome": "error"}
+                    row.update(key=job["key"], error=f"{type(error).__name__}: {error}")
+                row = {**point, "trial": trial, **row}
+                rows[index] = row
+                results.append(row)
+                failed += row.get("outcome") in FAILED
+                line = f"{point_name(point)} trial {trial}: {row['outcome']}"
+                if row.get("error"):
+                    line += f" ({row['error']})"
+                if bar is not None:
+                    bar.update(1)
+                    remaining = len(jobs) - len(rows)
+                    bar.set_postfix_str(
+                        f"done {len(rows) - failed}, failed {failed}, remaining {remaining}"
+                    )
+                else:
+                    log(line)
+        except KeyboardInterrupt:
+            client.cancel(list(futures))
+            log(f"interrupted: cancelled {len(jobs) - len(rows)} queued or running runs")
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+    finally:
+        if client is not None and client is not scheduler:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _progress_bar(total: int, initial: int, progress: bool):
+    if not progress or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="run", desc="sweep", dynamic_ncols=True)
+
+
+class ResultsFile:
+    """``results.csv``: the stored rows first, then one row appended (and flushed) per
+    finished run; rewritten in grid order at the end."""
+
+    def __init__(self, path: Path, axes: list[Axis]):
+        self.path = Path(path)
+        self.keys = [a.key for a in axes] + [
+            "trial", "seed", *FIELDS, "run_dir", "error", "key", "host"
+        ]  # fmt: skip
+
+    def _write(self, rows: list[dict], path: Path) -> None:
+        with open(path, "w", newline="") as stream:
+            writer = csv.DictWriter(stream, fieldnames=self.keys, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows([self._cells(r) for r in rows])
+
+    def _cells(self, row: dict) -> dict:
+        return {k: _yaml(v) if isinstance(v, list | dict) else v for k, v in row.items()}
+
+    def start(self, rows: list[dict]) -> None:
+        self._write(rows, self.path)
+
+    def append(self, row: dict) -> None:
+        with open(self.path, "a", newline="") as stream:
+            writer = csv.DictWriter(stream, fieldnames=self.keys, extrasaction="ignore")
+            writer.writerow(self._cells(row))
+
+    def rewrite(self, rows: list[dict]) -> None:
+        partial = self.path.with_suffix(".csv.partial")
+        self._write(rows, partial)
+        partial.replace(self.path)
 
 
 def run_one(
@@ -139,12 +382,14 @@ def run_one(
     overrides: list[str],
     record_images: bool = False,
     bus: bool = False,
+    timeout: float | None = None,
 ) -> dict:
     """One ``hector run`` of ``scenario`` in its own process, writing ``run_dir``; returns the
     row: seed, run_dir, the summary fields (:data:`FIELDS`) and, if it failed, ``error``.
 
     Image outputs stay out of the recording unless ``record_images``; the components run
-    in-process unless ``bus``.
+    in-process unless ``bus``; ``timeout`` (seconds) ends a run that takes longer (an error
+    row). The run imports this checkout's packages (``PYTHONPATH``), whatever the cwd.
     """
     command = [
         sys.executable, "-m", "orchestrator.cli", "run", str(scenario),
@@ -155,8 +400,22 @@ def run_one(
     settings = [] if record_images else ["record.images=false"]
     for item in settings + list(overrides):
         command += ["--set", item]
-    done = subprocess.run(command, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     row = {"seed": seed, "run_dir": str(run_dir)}
+    try:
+        done = subprocess.run(
+            command,
+            capture_output=True,
+            text=True,
+            stdin=subprocess.DEVNULL,
+            env=env,
+            timeout=timeout,
+        )
+    except subprocess.TimeoutExpired:
+        row.update(outcome="error", error=f"the run took longer than {timeout:g} s (--run-timeout)")
+        return row
     summary_path = Path(run_dir) / "summary.json"
     if summary_path.is_file():
         summary = json.loads(summary_path.read_text())
@@ -175,16 +434,69 @@ def _yaml(value) -> str:
 
 
 def write_results(out_dir: Path, axes: list[Axis], rows: list[dict]) -> None:
-    keys = [a.key for a in axes] + ["trial", "seed", *FIELDS, "run_dir", "error"]
-    with open(out_dir / "results.csv", "w", newline="") as stream:
-        writer = csv.DictWriter(stream, fieldnames=keys, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
+    """``results.csv`` and the figures of finished ``rows``."""
+    ResultsFile(Path(out_dir) / "results.csv", axes).rewrite(rows)
+    write_figures(Path(out_dir), axes, rows)
+
+
+def write_figures(
+    out_dir: Path, axes: list[Axis], rows: list[dict], scenario: Path | None = None
+) -> None:
+    """Per point ``trajectories.png`` (where the run folders are readable here) and, for a
+    two-parameter grid, ``heatmap.png``."""
     for point in grid(axes):
-        members = [r for r in rows if all(r[k] == v for k, v in point.items())]
+        members = [r for r in rows if all(r.get(k) == v for k, v in point.items())]
         plot_point_trajectories(out_dir / point_name(point), members, point)
     if len(axes) == 2:
-        plot_heatmap(out_dir / "heatmap.png", axes, rows)
+        units = [axis_unit(scenario, a.key) for a in axes] if scenario else ["", ""]
+        plot_heatmap(out_dir / "heatmap.png", axes, rows, units)
+
+
+KNOWN_UNITS = {"stop_time": "s", "base_step": "s", "yaw": "deg", "position": "m", "radius": "m"}
+
+
+def axis_unit(scenario: Path, key: str) -> str:
+    """The unit of a swept key where known: a component parameter's declared unit, or the
+    unit of a known scenario field (best effort; "" when unknown)."""
+    parts = key.split(".")
+    try:
+        data = yaml.safe_load(Path(scenario).read_text())
+        spec = (data.get("components") or {}).get(parts[0])
+        if isinstance(spec, dict) and len(parts) == 2:
+            from components.runner import load_class
+            from orchestrator.scenario import BUILTIN_COMPONENTS
+
+            name = spec.get("component", "")
+            cls = load_class(BUILTIN_COMPONENTS.get(name, name))
+            for variable in cls.describe(spec.get("parameters") or {}).variables:
+                if variable.name == parts[1]:
+                    return variable.unit or ""
+            return ""
+    except Exception:  # noqa: BLE001 - a label without unit, never a failed sweep
+        return ""
+    return KNOWN_UNITS.get(parts[-1], "")
+
+
+def point_outcomes(axes: list[Axis], rows: list[dict]) -> dict[tuple[int, int], str]:
+    """Per cell of a two-axis grid: "goal" (every run reached the goal), "collision" (any run
+    collided), "failed" (any run failed: error or fault), "no_goal" (time limit or another
+    stop) or "missing" (no runs)."""
+    a, b = axes
+    cells = {}
+    for i, va in enumerate(a.values):
+        for j, vb in enumerate(b.values):
+            outcomes = {r.get("outcome") for r in rows if r[a.key] == va and r[b.key] == vb}
+            if not outcomes:
+                cells[i, j] = "missing"
+            elif "collision" in outcomes:
+                cells[i, j] = "collision"
+            elif outcomes & set(FAILED):
+                cells[i, j] = "failed"
+            elif outcomes == {"goal_reached"}:
+                cells[i, j] = "goal"
+            else:
+                cells[i, j] = "no_goal"
+    return cells
 
 
 def mean_path_lengths(axes: list[Axis], rows: list[dict]) -> np.ndarray:
@@ -200,21 +512,45 @@ def mean_path_lengths(axes: list[Axis], rows: list[dict]) -> np.ndarray:
     return table
 
 
-def plot_heatmap(path: Path, axes: list[Axis], rows: list[dict]) -> None:
+def plot_heatmap(
+    path: Path, axes: list[Axis], rows: list[dict], units: list[str] | None = None
+) -> None:
+    """Fig. 3A: x = the second axis (threshold n0), y = the first (gain g), colour = mean path
+    length of the goal-reaching runs [m]; collision cells white with a black x, failed cells
+    white with a red square, time-limit (no goal) cells white with a grey circle."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    units = units or ["", ""]
     table = mean_path_lengths(axes, rows)
-    figure, axis = plt.subplots(figsize=(7, 4.5), dpi=120)
-    image = axis.imshow(np.ma.masked_invalid(table), origin="lower", aspect="auto", cmap="viridis")
-    axis.set_yticks(range(len(axes[0].values)), [str(v) for v in axes[0].values])
-    axis.set_xticks(range(len(axes[1].values)), [str(v) for v in axes[1].values])
-    axis.set_ylabel(axes[0].key)
-    axis.set_xlabel(axes[1].key)
-    axis.set_title("mean path length to goal [m] (blank: collision or no goal)")
-    figure.colorbar(image, ax=axis)
+    cells = point_outcomes(axes, rows)
+    figure, axis = plt.subplots(figsize=(7.5, 5), dpi=120)
+    colours = matplotlib.colormaps["viridis"].with_extremes(bad="white")
+    image = axis.imshow(
+        np.ma.masked_invalid(table), origin="lower", aspect="auto", cmap=colours
+    )  # fmt: skip
+    styles = {
+        "collision": {"marker": "x", "color": "black", "label": "collision"},
+        "failed": {"marker": "s", "color": "red", "mfc": "none", "label": "failed (error, fault)"},
+        "no_goal": {"marker": "o", "color": "0.4", "mfc": "none", "label": "time limit, no goal"},
+    }
+    for kind, style in styles.items():
+        where = [(j, i) for (i, j), cell in cells.items() if cell == kind]
+        if where:
+            xs, ys = zip(*where, strict=True)
+            axis.plot(xs, ys, ls="none", ms=8, mew=1.5, **style)
+    axis.set_xlim(-0.5, len(axes[1].values) - 0.5)
+    axis.set_ylim(-0.5, len(axes[0].values) - 0.5)
+    axis.set_yticks(range(len(axes[0].values)), [_yaml(v) for v in axes[0].values])
+    axis.set_xticks(range(len(axes[1].values)), [_yaml(v) for v in axes[1].values])
+    axis.set_ylabel(axes[0].key + (f" [{units[0]}]" if units[0] else ""))
+    axis.set_xlabel(axes[1].key + (f" [{units[1]}]" if units[1] else ""))
+    axis.set_title("mean path length of goal-reaching runs")
+    figure.colorbar(image, ax=axis, label="mean path length [m]")
+    if any(cell in styles for cell in cells.values()):
+        axis.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8)
     figure.tight_layout()
     figure.savefig(path)
     plt.close(figure)
