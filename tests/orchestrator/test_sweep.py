@@ -1,7 +1,15 @@
 """Parameter sweeps: the grid, seeds per trial, parallel runs through the real CLI, results."""
 
+import contextlib
 import csv
 import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,3 +101,138 @@ def test_heatmap_table_blanks_points_with_any_failed_trial():
     assert table[0, 0] == 13.0
     assert all(math.isnan(v) for v in (table[0, 1], table[1, 0], table[1, 1]))
     assert np.isfinite(table).sum() == 1
+
+
+FAULTY = COUNTING.replace("components:\n", "components:\n  f: {component: faulty}\n")
+GRID = [Axis("c.initial", (0.0, 2.0)), Axis("c.noise", (0.0, 0.5))]
+
+
+def _rows(path):
+    with open(path) as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_list_values_on_the_command_line():
+    assert Axis.parse("world.start.position=[0,0];[-1,0.5]").values == ([0, 0], [-1, 0.5])
+    assert Axis.parse("world.start.position=[0,0],[-1,0.5]").values == ([0, 0], [-1, 0.5])
+    assert Axis.parse("world.start.position=[0,0];").values == ([0, 0],)
+    assert Axis.parse("world.random_cylinders.seed=0:3:1").values == (0, 1, 2, 3)
+    assert all(isinstance(v, int) for v in Axis.parse("s=0:99:1").values)
+
+
+def test_local_cluster_grid_resumes_by_run_key(write_scenario, tmp_path):
+    path = write_scenario(COUNTING)
+    out = tmp_path / "sweep"
+    lines = []
+    rows = run_sweep(path, GRID, out, trials=1, workers=2, log=lines.append)
+    assert lines[0] == "4 runs: 0 already complete, 4 to run"
+    assert [r["outcome"] for r in rows] == ["stop_condition"] * 4
+    table = _rows(out / "results.csv")
+    assert len(table) == 4 and all(len(r["key"]) == 64 for r in table)
+    assert {"c.initial", "c.noise", "trial", "seed", "path_length_m", "wall_time_s"} <= set(
+        table[0]
+    )
+    assert (out / "heatmap.png").is_file()
+    markers = {
+        r["run_dir"]: (Path(r["run_dir"]) / "sweep_run.json").stat().st_mtime_ns for r in rows
+    }
+
+    lines.clear()  # the same sweep again: nothing runs
+    again = run_sweep(path, GRID, out, trials=1, workers=2, log=lines.append)
+    assert lines == ["4 runs: 4 already complete, 0 to run"]
+    assert [r["key"] for r in again] == [r["key"] for r in rows]
+    assert all((Path(d) / "sweep_run.json").stat().st_mtime_ns == t for d, t in markers.items())
+    assert _rows(out / "results.csv") == table
+
+    shutil.rmtree(rows[1]["run_dir"])  # one run's output gone: exactly that one reruns
+    lines.clear()
+    third = run_sweep(path, GRID, out, trials=1, workers=2, log=lines.append)
+    assert lines[0] == "4 runs: 3 already complete, 1 to run"
+    assert len(lines) == 2 and "c.noise=0.5 trial 0" in lines[1]
+    assert [r["outcome"] for r in third] == ["stop_condition"] * 4
+    changed = [
+        d for d, t in markers.items() if (Path(d) / "sweep_run.json").stat().st_mtime_ns != t
+    ]
+    assert changed == [rows[1]["run_dir"]]
+
+    (path).write_text(COUNTING.replace("stop_time: 1.0", "stop_time: 2.0"))  # new content: new keys
+    lines.clear()
+    run_sweep(path, GRID[:1], out, trials=1, workers=1, log=lines.append)
+    assert lines[0] == "2 runs: 0 already complete, 2 to run"
+
+
+def test_a_failing_run_is_a_row_and_the_others_finish(write_scenario, tmp_path):
+    path = write_scenario(FAULTY)
+    rows = run_sweep(
+        path, [Axis("f.fail_at", (-1.0, 0.02))], tmp_path / "s", trials=2, workers=2,
+        log=lambda line: None,
+    )  # fmt: skip
+    by_value = {(r["f.fail_at"], r["trial"]): r for r in rows}
+    for trial in (0, 1):
+        assert by_value[-1.0, trial]["outcome"] == "stop_condition", by_value[-1.0, trial]
+        assert by_value[0.02, trial]["outcome"] == "fault"
+        assert "failing on purpose" in by_value[0.02, trial]["error"]
+    table = _rows(tmp_path / "s" / "results.csv")
+    assert sorted(r["outcome"] for r in table) == ["fault", "fault", "stop_condition"] + [
+        "stop_condition"
+    ]
+    assert all(r["error"] for r in table if r["outcome"] == "fault")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _reap(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+
+
+def test_a_separate_scheduler_and_worker_give_the_local_rows(write_scenario, tmp_path):
+    from distributed import Client
+
+    path = write_scenario(COUNTING)
+    local = run_sweep(path, GRID, tmp_path / "local", trials=1, workers=1, log=lambda line: None)
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    common = {"cwd": root, "env": env, "start_new_session": True, "stdout": subprocess.DEVNULL,
+              "stderr": subprocess.DEVNULL}  # fmt: skip
+    processes = []
+    try:
+        processes.append(subprocess.Popen(
+            [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
+             "--port", str(port), "--no-dashboard"], **common,
+        ))  # fmt: skip
+        processes.append(subprocess.Popen(
+            [sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
+             "--no-dashboard", "--local-directory", str(tmp_path / "scratch")], **common,
+        ))  # fmt: skip
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(1, timeout=60)
+            remote = run_sweep(
+                path, GRID, tmp_path / "remote", trials=1, scheduler=address, log=lambda line: None
+            )
+            assert client.scheduler_info()["workers"]
+    finally:
+        for process in reversed(processes):
+            _reap(process)
+    keys = ("c.initial", "c.noise", "trial", "seed", "outcome", "path_length_m", "simulated_time_s")
+    assert [[r[k] for k in keys] for r in remote] == [[r[k] for k in keys] for r in local]
+    assert [r["key"] for r in remote] == [r["key"] for r in local]
+    strip = ("run_dir", "wall_time_s", "host")
+    files = [
+        [{k: v for k, v in r.items() if k not in strip} for r in _rows(d / "results.csv")]
+        for d in (tmp_path / "local", tmp_path / "remote")
+    ]
+    assert files[0] == files[1]
