@@ -470,7 +470,7 @@ def axis_unit(scenario: Path, key: str) -> str:
             cls = load_class(BUILTIN_COMPONENTS.get(name, name))
             for variable in cls.describe(spec.get("parameters") or {}).variables:
                 if variable.name == parts[1]:
-                    return variable.unit or ""
+                    return "" if variable.unit in (None, "", "1") else variable.unit  # 1: none
             return ""
     except Exception:  # noqa: BLE001 - a label without unit, never a failed sweep
         return ""
