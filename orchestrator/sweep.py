@@ -291,7 +291,10 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -
         futures = {}
         for index in todo:
             future = client.submit(
-                sweep_task, jobs[index][2], key=f"hector-run-{jobs[index][2]['key']}", pure=False
+                sweep_task,
+                jobs[index][2],
+                key=f"hector-run-{index}-{jobs[index][2]['key'][:16]}",
+                pure=False,
             )
             futures[future] = index
         bar = _progress_bar(len(jobs), len(jobs) - len(todo), progress)
@@ -313,11 +316,14 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -
                 if row.get("error"):
                     line += f" ({row['error']})"
                 if bar is not None:
-                    bar.update(1)
+                    if row.get("outcome") in FAILED:
+                        bar.write(line)
                     remaining = len(jobs) - len(rows)
                     bar.set_postfix_str(
-                        f"done {len(rows) - failed}, failed {failed}, remaining {remaining}"
+                        f"done {len(rows) - failed}, failed {failed}, remaining {remaining}",
+                        refresh=False,
                     )
+                    bar.update(1)
                 else:
                     log(line)
         except KeyboardInterrupt:
