@@ -117,6 +117,12 @@ def cmd_run(args) -> int:
             bar.n = t_ns / 1e9
             bar.refresh()
 
+    def report_fault(fault) -> None:  # at once, before the clean-up, summary and plot
+        if bar is not None:
+            bar.close()
+        print(f"error: {fault}", file=sys.stderr, flush=True)
+        fault.reported = True
+
     try:
         summary = run_scenario(
             plan,
@@ -125,6 +131,7 @@ def cmd_run(args) -> int:
             connect=args.connect,
             progress=progress,
             execution=execution,
+            on_fault=report_fault,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -352,7 +359,8 @@ def main(argv: list[str] | None = None) -> int:
         print(str(error), file=sys.stderr)
         code = 2
     except ComponentFault as fault:
-        print(f"error: {fault}", file=sys.stderr)
+        if not getattr(fault, "reported", False):
+            print(f"error: {fault}", file=sys.stderr)
         code = 1
     except KeyboardInterrupt:
         print("interrupted: all components stopped", file=sys.stderr)

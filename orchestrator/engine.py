@@ -53,6 +53,7 @@ class RunResult:
     wall_time_s: float
     recording: Path | None
     latest: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
+    component: str | None = None  # the faulty component (outcome "fault")
 
 
 class _History:
@@ -105,6 +106,7 @@ class Orchestrator:
         progress: Callable[[int, int], None] | None = None,
         observers: list[Callable[[str, str, int, np.ndarray], None]] | None = None,
         record: bool = True,
+        on_fault: Callable[[ComponentFault], None] | None = None,
     ):
         self.plan = plan
         self.scenario = plan.scenario
@@ -116,6 +118,11 @@ class Orchestrator:
         self.progress = progress
         self.observers = list(observers or [])
         self.record = record
+        #: called with the fault the moment it is detected, before the clean-up (which can
+        #: take seconds: polite terminate, then signals); the CLI prints its one line there
+        self.on_fault = on_fault
+        #: simulated time [ns] up to which every tick has completed (the recording holds them)
+        self.completed_ns = 0
         self.processes: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
         self._events: queue.Queue = queue.Queue()
@@ -451,6 +458,7 @@ class Orchestrator:
         while t_ns < stop:
             self.step_tick(t_ns)
             t_ns += tick
+            self.completed_ns = t_ns
             if t_ns % (tick * 64) == 0:
                 for history in self.history.values():
                     history.prune(t_ns)
@@ -505,15 +513,26 @@ class Orchestrator:
 
     def run(self, stop_check: Callable[[int], tuple[str, str] | None] | None = None) -> RunResult:
         started = time.monotonic()
-        outcome, reason, end = "fault", "", 0
+        outcome, reason, end, component = "fault", "", 0, None
         try:
             self.start()
             outcome, reason, end = self.run_loop(stop_check or (lambda t: None))
         except ComponentFault as fault:
-            outcome, reason = "fault", str(fault)
+            outcome, reason, end, component = (
+                "fault",
+                str(fault),
+                self.completed_ns,
+                fault.component,
+            )
+            if self.on_fault is not None:
+                self.on_fault(fault)
             raise
         except KeyboardInterrupt:
-            outcome, reason = "interrupted", "interrupted by the user (Ctrl-C)"
+            outcome, reason, end = (
+                "interrupted",
+                "interrupted by the user (Ctrl-C)",
+                self.completed_ns,
+            )
             raise
         finally:
             self.shutdown()
@@ -526,6 +545,7 @@ class Orchestrator:
                 time.monotonic() - started,
                 self.recorder.path if self.recorder else None,
                 dict(self.latest),
+                component,
             )
         return self.result
 

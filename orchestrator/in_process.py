@@ -29,9 +29,17 @@ class InProcessOrchestrator(Orchestrator):
 
     execution = "in_process"
 
-    def __init__(self, plan, out_dir, run_id=None, progress=None, observers=None, record=True):
+    def __init__(
+        self, plan, out_dir, run_id=None, progress=None, observers=None, record=True, on_fault=None
+    ):
         super().__init__(
-            plan, out_dir, run_id=run_id, progress=progress, observers=observers, record=record
+            plan,
+            out_dir,
+            run_id=run_id,
+            progress=progress,
+            observers=observers,
+            record=record,
+            on_fault=on_fault,
         )
         self.hosts: dict[str, ComponentHost] = {}
         #: wall seconds spent in each component's life-cycle calls (model + its encode/decode)

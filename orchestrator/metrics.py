@@ -103,6 +103,8 @@ class RunMetrics:
             "collided_with": self.collided_with or ("contact" if self.contact else None),
             "recording": str(result.recording) if result.recording else None,
         }
+        if result.outcome == "fault":
+            out["failed_component"] = result.component
         if world is not None and world.goal is not None:
             out["start_goal_distance_m"] = world.goal_distance(start)
             out["final_goal_distance_m"] = world.goal_distance(final) if final else None

@@ -18,8 +18,12 @@ def run_scenario(
     progress=None,
     run_id: str | None = None,
     execution: str | None = None,
+    on_fault=None,
 ) -> dict:
     """Run ``plan``; always writes the summary (also after a fault, then re-raises).
+
+    ``on_fault(fault)`` is called the moment a component fault is detected, before the
+    clean-up, the summary and the plot (the CLI prints its one-line error there).
 
     ``execution``: ``"bus"`` (a process per component, Zenoh) or ``"in_process"`` (direct
     calls, :mod:`orchestrator.in_process`); None = the scenario's ``execution``. Both write
@@ -30,7 +34,12 @@ def run_scenario(
     execution = execution or plan.scenario.execution
     if execution == "in_process":
         orchestrator = InProcessOrchestrator(
-            plan, out_dir, run_id=run_id, progress=progress, observers=[metrics.observe]
+            plan,
+            out_dir,
+            run_id=run_id,
+            progress=progress,
+            observers=[metrics.observe],
+            on_fault=on_fault,
         )
     elif execution == "bus":
         orchestrator = Orchestrator(
@@ -41,6 +50,7 @@ def run_scenario(
             connect=connect,
             progress=progress,
             observers=[metrics.observe],
+            on_fault=on_fault,
         )
     else:
         raise ValueError(f"execution must be 'bus' or 'in_process', got {execution!r}")

@@ -1,6 +1,7 @@
 """A component that dies, hangs or fails is detected and named; every process is reaped; the
 recording written up to the fault stays readable; the CLI exits non-zero with one line."""
 
+import json
 import os
 import subprocess
 import sys
@@ -124,7 +125,30 @@ def test_cli_exits_non_zero_with_one_line(write_scenario, tmp_path):
     assert done.stderr.strip().count("\n") == 0
     assert done.stderr.startswith("error: component 'victim' died")
     assert (tmp_path / "cli" / "summary.json").is_file()
-    assert '"outcome": "fault"' in (tmp_path / "cli" / "summary.json").read_text()
+    summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
+    assert summary["outcome"] == "fault" and summary["failed_component"] == "victim"
+    assert "died" in summary["reason"]
+    # the summary's time is the last complete tick: the step at t = 0.05 s never finished
+    assert summary["simulated_time_s"] == pytest.approx(0.05)
+
+
+def test_fault_is_reported_before_the_clean_up(write_scenario, tmp_path):
+    """on_fault runs the moment the fault is detected: the healthy component is still alive
+    then (the clean-up, summary and plot come after it)."""
+    path = write_scenario(SCENARIO.format(parameters="{fail_at: 0.1}", timeout=5.0))
+    seen = []
+
+    def on_fault(fault):
+        orchestrator = holder[0]
+        seen.append((fault.component, orchestrator.processes["healthy"].poll()))
+
+    holder = [Orchestrator(check(load_scenario(path)), tmp_path / "out", on_fault=on_fault)]
+    with pytest.raises(ComponentFault):
+        holder[0].run()
+    assert seen == [("victim", None)]  # reported while 'healthy' was still running
+    assert holder[0].result.end_time_ns == 100_000_000  # ticks 0 .. 90 ms completed
+    assert holder[0].result.component == "victim"
+    assert_all_reaped(holder[0])
 
 
 def test_ctrl_c_stops_every_component_and_keeps_the_recording(write_scenario, tmp_path):
@@ -167,6 +191,11 @@ def test_ctrl_c_stops_every_component_and_keeps_the_recording(write_scenario, tm
     ]
     # the file was finished properly and holds every step made, in order, up to the interrupt
     assert len(counts) >= 1 and counts == [k * 10_000_000 for k in range(len(counts))]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "interrupted"
+    # the summary ends at the last complete tick: the last recorded count (stamped t + 10 ms)
+    assert summary["simulated_time_s"] * 1e9 == pytest.approx(counts[-1], abs=10_000_000)
+    assert summary["simulated_time_s"] > 0
 
 
 def running_run_id() -> str | None:
