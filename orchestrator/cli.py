@@ -211,6 +211,20 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_replay(args) -> int:
+    from orchestrator.replay import replay
+
+    report = replay(args.recording, args.component, Path(args.out), args.set or [])
+    for line in report.lines():
+        print(line)
+    verdict = "identical" if report.identical else "DIFFERENT"
+    print(
+        f"{verdict}: {report.steps} steps of {report.component} replayed from {args.recording}; "
+        f"wrote {report.recording}"
+    )
+    return 0 if report.identical else 1
+
+
 def cmd_component(args) -> int:
     from components.runner import load_class, serve
     from orchestrator.scenario import BUILTIN_COMPONENTS
@@ -326,6 +340,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser(
+        "replay",
+        help="feed a recording's inputs into a fresh component and compare its outputs "
+        "(exit 0 identical, 1 different)",
+    )
+    p.add_argument("recording", help="recording.mcap of a finished run")
+    p.add_argument("--component", required=True, help="component instance to replay, e.g. vision")
+    p.add_argument("--out", required=True, help="output directory (replay.mcap)")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override as in hector run, e.g. vision.gain=5 (then the outputs differ)",
+    )
+    p.set_defaults(func=cmd_replay)
     p = sub.add_parser(
         "component", help="serve one component on the bus (what the orchestrator starts)"
     )

@@ -1,0 +1,287 @@
+"""Replay a recording into a fresh component and compare what it outputs with what was recorded.
+
+``hector replay RECORDING.mcap --component vision --out DIR [--set vision.gain=5]``: the
+recording's metadata holds the resolved scenario and the seed; the named component is set up as
+in the run (same parameters unless ``--set`` changes them, same seed, same world) and stepped at
+its period, in lockstep as recorded: at every step time t each connected input gets the latest
+recorded sample of its producer stamped <= t - delay (exactly the orchestrator's lookup, see
+:mod:`orchestrator.engine`), every other input its start value. Its outputs are encoded as on
+the bus, written to ``DIR/replay.mcap`` and compared byte for byte with the recorded ones.
+
+Works for any component whose connected inputs are all in the recording at every sample (a
+recording made with ``record.images: false`` has no camera frames, so it cannot replay the
+vision block; one decimated with ``record.every`` lacks samples). The comparison covers the
+component's recorded outputs; its unrecorded ones are produced but not compared.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from components import wire
+from components.problems import Problem, ProblemsError
+from components.runner import ComponentHost, load_class
+from orchestrator.graph import check
+from orchestrator.recording import Recorder, read_messages, read_metadata, topic
+from orchestrator.scenario import apply_overrides, parse_scenario
+
+
+@dataclass
+class OutputComparison:
+    """One output: samples compared, how many were identical, the first that was not."""
+
+    name: str
+    compared: int = 0
+    identical: int = 0
+    first_difference_ns: int | None = None
+    max_abs_difference: float = 0.0
+    missing: int = 0  # recorded samples the replay did not produce at that time
+
+    @property
+    def same(self) -> bool:
+        return self.compared == self.identical and self.missing == 0
+
+
+@dataclass
+class ReplayReport:
+    component: str
+    steps: int
+    outputs: dict[str, OutputComparison] = field(default_factory=dict)
+    recording: Path | None = None
+
+    @property
+    def identical(self) -> bool:
+        return all(o.same for o in self.outputs.values())
+
+    def lines(self) -> list[str]:
+        out = []
+        for comparison in self.outputs.values():
+            if comparison.same:
+                out.append(f"{comparison.name}: {comparison.compared} samples, all identical")
+                continue
+            first = (
+                f", first at t = {comparison.first_difference_ns / 1e9:.3f} s"
+                if comparison.first_difference_ns is not None
+                else ""
+            )
+            out.append(
+                f"{comparison.name}: {comparison.compared - comparison.identical} of "
+                f"{comparison.compared} samples differ{first}, max |difference| "
+                f"{comparison.max_abs_difference:.6g}"
+                + (f", {comparison.missing} not produced" if comparison.missing else "")
+            )
+        return out
+
+
+class _Samples:
+    """Recorded samples of one output: stamps ascending, the last payload written per stamp."""
+
+    def __init__(self, samples: dict[int, bytes]):
+        self.stamps = sorted(samples)
+        self.payloads = [samples[s] for s in self.stamps]
+
+    def at(self, t_ns: int) -> bytes | None:
+        index = bisect.bisect_right(self.stamps, t_ns) - 1
+        return self.payloads[index] if index >= 0 else None
+
+
+def replay(
+    recording: str | Path, component: str, out_dir: str | Path, overrides: list[str] | None = None
+) -> ReplayReport:
+    """Replay ``component`` of ``recording`` into ``out_dir`` (see the module docstring)."""
+    recording = Path(recording)
+    where = str(recording)
+    if not recording.is_file():
+        raise ProblemsError([Problem("RECORDING", "file not found", "check the path", where)])
+    try:
+        metadata = read_metadata(recording)
+        resolved = json.loads(metadata["scenario"]["resolved"])
+        scenario_file = metadata["scenario"].get("file", "")
+        seed = int(metadata["run"]["seed"])
+    except Exception as error:  # not an MCAP of ours, or cut short before its summary
+        raise ProblemsError(
+            [
+                Problem(
+                    "RECORDING",
+                    f"not a readable hector-cosim recording ({type(error).__name__}: {error})",
+                    "give the recording.mcap of a finished run",
+                    where,
+                )
+            ]
+        ) from None
+    problems = apply_overrides(resolved, list(overrides or []), scenario_file)
+    base_dir = Path(scenario_file).parent if scenario_file else recording.parent
+    scenario = parse_scenario(resolved, file=scenario_file, base_dir=base_dir, problems=problems)
+    plan = check(scenario)
+    if component not in plan.descriptions:
+        raise ProblemsError(
+            [
+                Problem(
+                    "--component",
+                    f"no component {component!r} in the recorded scenario",
+                    f"use one of {', '.join(plan.descriptions)}",
+                    where,
+                )
+            ]
+        )
+    description = plan.descriptions[component]
+    channels = {name for name, _, _, _ in read_messages(recording)}
+    problems = []
+    connections = {c.target.variable: c for c in plan.inputs_by_consumer[component]}
+    sources: dict[str, _Samples] = {}
+    wanted = {topic(c.source.component, c.source.variable) for c in connections.values()}
+    recorded_outputs = {topic(component, name) for name in description.outputs} & channels
+    samples: dict[str, dict[int, bytes]] = {name: {} for name in wanted | recorded_outputs}
+    recorded_sequence: dict[str, list[tuple[int, bytes]]] = {t: [] for t in recorded_outputs}
+    for name, _, log_time, payload in read_messages(recording, sorted(samples)):
+        samples[name][log_time] = payload
+        if name in recorded_sequence:
+            recorded_sequence[name].append((log_time, payload))
+    every = {(r.component, r.variable): n for r, n in scenario.record.every.items()}
+    for input_name, connection in connections.items():
+        source = connection.source
+        key = topic(source.component, source.variable)
+        if key not in channels:
+            problems.append(
+                Problem(
+                    f"{component}.{input_name}",
+                    f"its producer {source} is not in the recording",
+                    "record it (e.g. record.images: true for camera frames) and run again",
+                    where,
+                )
+            )
+        elif every.get((source.component, source.variable), 1) > 1:
+            problems.append(
+                Problem(
+                    f"{component}.{input_name}",
+                    f"its producer {source} was recorded only every "
+                    f"{every[(source.component, source.variable)]}-th sample",
+                    "record every sample of it (drop it from record.every)",
+                    where,
+                )
+            )
+        else:
+            sources[input_name] = _Samples(samples[key])
+    if not recorded_outputs:
+        problems.append(
+            Problem(
+                "--component",
+                f"the recording holds no output of {component!r} to compare with",
+                "record its outputs",
+                where,
+            )
+        )
+    if problems:
+        raise ProblemsError(problems)
+
+    period = plan.periods_ns[component]
+    end_ns = max(t for name in recorded_outputs for t, _ in recorded_sequence[name])
+    host = ComponentHost(load_class(scenario.components[component].class_spec), component)
+    world_json = json.dumps(scenario.world.to_dict()) if scenario.world else ""
+    request = wire.SetupRequest(
+        run_id="replay",
+        seed=seed,
+        start_ns=0,
+        parameters_json=json.dumps(scenario.components[component].effective_parameters()),
+        world_json=world_json,
+        period_ns=period,
+    )
+    fallbacks = {}
+    for input_name, variable in description.inputs.items():
+        start = variable.start_array()
+        if start is None and input_name in connections:
+            source = connections[input_name].source
+            start = plan.variable(source.component, source.variable).start_array()
+        if start is not None:
+            fallbacks[input_name] = wire.encode(variable, start, 0)
+    schemas = {name: wire.schema_name(v) for name, v in description.inputs.items()}
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    recorded_names = {name.rsplit("/", 1)[1] for name in recorded_outputs}
+    recorder = Recorder(
+        out_dir / "replay.mcap",
+        {component: description},
+        {(component, name) for name in recorded_names},
+    )
+    produced: dict[str, list[tuple[int, bytes]]] = {name: [] for name in recorded_names}
+    steps = 0
+    try:
+        for port in host.setup(request):
+            if port.name in produced:
+                produced[port.name].append((0, port.payload))
+                recorder.write(component, port.name, port.payload, 0, 0)
+        t_ns = 0
+        stamp_offset = 0 if description.feedthrough else period
+        while t_ns + stamp_offset <= end_ns:
+            step = wire.StepRequest(t_ns=t_ns, dt_ns=period)
+            for input_name in description.inputs:
+                payload = None
+                if input_name in sources:
+                    payload = sources[input_name].at(t_ns - connections[input_name].delay_ns)
+                if payload is None:
+                    payload = fallbacks.get(input_name)
+                if payload is None:
+                    raise ProblemsError(
+                        [
+                            Problem(
+                                f"{component}.{input_name}",
+                                f"has no value at t = {t_ns / 1e9:.3f} s",
+                                "give the input a start value",
+                                where,
+                            )
+                        ]
+                    )
+                step.inputs.append(
+                    wire.Port(name=input_name, schema=schemas[input_name], payload=payload)
+                )
+            for port in host.step(step):
+                if port.name in produced:
+                    produced[port.name].append((t_ns + stamp_offset, port.payload))
+                    recorder.write(component, port.name, port.payload, t_ns + stamp_offset, t_ns)
+            steps += 1
+            t_ns += period
+    finally:
+        host.terminate()
+        recorder.close()
+    report = ReplayReport(component, steps, recording=out_dir / "replay.mcap")
+    for name in sorted(recorded_names):
+        report.outputs[name] = _compare(
+            name,
+            description.outputs[name],
+            recorded_sequence[topic(component, name)],
+            produced[name],
+        )
+    return report
+
+
+def _compare(name, variable, recorded, produced) -> OutputComparison:
+    comparison = OutputComparison(f"{name}")
+    replayed = {}
+    for stamp, payload in produced:
+        replayed.setdefault(stamp, []).append(payload)
+    used: dict[int, int] = {}
+    for stamp, payload in recorded:
+        candidates = replayed.get(stamp, [])
+        index = used.get(stamp, 0)
+        if index >= len(candidates):
+            comparison.missing += 1
+            continue
+        used[stamp] = index + 1
+        comparison.compared += 1
+        mine = candidates[index]
+        if mine == payload:
+            comparison.identical += 1
+            continue
+        if comparison.first_difference_ns is None:
+            comparison.first_difference_ns = stamp
+        a = np.asarray(wire.decode(variable, payload), dtype=np.float64)
+        b = np.asarray(wire.decode(variable, mine), dtype=np.float64)
+        if a.shape == b.shape:
+            difference = float(np.max(np.abs(a - b))) if a.size else 0.0
+            comparison.max_abs_difference = max(comparison.max_abs_difference, difference)
+    return comparison
