@@ -230,6 +230,12 @@ def cmd_component(args) -> int:
     from orchestrator.scenario import BUILTIN_COMPONENTS
 
     spec = BUILTIN_COMPONENTS.get(args.name, args.name)
+    if args.free_running:
+        return _free_running(args, load_class(spec))
+    if not args.run_id:
+        raise ProblemsError(
+            [Problem("--run-id", "is required", "give the run id, or use --free-running")]
+        )
     return serve(
         load_class(spec),
         args.run_id,
@@ -237,6 +243,75 @@ def cmd_component(args) -> int:
         args.connect,
         args.listen or ["tcp/127.0.0.1:0"],
     )
+
+
+def _free_running(args, component_class) -> int:
+    import yaml
+
+    from components.free_running import FreeRunner, parse_goal, serve_free_running
+
+    problems = []
+    inputs = dict(_pairs(args.input, "--input", problems))
+    outputs = dict(_pairs(args.output, "--output", problems))
+    for flag, name, table in (
+        ("--camera-key", "image", inputs),
+        ("--pose-key", "body_pose", inputs),
+        ("--command-key", "command", outputs),
+    ):
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if value:
+            table[name] = value
+    trigger = args.trigger or ("image" if "image" in inputs else next(iter(inputs), None))
+    if trigger is None or trigger not in inputs:
+        problems.append(
+            Problem("--camera-key/--input", "no trigger input key", "e.g. --camera-key robot/cam")
+        )
+    if not outputs:
+        problems.append(
+            Problem("--command-key/--output", "no output key", "e.g. --command-key robot/cmd")
+        )
+    parameters = {}
+    for key, value in _pairs(args.param, "--param", problems):
+        parameters[key] = yaml.safe_load(value)
+    try:
+        world = parse_goal(args.goal)
+    except ValueError as error:
+        problems.append(Problem("--goal", str(error)))
+        world = None
+    if problems:
+        raise ProblemsError(problems)
+    try:
+        runner = FreeRunner(
+            component_class,
+            trigger,
+            parameters,
+            seed=args.seed,
+            world=world,
+            log=lambda line: print(line, file=sys.stderr, flush=True),
+            outputs=list(outputs),
+        )
+    except ValueError as error:
+        raise ProblemsError([Problem(args.name, str(error))]) from None
+    unknown = sorted(set(inputs) - set(runner.description.inputs))
+    if unknown:
+        raise ProblemsError([Problem("--input", f"{args.name} has no inputs {unknown}")])
+    return serve_free_running(
+        runner,
+        inputs,
+        outputs,
+        connect=args.connect,
+        listen=args.listen or ["tcp/127.0.0.1:0"],
+        alive_key=args.alive_key,
+    )
+
+
+def _pairs(items, flag, problems):
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key or not value:
+            problems.append(Problem(flag, f"{item!r} is not NAME=VALUE"))
+            continue
+        yield key.strip(), value.strip()
 
 
 def cmd_export_fmu(args) -> int:
@@ -361,10 +436,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "name", help="built-in component (dynamics, renderer, vision, walknet, ...) or module:Class"
     )
-    p.add_argument("--run-id", required=True)
+    p.add_argument("--run-id", help="key prefix of the orchestrated run (not in --free-running)")
     p.add_argument("--instance", help="instance name (default: NAME)")
     p.add_argument("--connect", action="append", default=[])
     p.add_argument("--listen", action="append")
+    free = p.add_argument_group(
+        "free-running", "step on every sample of a trigger input, no orchestrator (robot I/O)"
+    )
+    free.add_argument("--free-running", action="store_true")
+    free.add_argument("--camera-key", help="vision: key of the camera frames (foxglove.RawImage)")
+    free.add_argument("--pose-key", help="vision: key of the body pose (foxglove.PoseInFrame)")
+    free.add_argument("--command-key", help="vision: key to publish the command on")
+    free.add_argument("--input", action="append", metavar="NAME=KEY", help="any input's key")
+    free.add_argument("--output", action="append", metavar="NAME=KEY", help="any output's key")
+    free.add_argument("--trigger", help="the input whose samples step the component")
+    free.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter")
+    free.add_argument("--goal", help="vision: goal X,Y [m] in the pose's frame")
+    free.add_argument("--seed", type=int, default=0)
+    free.add_argument("--alive-key", help="declare a liveliness token on this key when ready")
     p.set_defaults(func=cmd_component)
     p = sub.add_parser("export-fmu", help="write an FMI 2.0 co-simulation FMU of a component")
     p.add_argument("name", choices=["walknet"])
