@@ -84,13 +84,67 @@ def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> Non
         raise ProblemsError(problems)
 
 
+def _stop_at_the_next_tick(signum, frame):
+    from orchestrator.engine import request_stop
+
+    if request_stop():  # the second Ctrl-C: at once
+        raise KeyboardInterrupt
+
+
 def cmd_run(args) -> int:
     from orchestrator.runs import run_scenario
+
+    # Ctrl-C / SIGTERM end the run at the next tick boundary (a second one at once)
+    signal.signal(signal.SIGINT, _stop_at_the_next_tick)
+    signal.signal(signal.SIGTERM, _stop_at_the_next_tick)
 
     scenario, plan = _load(args)
     _check_endpoints(args.listen, args.connect)
     _check_out(args.out)
     execution = "in_process" if args.in_process else scenario.execution
+    problems = []
+    speed = None
+    if args.realtime or args.speed is not None:
+        speed = 1.0 if args.speed is None else args.speed
+        if not (speed > 0 and speed < 1e6):
+            problems.append(Problem("--speed", f"must be a positive factor, got {args.speed}"))
+    external = list(args.external or [])
+    for name in external:
+        if name not in plan.descriptions:
+            problems.append(
+                Problem(
+                    "--external",
+                    f"no component {name!r}",
+                    f"use one of {', '.join(plan.descriptions)}",
+                )
+            )
+    if external and execution == "in_process":
+        problems.append(Problem("--external", "needs the bus", "drop --in-process"))
+    if external and speed is None:
+        problems.append(
+            Problem("--external", "an outside block runs on the wall clock", "add --realtime")
+        )
+    if problems:
+        raise ProblemsError(problems)
+    run_id = args.run_id
+    for name in external:
+        import uuid
+
+        from components import bus
+
+        run_id = run_id or uuid.uuid4().hex[:12]
+        sources = sorted(
+            {
+                bus.output_key(run_id, c.source.component, c.source.variable)
+                for c in plan.inputs_by_consumer[name]
+            }
+        )
+        outputs = [bus.output_key(run_id, name, o) for o in plan.descriptions[name].outputs]
+        print(
+            f"{name} is external: it reads {', '.join(sources) or 'nothing'} and publishes "
+            f"{', '.join(outputs)}",
+            flush=True,
+        )
     if execution == "in_process" and (args.listen or args.connect):
         raise ProblemsError(
             [
@@ -132,6 +186,9 @@ def cmd_run(args) -> int:
             progress=progress,
             execution=execution,
             on_fault=report_fault,
+            realtime_speed=speed,
+            external=external,
+            run_id=run_id,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -366,6 +423,16 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run every component in this process with direct calls (no bus; same recording)",
     )
+    p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock")
+    p.add_argument("--speed", type=float, help="with --realtime: simulated s per wall s (1)")
+    p.add_argument(
+        "--external",
+        action="append",
+        metavar="NAME",
+        help="do not start this component: a free-running block (robot I/O) reads its inputs "
+        "from, and publishes its outputs on, the run's output keys (needs --realtime)",
+    )
+    p.add_argument("--run-id", help="the run's key prefix hector/<run-id>/ (default: random)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser(

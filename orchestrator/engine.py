@@ -17,6 +17,7 @@ import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -31,6 +32,18 @@ from orchestrator.graph import Plan
 from orchestrator.recording import Recorder
 
 POLL_S = 0.05
+
+#: set by :func:`request_stop` (the CLI's Ctrl-C / SIGTERM handler); the lockstep loop checks
+#: it between ticks, so an interrupted run ends at a tick boundary, never inside a call
+_STOP_REQUESTED = threading.Event()
+
+
+def request_stop() -> bool:
+    """Ask the running lockstep loop to stop at the next tick boundary (outcome
+    ``interrupted``); returns True if a stop had already been requested."""
+    already = _STOP_REQUESTED.is_set()
+    _STOP_REQUESTED.set()
+    return already
 
 
 class ComponentFault(RuntimeError):
@@ -54,6 +67,7 @@ class RunResult:
     recording: Path | None
     latest: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
     component: str | None = None  # the faulty component (outcome "fault")
+    worst_lag_s: float | None = None  # realtime runs: the largest lag behind the wall clock
 
 
 class _History:
@@ -107,6 +121,8 @@ class Orchestrator:
         observers: list[Callable[[str, str, int, np.ndarray], None]] | None = None,
         record: bool = True,
         on_fault: Callable[[ComponentFault], None] | None = None,
+        realtime_speed: float | None = None,
+        external: list[str] | None = None,
     ):
         self.plan = plan
         self.scenario = plan.scenario
@@ -123,6 +139,17 @@ class Orchestrator:
         self.on_fault = on_fault
         #: simulated time [ns] up to which every tick has completed (the recording holds them)
         self.completed_ns = 0
+        #: pace simulated time to the wall clock at this speed (None: as fast as possible)
+        self.realtime_speed = realtime_speed
+        self.worst_lag_s = 0.0  # the largest delay of a tick behind its wall-clock time
+        #: components not started here: a free-running process (robot I/O) subscribes to its
+        #: producers' output keys and publishes its outputs on its own output keys
+        self.external = list(external or [])
+        unknown = sorted(set(self.external) - set(plan.descriptions))
+        if unknown:
+            raise ValueError(f"external components {unknown} are not in the scenario")
+        self._arrivals: queue.Queue = queue.Queue()
+        self._external_subscribers: list = []
         self.processes: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
         self._events: queue.Queue = queue.Queue()
@@ -177,7 +204,19 @@ class Orchestrator:
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parent.parent)
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        for name in self.external:
+            for output in self.plan.descriptions[name].outputs:
+                self._external_subscribers.append(
+                    self.session.declare_subscriber(
+                        bus.output_key(self.run_id, name, output),
+                        lambda sample, n=name, o=output: self._arrivals.put(
+                            (n, o, sample.payload.to_bytes())
+                        ),
+                    )
+                )
         for name, spec in self.scenario.components.items():
+            if name in self.external:
+                continue
             command = spec.command(sys.executable) + [
                 "--run-id",
                 self.run_id,
@@ -248,6 +287,8 @@ class Orchestrator:
         world_json = json.dumps(self.scenario.world.to_dict()) if self.scenario.world else ""
         requests = {}
         for name in self.plan.descriptions:
+            if name in self.external:
+                continue
             request = wire.SetupRequest(
                 run_id=self.run_id,
                 seed=self.scenario.seed,
@@ -268,7 +309,7 @@ class Orchestrator:
             for output in description.outputs:
                 self.history[(name, output)] = _History(keep.get((name, output), 0))
         for name in self.plan.descriptions:  # fixed order: deterministic recording
-            self._store(name, replies[name], 0, 0)
+            self._store(name, replies.get(name, []), 0, 0)
         self._fallbacks = self._start_payloads()
 
     def _start_payloads(self) -> dict[tuple[str, str], bytes]:
@@ -432,8 +473,26 @@ class Orchestrator:
             ports.append(wire.Port(name=name, schema=schema, payload=payload))
         return ports
 
+    def _take_external_arrivals(self, t_ns: int) -> None:
+        """Store what the external components published since the last tick (their own stamps;
+        a sample that is not a valid message of its output is dropped)."""
+        while True:
+            try:
+                name, output, payload = self._arrivals.get_nowait()
+            except queue.Empty:
+                return
+            variable = self.plan.descriptions[name].outputs[output]
+            try:
+                wire.decode(variable, payload)
+                _, stamp = wire.decode_with_time(variable.kind, payload)
+            except Exception:
+                continue
+            self._store(name, [wire.Port(name=output, payload=payload)], t_ns, stamp)
+
     def step_tick(self, t_ns: int) -> None:
-        due = tuple(self.plan.due(t_ns))
+        if self.external:
+            self._take_external_arrivals(t_ns)
+        due = tuple(n for n in self.plan.due(t_ns) if n not in self.external)
         waves = self._waves.get(due)
         if waves is None:  # the due sets repeat with the periods' least common multiple
             waves = self._waves[due] = self.plan.waves(list(due))
@@ -455,7 +514,16 @@ class Orchestrator:
         stop = self.scenario.stop_time_ns
         t_ns = 0
         last_progress = 0.0
+        wall_start = time.monotonic()
         while t_ns < stop:
+            if _STOP_REQUESTED.is_set():
+                raise KeyboardInterrupt
+            if self.realtime_speed:  # tick t starts at its wall-clock time, without drift
+                behind = time.monotonic() - (wall_start + t_ns / 1e9 / self.realtime_speed)
+                if behind < 0:
+                    time.sleep(-behind)
+                else:
+                    self.worst_lag_s = max(self.worst_lag_s, behind)
             self.step_tick(t_ns)
             t_ns += tick
             self.completed_ns = t_ns
@@ -502,6 +570,9 @@ class Orchestrator:
                 self.recorder.close()
             if self.session is not None:
                 try:
+                    for subscriber in self._external_subscribers:
+                        subscriber.undeclare()
+                    self._external_subscribers.clear()
                     for querier in self._queriers.values():
                         querier.undeclare()
                     self._queriers.clear()
@@ -546,6 +617,7 @@ class Orchestrator:
                 self.recorder.path if self.recorder else None,
                 dict(self.latest),
                 component,
+                self.worst_lag_s if self.realtime_speed else None,
             )
         return self.result
 

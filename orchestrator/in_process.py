@@ -30,7 +30,15 @@ class InProcessOrchestrator(Orchestrator):
     execution = "in_process"
 
     def __init__(
-        self, plan, out_dir, run_id=None, progress=None, observers=None, record=True, on_fault=None
+        self,
+        plan,
+        out_dir,
+        run_id=None,
+        progress=None,
+        observers=None,
+        record=True,
+        on_fault=None,
+        realtime_speed=None,
     ):
         super().__init__(
             plan,
@@ -40,6 +48,7 @@ class InProcessOrchestrator(Orchestrator):
             observers=observers,
             record=record,
             on_fault=on_fault,
+            realtime_speed=realtime_speed,
         )
         self.hosts: dict[str, ComponentHost] = {}
         #: wall seconds spent in each component's life-cycle calls (model + its encode/decode)

@@ -105,6 +105,8 @@ class RunMetrics:
         }
         if result.outcome == "fault":
             out["failed_component"] = result.component
+        if result.worst_lag_s is not None:
+            out["realtime_worst_lag_s"] = round(result.worst_lag_s, 6)
         if world is not None and world.goal is not None:
             out["start_goal_distance_m"] = world.goal_distance(start)
             out["final_goal_distance_m"] = world.goal_distance(final) if final else None

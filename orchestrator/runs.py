@@ -19,9 +19,13 @@ def run_scenario(
     run_id: str | None = None,
     execution: str | None = None,
     on_fault=None,
+    realtime_speed: float | None = None,
+    external: list[str] | None = None,
 ) -> dict:
     """Run ``plan``; always writes the summary (also after a fault, then re-raises).
 
+    ``realtime_speed`` paces simulated time to the wall clock (1.0 = real time); ``external``
+    components are not started but bridged on the bus (see :class:`Orchestrator`).
     ``on_fault(fault)`` is called the moment a component fault is detected, before the
     clean-up, the summary and the plot (the CLI prints its one-line error there).
 
@@ -40,7 +44,10 @@ def run_scenario(
             progress=progress,
             observers=[metrics.observe],
             on_fault=on_fault,
+            realtime_speed=realtime_speed,
         )
+        if external:
+            raise ValueError("external components need the bus (not --in-process)")
     elif execution == "bus":
         orchestrator = Orchestrator(
             plan,
@@ -51,6 +58,8 @@ def run_scenario(
             progress=progress,
             observers=[metrics.observe],
             on_fault=on_fault,
+            realtime_speed=realtime_speed,
+            external=external,
         )
     else:
         raise ValueError(f"execution must be 'bus' or 'in_process', got {execution!r}")

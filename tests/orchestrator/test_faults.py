@@ -9,6 +9,7 @@ import threading
 
 import pytest
 
+from components import bus
 from orchestrator.engine import ComponentFault, Orchestrator
 from orchestrator.graph import check
 from orchestrator.recording import read_messages
@@ -161,12 +162,15 @@ def test_ctrl_c_stops_every_component_and_keeps_the_recording(write_scenario, tm
         SCENARIO.format(parameters="{}", timeout=5.0).replace("5.0\n", "600\n", 1)
     )
     out = tmp_path / "interrupted"
+    endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
     process = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "run", str(path), "--out", str(out), "--quiet"],
+        [sys.executable, "-m", "orchestrator.cli", "run", str(path), "--out", str(out), "--quiet",
+         "--listen", endpoint],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-    )
+    )  # fmt: skip
+    observer = None
     try:
         deadline = time.monotonic() + 60
         run_id = None
@@ -174,10 +178,21 @@ def test_ctrl_c_stops_every_component_and_keeps_the_recording(write_scenario, tm
             run_id = running_run_id()
             time.sleep(0.1)
         assert run_id is not None, "the components did not start"
-        time.sleep(1.0)  # let it step for a while
+        # until it has stepped a while (seen on the bus: robust on a loaded machine)
+        samples = []
+        observer = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=[endpoint])
+        subscriber = observer.declare_subscriber(
+            f"hector/{run_id}/healthy/count", lambda sample: samples.append(1)
+        )
+        while len(samples) < 20 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        subscriber.undeclare()
+        assert len(samples) >= 20, "the run did not step"
         process.send_signal(signal.SIGINT)
         _, stderr = process.communicate(timeout=30)
     finally:
+        if observer is not None:
+            observer.close()
         if process.poll() is None:
             process.kill()
             process.wait()

@@ -1,0 +1,99 @@
+"""Real-time pacing and an external (free-running) block closing the loop over the bus."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import uuid
+
+import pytest
+
+from components import bus
+from orchestrator.recording import read_signals
+
+LOOP = """
+base_step: 0.01
+stop_time: 1.5
+components:
+  a: {component: counter}
+  g: {component: gain, parameters: {gain: 0.5}}
+  s: {component: sink}
+connections:
+  - {from: a.count, to: g.u}
+  - {from: g.y, to: s.value, delay: 0.05}
+"""
+
+
+def reap(process):
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGTERM)
+    try:
+        process.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+
+
+def hector(*args, **kwargs):
+    return subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", *args],
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+        **kwargs,
+    )
+
+
+def test_realtime_pacing_reports_its_worst_lag(write_scenario, tmp_path):
+    path = write_scenario(LOOP.replace("stop_time: 1.5", "stop_time: 0.6"))
+    run = hector("run", str(path), "--out", str(tmp_path / "out"), "--realtime", "--speed", "2",
+                 "--quiet", stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        _, stderr = run.communicate(timeout=120)
+    finally:
+        reap(run)
+    assert run.returncode == 0, stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["simulated_time_s"] == pytest.approx(0.6)
+    assert summary["wall_time_s"] >= 0.3  # paced: 0.6 simulated s at 2x take >= 0.3 s
+    assert summary["realtime_worst_lag_s"] >= 0.0
+
+
+def test_an_external_free_running_block_closes_the_loop(write_scenario, tmp_path):
+    path = write_scenario(LOOP)
+    run_id = uuid.uuid4().hex[:12]
+    endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
+    with open(tmp_path / "gain.log", "wb") as log:
+        gain = hector(
+            "component", "gain", "--free-running", "--trigger", "u",
+            "--input", f"u=hector/{run_id}/a/count", "--output", f"y=hector/{run_id}/g/y",
+            "--param", "gain=0.5", "--connect", endpoint, stdout=log, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    try:
+        run = hector(
+            "run", str(path), "--out", str(tmp_path / "out"), "--realtime", "--external", "g",
+            "--listen", endpoint, "--run-id", run_id, "--quiet",
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            stdout, stderr = run.communicate(timeout=120)
+        finally:
+            reap(run)
+        assert run.returncode == 0, stderr
+        assert f"g is external: it reads hector/{run_id}/a/count" in stdout
+        assert gain.poll() is None  # the free-running block is still up
+    finally:
+        reap(gain)
+    values = read_signals(tmp_path / "out" / "recording.mcap")
+    count = dict(values["/a/count"])
+    y = values["/g/y"]
+    assert len(y) >= 10, (tmp_path / "gain.log").read_text()  # most of 150 arrive in 1.5 s
+    for stamp, value in y:  # each is the external block's answer to the count of its stamp
+        assert float(value) == pytest.approx(0.5 * float(count[stamp]))
+    # the sink (stepped by the orchestrator) saw the external block's outputs
+    echoed = {float(v) for _, v in values["/s/echo"]}
+    assert echoed & {float(v) for _, v in y}
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["steps"]["g"] == 0 and summary["realtime_worst_lag_s"] >= 0.0
