@@ -1,0 +1,65 @@
+"""docs/protocol.md stays true: its free-running command and its Python robot-side example run
+against each other (the example's code is taken from the document as it is)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+import shlex
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from components import bus
+
+DOC = Path(__file__).resolve().parents[2] / "docs" / "protocol.md"
+
+
+def blocks(language: str) -> list[str]:
+    return re.findall(rf"```{language}\n(.*?)```", DOC.read_text(), flags=re.S)
+
+
+def test_the_documented_example_talks_to_the_documented_command(tmp_path):
+    (command_text,) = [b for b in blocks("bash") if "--free-running" in b]
+    (example,) = blocks("python")
+    endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
+    argv = shlex.split(command_text.replace("\\\n", " "))
+    argv = [endpoint if a == "tcp/127.0.0.1:7447" else a for a in argv]
+    assert argv[0] == ".venv/bin/hector" and "tcp/127.0.0.1:7447" not in argv
+    root = DOC.parents[1]
+    argv[0] = str(root / ".venv" / "bin" / "hector")
+    if not Path(argv[0]).exists():  # a venv elsewhere: the same CLI through this interpreter
+        import sys
+
+        argv[:1] = [sys.executable, "-m", "orchestrator.cli"]
+    argv += ["--alive-key", "doc/alive"]
+    with open(tmp_path / "vision.log", "wb") as log:
+        child = subprocess.Popen(
+            argv, cwd=root, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )  # fmt: skip
+    try:
+        probe = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=[endpoint])
+        deadline = time.monotonic() + 60
+        while not list(probe.liveliness().get("doc/alive", timeout=1.0)):
+            assert child.poll() is None, (tmp_path / "vision.log").read_text()
+            assert time.monotonic() < deadline, "the free-running vision block did not come up"
+        probe.close()
+        printed = io.StringIO()
+        with contextlib.redirect_stdout(printed):
+            exec(compile(example, str(DOC), "exec"), {"ENDPOINT": endpoint})  # noqa: S102
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGTERM)
+        child.wait(timeout=20)
+    match = re.match(
+        r"(\d+) commands, the last stamped (\d+) ns: forward (\S+) m/s", printed.getvalue()
+    )
+    assert match, printed.getvalue()
+    count, stamp, forward = int(match[1]), int(match[2]), float(match[3])
+    assert 30 <= count <= 40 and float(forward) == 0.2
+    assert (stamp - 1_000_000_000) % 50_000_000 == 0  # stamped with a frame's own time
+    assert child.returncode == 0
