@@ -236,3 +236,47 @@ def test_a_separate_scheduler_and_worker_give_the_local_rows(write_scenario, tmp
         for d in (tmp_path / "local", tmp_path / "remote")
     ]
     assert files[0] == files[1]
+
+
+def test_ctrl_c_keeps_the_finished_rows_and_exits_130(write_scenario, tmp_path):
+    """One quick run finishes, the others are still running: SIGINT to the sweep's process
+    group cancels them, keeps the finished row in results.csv, exits 130, leaves no run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = write_scenario(
+        COUNTING.replace('stop_when:\n  - {signal: c.count, op: ">=", value: 5}\n', "")
+    )
+    out = tmp_path / "sweep"
+    sweep = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "sweep", str(path), "--out", str(out),
+         "--vary", "stop_time=0.05,3000,3000", "--trials", "1", "--workers", "2"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        results = out / "results.csv"
+        while time.monotonic() < deadline:
+            if results.is_file() and len(results.read_text().splitlines()) >= 2:
+                break
+            assert sweep.poll() is None, sweep.communicate()
+            time.sleep(0.1)
+        else:
+            raise AssertionError("the quick run did not finish")
+        time.sleep(1.0)  # the long runs are under way
+        os.killpg(sweep.pid, signal.SIGINT)
+        _, stderr = sweep.communicate(timeout=60)
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+            sweep.wait()
+    assert sweep.returncode == 130, stderr
+    with open(out / "results.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    assert [r["stop_time"] for r in rows] == ["0.05"] and rows[0]["outcome"] == "time_limit"
+    leftovers = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
+    assert leftovers.stdout.strip() == ""  # no run of this sweep is left
