@@ -97,3 +97,44 @@ def test_an_external_free_running_block_closes_the_loop(write_scenario, tmp_path
     assert echoed & {float(v) for _, v in y}
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["steps"]["g"] == 0 and summary["realtime_worst_lag_s"] >= 0.0
+
+
+def test_free_running_vision_drives_the_simulated_robot(tmp_path):
+    """The co-simulation stands in for the robot (--realtime --external vision); a
+    free-running vision process on the documented keys closes the loop and the robot walks."""
+    from pathlib import Path
+
+    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"
+    run_id = uuid.uuid4().hex[:12]
+    endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
+    keys = [
+        "--camera-key", f"hector/{run_id}/renderer/image",
+        "--pose-key", f"hector/{run_id}/dynamics/body_pose",
+        "--command-key", f"hector/{run_id}/vision/command",
+    ]  # fmt: skip
+    with open(tmp_path / "vision.log", "wb") as log:
+        vision = hector("component", "vision", "--free-running", "--goal", "5,0", *keys,
+                        "--connect", endpoint, stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
+    try:
+        run = hector(
+            "run", str(scenario), "--out", str(tmp_path / "out"), "--realtime",
+            "--external", "vision", "--listen", endpoint, "--run-id", run_id, "--quiet",
+            "--set", "stop_time=5", "--set", "record.images=false",
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            _, stderr = run.communicate(timeout=180)
+        finally:
+            reap(run)
+        assert run.returncode == 0, stderr
+    finally:
+        reap(vision)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["steps"]["vision"] == 0 and summary["steps"]["renderer"] == 100
+    assert summary["path_length_m"] > 0.3, (tmp_path / "vision.log").read_text()  # it walked
+    commands = read_signals(tmp_path / "out" / "recording.mcap", ["/vision/command"])
+    assert len(commands["/vision/command"]) >= 40  # most of the 100 frames were answered
+    translating = [c for t, c in commands["/vision/command"] if t < 3_950_000_000]
+    assert translating and all(float(c[0]) == pytest.approx(0.2) for c in translating)
+    log_text = (tmp_path / "vision.log").read_text()
+    assert "0 duplicate, 0 out of order, 0 malformed" in log_text
