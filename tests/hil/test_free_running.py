@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from components import bus, wire
-from components.free_running import FreeRunner
+from components.free_running import FreeRunner, parse_goal
 from components.protocol import Causality, Component, ComponentDescription, Variable
 from components.vision.component import Vision
 
@@ -103,6 +103,9 @@ def test_vision_filters_use_the_frame_interval():
 
 
 def test_free_running_vision_on_the_bus(tmp_path):
+    """A stand-in robot publishes frames in wall-clock time (one duplicate, one out of order,
+    one malformed, one late): the block answers every accepted frame, stamped with it, with
+    exactly the command a local block fed the same frames computes."""
     prefix = f"test/{uuid.uuid4().hex[:8]}"
     port = bus.free_loopback_port()
     log_path = tmp_path / "vision.log"
@@ -122,44 +125,38 @@ def test_free_running_vision_on_the_bus(tmp_path):
     subscriber = session.declare_subscriber(
         f"{prefix}/command", lambda s: commands.append(s.payload.to_bytes())
     )
+    image = Variable("image", Causality.INPUT, "uint16", (400, 400), kind="image")
+    pose = Variable("body_pose", Causality.INPUT, "float64", (7,), kind="pose")
+    texture = np.random.default_rng(1).integers(100, 900, (400, 400)).astype(np.uint16)
+    sent = []  # (input, payload) in the order published
     try:
         deadline = time.monotonic() + 60
         while not list(session.liveliness().get(f"{prefix}/alive", timeout=1.0)):
             assert child.poll() is None, log_path.read_text()
             assert time.monotonic() < deadline, "free-running vision did not come up"
-        image = Variable("image", Causality.INPUT, "uint16", (400, 400), kind="image")
-        pose = Variable("body_pose", Causality.INPUT, "float64", (7,), kind="pose")
-        frames = np.random.default_rng(1).integers(100, 900, (400, 400)).astype(np.uint16)
-        session.put(f"{prefix}/pose", wire.encode(pose, [0, 0, 0.3, 0, 0, 0, 1], 0))
-        # warm-up frames until the first command comes back (declarations have propagated)
+        camera = session.declare_publisher(f"{prefix}/camera")
+        poses = session.declare_publisher(f"{prefix}/pose")
+        while not (camera.matching_status.matching and poses.matching_status.matching):
+            assert time.monotonic() < deadline, "the block's subscribers were not matched"
+            time.sleep(0.02)
+        payload = wire.encode(pose, [0, 0, 0.3, 0, 0, 0, 1], 0)
+        poses.put(payload)
+        sent.append(("body_pose", payload))
+        time.sleep(0.1)  # the pose before the first frame (two publishers, two streams)
         t_ns = 0
-        while not commands:
-            t_ns += 50 * MS
-            session.put(
-                f"{prefix}/camera", wire.encode(image, np.roll(frames, t_ns // MS, 1), t_ns)
-            )
+        shifts = [50] * 8 + [0, -20, None, 120] + [50] * 4  # ms after the last frame
+        for k, shift in enumerate(shifts):
+            if shift is None:
+                payload = b"not a frame"
+            else:
+                payload = wire.encode(image, np.roll(texture, 2 * k, axis=1), t_ns + shift * MS)
+                t_ns = max(t_ns, t_ns + shift * MS)
+            camera.put(payload)
+            sent.append(("image", payload))
             time.sleep(0.05)
-            assert time.monotonic() < deadline, "no command came back"
-        time.sleep(0.3)
-        before = len(commands)
-        sent = []
-        for step, stamp_shift in enumerate((50, 0, -20, None, 120, 50)):  # ms after the last
-            if stamp_shift is None:
-                session.put(f"{prefix}/camera", b"not a frame")
-                continue
-            stamp = t_ns + stamp_shift * MS
-            session.put(f"{prefix}/camera", wire.encode(image, np.roll(frames, step, 0), stamp))
-            if stamp > t_ns:
-                sent.append(stamp)
-                t_ns = stamp
+        accepted = sum(1 for s in shifts if s is not None and s > 0)
+        while len(commands) < accepted and time.monotonic() < deadline:
             time.sleep(0.05)
-        deadline = time.monotonic() + 20
-        while len(commands) < before + len(sent) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        stamps = [decoded(c)[1] for c in commands[before:]]
-        assert stamps == sent  # one command per accepted frame, stamped with the frame's time
-        values = [decoded(c)[0] for c in commands]
-        assert all(v.shape == (2,) and v[0] == pytest.approx(0.2) for v in values)  # translating
         assert child.poll() is None  # bad frames did not kill it
     finally:
         subscriber.undeclare()
@@ -171,6 +168,11 @@ def test_free_running_vision_on_the_bus(tmp_path):
         except subprocess.TimeoutExpired:
             os.killpg(child.pid, signal.SIGKILL)
             child.wait()
+    local = FreeRunner(Vision, "image", world=parse_goal("10,0"), log=lambda line: None,
+                       outputs=["command"])  # fmt: skip
+    expected = [out["command"] for name, p in sent if (out := local.on_sample(name, p))]
+    assert len(expected) == accepted == 13
+    assert commands == expected  # byte for byte, stamps included
     assert child.returncode == 0
     text = log_path.read_text()
     assert text.count("dropped a duplicate") == 1 and text.count("dropped an out-of-order") == 1
