@@ -177,6 +177,16 @@ def cmd_run(args) -> int:
         print(f"error: {fault}", file=sys.stderr, flush=True)
         fault.reported = True
 
+    live = None
+    if args.live:
+        from orchestrator.live import LiveView
+
+        live = LiveView(plan.descriptions, host=args.live_host, port=args.live_port)
+        try:
+            live.start()
+        except RuntimeError as error:
+            raise ProblemsError([Problem("--live-port", str(error), "pick a free port")]) from None
+        print(f"live view: {live.url} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
     try:
         summary = run_scenario(
             plan,
@@ -189,6 +199,7 @@ def cmd_run(args) -> int:
             realtime_speed=speed,
             external=external,
             run_id=run_id,
+            live=live,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -196,6 +207,8 @@ def cmd_run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
+        if live is not None:
+            live.close()
     print(
         f"{summary['outcome']}: {summary['reason']} at t = {summary['simulated_time_s']:.2f} s "
         f"(wall {summary['wall_time_s']:.1f} s, path {summary['path_length_m']:.2f} m)"
@@ -433,6 +446,11 @@ def build_parser() -> argparse.ArgumentParser:
         "from, and publishes its outputs on, the run's output keys (needs --realtime)",
     )
     p.add_argument("--run-id", help="the run's key prefix hector/<run-id>/ (default: random)")
+    p.add_argument(
+        "--live", action="store_true", help="serve the run on a Foxglove WebSocket while it runs"
+    )
+    p.add_argument("--live-port", type=int, default=8765, help="live view port (8765)")
+    p.add_argument("--live-host", default="127.0.0.1", help="live view address (127.0.0.1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser(

@@ -123,6 +123,7 @@ class Orchestrator:
         on_fault: Callable[[ComponentFault], None] | None = None,
         realtime_speed: float | None = None,
         external: list[str] | None = None,
+        live=None,
     ):
         self.plan = plan
         self.scenario = plan.scenario
@@ -149,6 +150,8 @@ class Orchestrator:
         if unknown:
             raise ValueError(f"external components {unknown} are not in the scenario")
         self._arrivals: queue.Queue = queue.Queue()
+        #: an :class:`orchestrator.live.LiveView` (or None) offered every output sample
+        self.live = live
         self._external_subscribers: list = []
         self.processes: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
@@ -418,6 +421,8 @@ class Orchestrator:
         for port in ports:
             key = (name, port.name)
             self.history[key].add(stamp, port.payload)
+            if self.live is not None:
+                self.live.publish(name, port.name, port.payload, stamp)
             if self.recorder is not None and key in self._recorded:
                 if self._samples[key] % self._recorded[key] == 0:
                     self.recorder.write(name, port.name, port.payload, stamp, step_t_ns)

@@ -39,6 +39,7 @@ class InProcessOrchestrator(Orchestrator):
         record=True,
         on_fault=None,
         realtime_speed=None,
+        live=None,
     ):
         super().__init__(
             plan,
@@ -49,6 +50,7 @@ class InProcessOrchestrator(Orchestrator):
             record=record,
             on_fault=on_fault,
             realtime_speed=realtime_speed,
+            live=live,
         )
         self.hosts: dict[str, ComponentHost] = {}
         #: wall seconds spent in each component's life-cycle calls (model + its encode/decode)

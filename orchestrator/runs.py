@@ -21,6 +21,7 @@ def run_scenario(
     on_fault=None,
     realtime_speed: float | None = None,
     external: list[str] | None = None,
+    live=None,
 ) -> dict:
     """Run ``plan``; always writes the summary (also after a fault, then re-raises).
 
@@ -45,6 +46,7 @@ def run_scenario(
             observers=[metrics.observe],
             on_fault=on_fault,
             realtime_speed=realtime_speed,
+            live=live,
         )
         if external:
             raise ValueError("external components need the bus (not --in-process)")
@@ -60,6 +62,7 @@ def run_scenario(
             on_fault=on_fault,
             realtime_speed=realtime_speed,
             external=external,
+            live=live,
         )
     else:
         raise ValueError(f"execution must be 'bus' or 'in_process', got {execution!r}")

@@ -1,0 +1,84 @@
+"""hector run --live: a Foxglove WebSocket client sees the run's channels while it runs and
+decodes its messages with the advertised schemas."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+from google.protobuf import descriptor_pool, message_factory
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from websockets.sync.client import connect
+
+from components import bus
+
+COUNTING = """
+base_step: 0.01
+stop_time: 4.0
+components:
+  c: {component: counter}
+"""
+
+
+def message_class(channel):
+    pool = descriptor_pool.DescriptorPool()
+    for file in FileDescriptorSet.FromString(base64.b64decode(channel["schema"])).file:
+        pool.Add(file)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
+
+
+def test_a_websocket_client_follows_the_run(write_scenario, tmp_path):
+    port = bus.free_loopback_port()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", str(write_scenario(COUNTING)),
+         "--out", str(tmp_path / "out"), "--realtime", "--live", "--live-port", str(port),
+         "--quiet"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                socket = connect(
+                    f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"], open_timeout=5
+                )
+                break
+            except OSError:
+                assert run.poll() is None, run.communicate()
+                assert time.monotonic() < deadline, "the live view did not come up"
+                time.sleep(0.1)
+        with socket:
+            channels = {}
+            while "/c/count" not in channels:
+                message = json.loads(socket.recv(timeout=10))
+                if message["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in message["channels"]})
+            count = channels["/c/count"]
+            assert count["encoding"] == "protobuf" and count["schemaName"] == "hector.Tensor"
+            socket.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": 7, "channelId": count["id"]}]}))  # fmt: skip
+            Tensor = message_class(count)
+            samples = []
+            while len(samples) < 5:
+                frame = socket.recv(timeout=10)
+                if isinstance(frame, bytes) and frame[0] == 1:  # message data
+                    subscription, stamp = struct.unpack_from("<IQ", frame, 1)
+                    assert subscription == 7
+                    decoded = Tensor.FromString(frame[13:])
+                    samples.append((stamp, decoded.timestamp_ns, decoded.values[0]))
+        for stamp, inner_stamp, value in samples:  # count(t) = t / 10 ms, stamped t
+            assert stamp == inner_stamp and abs(value - stamp / 10_000_000) < 1e-9
+        assert samples == sorted(samples)
+        _, stderr = run.communicate(timeout=60)
+        assert run.returncode == 0, stderr
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
