@@ -61,11 +61,11 @@ def test_vision_replayed_from_a_closed_loop_is_bit_identical(closed_loop, tmp_pa
 def test_changed_parameters_are_reported_per_output(closed_loop, tmp_path):
     done = cli(
         "replay", str(closed_loop), "--component", "vision", "--out", str(tmp_path),
-        "--set", "vision.threshold=3",
+        "--set", "vision.gain=2",
     )  # fmt: skip
     assert done.returncode == 1, done.stderr
     lines = {line.split(":")[0]: line for line in done.stdout.splitlines()}
-    assert "differ, first at t = " in lines["w"]  # W depends on n0
+    assert "differ, first at t = " in lines["w"]  # W depends on g
     assert "all identical" in lines["nearness"]  # the EMD map does not
     assert done.stdout.splitlines()[-1].startswith("DIFFERENT: 20 steps of vision")
 
