@@ -16,7 +16,6 @@ sweeps and the one to use in a debugger (every component's code runs on this thr
 
 from __future__ import annotations
 
-import json
 import time
 
 from components import wire
@@ -29,29 +28,15 @@ class InProcessOrchestrator(Orchestrator):
 
     execution = "in_process"
 
-    def __init__(
-        self,
-        plan,
-        out_dir,
-        run_id=None,
-        progress=None,
-        observers=None,
-        record=True,
-        on_fault=None,
-        realtime_speed=None,
-        live=None,
-    ):
-        super().__init__(
-            plan,
-            out_dir,
-            run_id=run_id,
-            progress=progress,
-            observers=observers,
-            record=record,
-            on_fault=on_fault,
-            realtime_speed=realtime_speed,
-            live=live,
-        )
+    #: engine options that only mean something on the bus
+    BUS_ONLY = ("listen", "connect", "external")
+
+    def __init__(self, plan, out_dir, **options):
+        """``options`` as for :class:`Orchestrator`, less the bus-only ones (:data:`BUS_ONLY`)."""
+        given = sorted(k for k in self.BUS_ONLY if options.get(k))
+        if given:
+            raise ValueError(f"an in-process run has no bus: {', '.join(given)} need the bus")
+        super().__init__(plan, out_dir, **options)
         self.hosts: dict[str, ComponentHost] = {}
         #: wall seconds spent in each component's life-cycle calls (model + its encode/decode)
         self.call_seconds: dict[str, float] = dict.fromkeys(plan.descriptions, 0.0)
@@ -80,10 +65,6 @@ class InProcessOrchestrator(Orchestrator):
                     results[name] = host.step(request)
                 elif op == "setup":
                     results[name] = host.setup(request)
-                elif op == "describe":
-                    given = json.loads(request.decode() if request else "{}")
-                    host.describe(given)
-                    results[name] = []
                 elif op == "terminate":
                     host.terminate()
                     results[name] = []

@@ -37,35 +37,22 @@ def run_scenario(
     out_dir = Path(out_dir)
     metrics = RunMetrics(plan.scenario)
     execution = execution or plan.scenario.execution
-    if execution == "in_process":
-        orchestrator = InProcessOrchestrator(
-            plan,
-            out_dir,
-            run_id=run_id,
-            progress=progress,
-            observers=[metrics.observe],
-            on_fault=on_fault,
-            realtime_speed=realtime_speed,
-            live=live,
-        )
-        if external:
-            raise ValueError("external components need the bus (not --in-process)")
-    elif execution == "bus":
-        orchestrator = Orchestrator(
-            plan,
-            out_dir,
-            run_id=run_id,
-            listen=listen,
-            connect=connect,
-            progress=progress,
-            observers=[metrics.observe],
-            on_fault=on_fault,
-            realtime_speed=realtime_speed,
-            external=external,
-            live=live,
-        )
-    else:
+    engines = {"in_process": InProcessOrchestrator, "bus": Orchestrator}
+    if execution not in engines:
         raise ValueError(f"execution must be 'bus' or 'in_process', got {execution!r}")
+    options = {
+        "run_id": run_id,
+        "progress": progress,
+        "observers": [metrics.observe],
+        "on_fault": on_fault,
+        "realtime_speed": realtime_speed,
+        "live": live,
+    }
+    if execution == "bus":
+        options.update(listen=listen, connect=connect, external=external)
+    elif external:
+        raise ValueError("external components need the bus (not --in-process)")
+    orchestrator = engines[execution](plan, out_dir, **options)
     fault = None
     try:
         orchestrator.run(lambda t_ns: metrics.verdict(orchestrator.latest))
