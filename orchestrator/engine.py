@@ -70,7 +70,7 @@ class RunResult:
     worst_lag_s: float | None = None  # realtime runs: the largest lag behind the wall clock
 
 
-class _History:
+class History:
     """Samples of one output: sorted stamps and payloads, with zero-order-hold lookup."""
 
     __slots__ = ("stamps", "payloads", "keep_ns")
@@ -104,6 +104,39 @@ class _History:
         if index > 0:
             del self.stamps[:index]
             del self.payloads[:index]
+
+
+def world_to_json(scenario) -> str:
+    """The scenario's world as the JSON a setup request carries ("" without a world)."""
+    return json.dumps(scenario.world.to_dict()) if scenario.world else ""
+
+
+def setup_request(plan: Plan, name: str, run_id: str, world_json: str) -> wire.SetupRequest:
+    """The setup request of component ``name`` of ``plan`` (parameters, seed, world, period)."""
+    return wire.SetupRequest(
+        run_id=run_id,
+        seed=plan.scenario.seed,
+        start_ns=0,
+        parameters_json=json.dumps(plan.scenario.components[name].effective_parameters()),
+        world_json=world_json,
+        period_ns=plan.periods_ns[name],
+    )
+
+
+def start_payloads(plan: Plan, consumer: str) -> dict[str, bytes]:
+    """Encoded start values of ``consumer``'s inputs, used until their producer's first sample:
+    the input's own start value, else its producer's output start value."""
+    connected = {c.target.variable: c for c in plan.inputs_by_consumer[consumer]}
+    payloads = {}
+    for name, variable in plan.descriptions[consumer].inputs.items():
+        start = variable.start_array()
+        connection = connected.get(name)
+        if start is None and connection is not None:
+            source = connection.source
+            start = plan.variable(source.component, source.variable).start_array()
+        if start is not None:
+            payloads[name] = wire.encode(variable, start, 0)
+    return payloads
 
 
 class Orchestrator:
@@ -287,22 +320,14 @@ class Orchestrator:
         self.recorder.metadata("periods_ns", {n: str(p) for n, p in self.plan.periods_ns.items()})
 
     def _setup_all(self, deadline: float) -> None:
-        world_json = json.dumps(self.scenario.world.to_dict()) if self.scenario.world else ""
-        requests = {}
-        for name in self.plan.descriptions:
-            if name in self.external:
-                continue
-            request = wire.SetupRequest(
-                run_id=self.run_id,
-                seed=self.scenario.seed,
-                start_ns=0,
-                parameters_json=json.dumps(self.scenario.components[name].effective_parameters()),
-                world_json=world_json,
-                period_ns=self.plan.periods_ns[name],
-            )
-            requests[name] = request
+        world_json = world_to_json(self.scenario)
+        requests = {
+            name: setup_request(self.plan, name, self.run_id, world_json)
+            for name in self.plan.descriptions
+            if name not in self.external
+        }
         replies = self._call("setup", requests, max(1.0, deadline - time.monotonic()), t_ns=0)
-        self.history: dict[tuple[str, str], _History] = {}
+        self.history: dict[tuple[str, str], History] = {}
         keep = {}
         for connections in self.plan.inputs_by_consumer.values():
             for c in connections:
@@ -310,7 +335,7 @@ class Orchestrator:
                 keep[key] = max(keep.get(key, 0), c.delay_ns)
         for name, description in self.plan.descriptions.items():
             for output in description.outputs:
-                self.history[(name, output)] = _History(keep.get((name, output), 0))
+                self.history[(name, output)] = History(keep.get((name, output), 0))
         for name in self.plan.descriptions:  # fixed order: deterministic recording
             self._store(name, replies.get(name, []), 0, 0)
         self._fallbacks = self._start_payloads()
@@ -318,15 +343,9 @@ class Orchestrator:
     def _start_payloads(self) -> dict[tuple[str, str], bytes]:
         """Encoded start values for inputs, used until their producer's first sample."""
         fallbacks = {}
-        for consumer, inputs in self._input_plan.items():
-            variables = self.plan.descriptions[consumer].inputs
-            for name, _, connection in inputs:
-                start = variables[name].start_array()
-                if start is None and connection is not None:
-                    source = connection.source
-                    start = self.plan.variable(source.component, source.variable).start_array()
-                if start is not None:
-                    fallbacks[(consumer, name)] = wire.encode(variables[name], start, 0)
+        for consumer in self._input_plan:
+            for name, payload in start_payloads(self.plan, consumer).items():
+                fallbacks[(consumer, name)] = payload
         return fallbacks
 
     # ------------------------------------------------------------------ stepping
@@ -488,16 +507,16 @@ class Orchestrator:
                 return
             variable = self.plan.descriptions[name].outputs[output]
             try:
-                wire.decode(variable, payload)
-                _, stamp = wire.decode_with_time(variable.kind, payload)
+                _, stamp = wire.decode_checked(variable, payload)
             except Exception:
                 continue
             self._store(name, [wire.Port(name=output, payload=payload)], t_ns, stamp)
 
     def step_tick(self, t_ns: int) -> None:
+        due = tuple(self.plan.due(t_ns))
         if self.external:
             self._take_external_arrivals(t_ns)
-        due = tuple(n for n in self.plan.due(t_ns) if n not in self.external)
+            due = tuple(n for n in due if n not in self.external)
         waves = self._waves.get(due)
         if waves is None:  # the due sets repeat with the periods' least common multiple
             waves = self._waves[due] = self.plan.waves(list(due))

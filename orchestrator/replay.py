@@ -16,7 +16,7 @@ component's recorded outputs; its unrecorded ones are produced but not compared.
 
 from __future__ import annotations
 
-import bisect
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +26,7 @@ import numpy as np
 from components import wire
 from components.problems import Problem, ProblemsError
 from components.runner import ComponentHost, load_class
+from orchestrator.engine import History, setup_request, start_payloads, world_to_json
 from orchestrator.graph import check
 from orchestrator.recording import Recorder, read_messages, read_metadata, topic
 from orchestrator.scenario import apply_overrides, parse_scenario
@@ -78,18 +79,6 @@ class ReplayReport:
         return out
 
 
-class _Samples:
-    """Recorded samples of one output: stamps ascending, the last payload written per stamp."""
-
-    def __init__(self, samples: dict[int, bytes]):
-        self.stamps = sorted(samples)
-        self.payloads = [samples[s] for s in self.stamps]
-
-    def at(self, t_ns: int) -> bytes | None:
-        index = bisect.bisect_right(self.stamps, t_ns) - 1
-        return self.payloads[index] if index >= 0 else None
-
-
 def replay(
     recording: str | Path, component: str, out_dir: str | Path, overrides: list[str] | None = None
 ) -> ReplayReport:
@@ -117,7 +106,7 @@ def replay(
     problems = apply_overrides(resolved, list(overrides or []), scenario_file)
     base_dir = Path(scenario_file).parent if scenario_file else recording.parent
     scenario = parse_scenario(resolved, file=scenario_file, base_dir=base_dir, problems=problems)
-    plan = check(scenario)
+    plan = check(dataclasses.replace(scenario, seed=seed))  # the run's seed (--seed included)
     if component not in plan.descriptions:
         raise ProblemsError(
             [
@@ -133,13 +122,15 @@ def replay(
     channels = {name for name, _, _, _ in read_messages(recording)}
     problems = []
     connections = {c.target.variable: c for c in plan.inputs_by_consumer[component]}
-    sources: dict[str, _Samples] = {}
+    sources: dict[str, History] = {}
     wanted = {topic(c.source.component, c.source.variable) for c in connections.values()}
     recorded_outputs = {topic(component, name) for name in description.outputs} & channels
-    samples: dict[str, dict[int, bytes]] = {name: {} for name in wanted | recorded_outputs}
+    # the orchestrator's own history: a later sample of the same stamp replaces the earlier
+    samples = {name: History(keep_ns=0) for name in wanted}
     recorded_sequence: dict[str, list[tuple[int, bytes]]] = {t: [] for t in recorded_outputs}
-    for name, _, log_time, payload in read_messages(recording, sorted(samples)):
-        samples[name][log_time] = payload
+    for name, _, log_time, payload in read_messages(recording, sorted(wanted | recorded_outputs)):
+        if name in samples:
+            samples[name].add(log_time, payload)
         if name in recorded_sequence:
             recorded_sequence[name].append((log_time, payload))
     every = {(r.component, r.variable): n for r, n in scenario.record.every.items()}
@@ -166,7 +157,7 @@ def replay(
                 )
             )
         else:
-            sources[input_name] = _Samples(samples[key])
+            sources[input_name] = samples[key]
     if not recorded_outputs:
         problems.append(
             Problem(
@@ -182,23 +173,8 @@ def replay(
     period = plan.periods_ns[component]
     end_ns = max(t for name in recorded_outputs for t, _ in recorded_sequence[name])
     host = ComponentHost(load_class(scenario.components[component].class_spec), component)
-    world_json = json.dumps(scenario.world.to_dict()) if scenario.world else ""
-    request = wire.SetupRequest(
-        run_id="replay",
-        seed=seed,
-        start_ns=0,
-        parameters_json=json.dumps(scenario.components[component].effective_parameters()),
-        world_json=world_json,
-        period_ns=period,
-    )
-    fallbacks = {}
-    for input_name, variable in description.inputs.items():
-        start = variable.start_array()
-        if start is None and input_name in connections:
-            source = connections[input_name].source
-            start = plan.variable(source.component, source.variable).start_array()
-        if start is not None:
-            fallbacks[input_name] = wire.encode(variable, start, 0)
+    request = setup_request(plan, component, "replay", world_to_json(scenario))
+    fallbacks = start_payloads(plan, component)
     schemas = {name: wire.schema_name(v) for name, v in description.inputs.items()}
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,7 @@ __all__ = [
     "StepRequest",
     "Tensor",
     "decode",
+    "decode_checked",
     "encode",
     "file_descriptor_set",
     "schema_name",
@@ -100,13 +101,19 @@ def encode(variable: Variable, value, t_ns: int, frame_id: str = "") -> bytes:
 
 def decode(variable: Variable, payload: bytes) -> np.ndarray:
     """Decode bytes produced by :func:`encode` back to an array of the variable's dtype/shape."""
-    array, _ = decode_with_time(variable.kind, payload)
+    return decode_checked(variable, payload)[0]
+
+
+def decode_checked(variable: Variable, payload: bytes) -> tuple[np.ndarray, int]:
+    """(array, sample time [ns]) of a payload of ``variable``; ValueError unless the array has
+    the variable's dtype and shape."""
+    array, t_ns = decode_with_time(variable.kind, payload)
     if array.dtype != np.dtype(variable.dtype) or array.shape != variable.shape:
         raise ValueError(
             f"{variable.name}: received {array.dtype}{list(array.shape)}, "
             f"expected {variable.type_signature()}"
         )
-    return array
+    return array, t_ns
 
 
 def decode_with_time(kind: str, payload: bytes) -> tuple[np.ndarray, int]:
