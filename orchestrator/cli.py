@@ -127,12 +127,13 @@ def cmd_run(args) -> int:
     if problems:
         raise ProblemsError(problems)
     run_id = args.run_id
-    for name in external:
+    if external:
         import uuid
 
         from components import bus
 
         run_id = run_id or uuid.uuid4().hex[:12]
+    for name in external:
         sources = sorted(
             {
                 bus.output_key(run_id, c.source.component, c.source.variable)
