@@ -3,8 +3,6 @@ samples dropped and counted, on real Zenoh sessions for the vision block."""
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -102,7 +100,7 @@ def test_vision_filters_use_the_frame_interval():
     assert results[0] > 0 and results[1] > 0 and results[0] != results[1]
 
 
-def test_free_running_vision_on_the_bus(tmp_path):
+def test_free_running_vision_on_the_bus(tmp_path, reap):
     """A stand-in robot publishes frames in wall-clock time (one duplicate, one out of order,
     one malformed, one late): the block answers every accepted frame, stamped with it, with
     exactly the command a local block fed the same frames computes."""
@@ -161,13 +159,7 @@ def test_free_running_vision_on_the_bus(tmp_path):
     finally:
         subscriber.undeclare()
         session.close()
-        if child.poll() is None:
-            os.killpg(child.pid, signal.SIGTERM)
-        try:
-            child.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(child.pid, signal.SIGKILL)
-            child.wait()
+        reap(child)
     local = FreeRunner(Vision, "image", world=parse_goal("10,0"), log=lambda line: None,
                        outputs=["command"])  # fmt: skip
     expected = [out["command"] for name, p in sent if (out := local.on_sample(name, p))]

@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 import re
 import shlex
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -22,7 +20,7 @@ def blocks(language: str) -> list[str]:
     return re.findall(rf"```{language}\n(.*?)```", DOC.read_text(), flags=re.S)
 
 
-def test_the_documented_example_talks_to_the_documented_command(tmp_path):
+def test_the_documented_example_talks_to_the_documented_command(tmp_path, reap):
     (command_text,) = [b for b in blocks("bash") if "--free-running" in b]
     (example,) = blocks("python")
     endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
@@ -52,9 +50,7 @@ def test_the_documented_example_talks_to_the_documented_command(tmp_path):
         with contextlib.redirect_stdout(printed):
             exec(compile(example, str(DOC), "exec"), {"ENDPOINT": endpoint})  # noqa: S102
     finally:
-        if child.poll() is None:
-            os.killpg(child.pid, signal.SIGTERM)
-        child.wait(timeout=20)
+        reap(child)
     match = re.match(
         r"(\d+) commands, the last stamped (\d+) ns: forward (\S+) m/s", printed.getvalue()
     )

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import uuid
@@ -27,16 +25,6 @@ connections:
 """
 
 
-def reap(process):
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGTERM)
-    try:
-        process.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
-
-
 def hector(*args, **kwargs):
     return subprocess.Popen(
         [sys.executable, "-m", "orchestrator.cli", *args],
@@ -46,7 +34,7 @@ def hector(*args, **kwargs):
     )
 
 
-def test_realtime_pacing_reports_its_worst_lag(write_scenario, tmp_path):
+def test_realtime_pacing_reports_its_worst_lag(write_scenario, tmp_path, reap):
     path = write_scenario(LOOP.replace("stop_time: 1.5", "stop_time: 0.6"))
     run = hector("run", str(path), "--out", str(tmp_path / "out"), "--realtime", "--speed", "2",
                  "--quiet", stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -61,7 +49,7 @@ def test_realtime_pacing_reports_its_worst_lag(write_scenario, tmp_path):
     assert summary["realtime_worst_lag_s"] >= 0.0
 
 
-def test_an_external_free_running_block_closes_the_loop(write_scenario, tmp_path):
+def test_an_external_free_running_block_closes_the_loop(write_scenario, tmp_path, reap):
     path = write_scenario(LOOP)
     run_id = uuid.uuid4().hex[:12]
     endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
@@ -99,7 +87,7 @@ def test_an_external_free_running_block_closes_the_loop(write_scenario, tmp_path
     assert summary["steps"]["g"] == 0 and summary["realtime_worst_lag_s"] >= 0.0
 
 
-def test_free_running_vision_drives_the_simulated_robot(tmp_path):
+def test_free_running_vision_drives_the_simulated_robot(tmp_path, reap):
     """The co-simulation stands in for the robot (--realtime --external vision); a
     free-running vision process on the documented keys closes the loop and the robot walks."""
     from pathlib import Path

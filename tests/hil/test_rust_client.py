@@ -4,10 +4,8 @@ messages) talks to a free-running vision block: frames out, commands back."""
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -22,7 +20,7 @@ CLIENT = Path(__file__).resolve().parents[2] / "examples" / "rust_client"
 
 
 @pytest.mark.slow
-def test_rust_client_gets_a_command_for_every_frame(tmp_path):
+def test_rust_client_gets_a_command_for_every_frame(tmp_path, reap):
     cargo = shutil.which("cargo") or str(Path.home() / ".cargo" / "bin" / "cargo")
     if not Path(cargo).exists():
         pytest.fail("cargo is not installed: install Rust (rustup) to run this opt-in test")
@@ -54,9 +52,7 @@ def test_rust_client_gets_a_command_for_every_frame(tmp_path):
              "40"], capture_output=True, text=True, timeout=120,
         )  # fmt: skip
     finally:
-        if vision.poll() is None:
-            os.killpg(vision.pid, signal.SIGTERM)
-        vision.wait(timeout=20)
+        reap(vision)
     assert run.returncode == 0, run.stderr
     assert run.stdout.splitlines()[-1] == "40 commands for 40 frames", run.stdout
     stamps = [int(m) for m in re.findall(r"command t=(\d+) ns forward=0.2 m/s", run.stdout)]
