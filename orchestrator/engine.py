@@ -1,11 +1,16 @@
 """The lockstep orchestrator: starts every component as its own process, steps them over Zenoh,
 routes outputs to inputs, records everything, decides when the run ends, and cleans up.
 
-Faults: a component process that exits, or whose liveliness token disappears, is detected within
-a poll interval (0.05 s) while the orchestrator waits for it; one that misses its per-step
-deadline (``step_timeout``) is detected at the deadline. Either raises :class:`ComponentFault`
-naming the component; the run ends non-zero, every child is reaped, and the recording written
-so far is finished and readable.
+Faults: a component process that exits is detected at once (zenoh closes the pending query
+when its session goes; the liveliness token goes with it); one whose process is stopped (state
+``T``: SIGSTOP, a job-control stop) while a query to it is outstanding is detected by the
+process watchdog within ``STOPPED_GRACE_S`` + one watchdog period and is then killed so that the
+pending query returns; any other hang (a busy loop, a deadlock, a stopped process on another
+machine) is caught at its per-step deadline (``step_timeout``) or when its zenoh lease expires,
+whichever comes first. Each raises :class:`ComponentFault` naming the component and what
+happened; the run ends non-zero, every child is reaped, and the recording written so far is
+finished and readable. A process stopped by a debugger (state ``t``) is left alone: only the
+step deadline applies to it.
 """
 
 from __future__ import annotations
@@ -32,6 +37,10 @@ from orchestrator.graph import Plan
 from orchestrator.recording import Recorder
 
 POLL_S = 0.05
+#: a component process stopped (state T) this long while a query to it is outstanding is hung
+STOPPED_GRACE_S = 1.0
+#: how often the watchdog looks at the component processes' states
+WATCHDOG_PERIOD_S = 0.2
 
 #: set by :func:`request_stop` (the CLI's Ctrl-C / SIGTERM handler); the lockstep loop checks
 #: it between ticks, so an interrupted run ends at a tick boundary, never inside a call
@@ -204,6 +213,14 @@ class Orchestrator:
                 (name, wire.schema_name(variable), connected.get(name))
                 for name, variable in description.inputs.items()
             ]
+        #: the query outstanding now, as (operation, t_ns, component names), for the watchdog
+        self._outstanding: tuple[str, int, frozenset[str]] | None = None
+        #: components the watchdog found stopped and killed -> what it saw
+        self._hung: dict[str, str] = {}
+        self._watchdog_stop = threading.Event()
+        self._watchdog: threading.Thread | None = None
+        #: the recording's samples of the tick being stepped (written when it completes)
+        self._tick_records: list[tuple] | None = None
         self._waves: dict[tuple[str, ...], list[list[str]]] = {}  # due set -> waves
         self._recorded = self._recorded_signals()
         self._samples: dict[tuple[str, str], int] = dict.fromkeys(self._recorded, 0)
@@ -274,6 +291,8 @@ class Orchestrator:
                     env=env,
                     start_new_session=True,  # own process group: we always reap it ourselves
                 )
+        self._watchdog = threading.Thread(target=self._watch_processes, daemon=True)
+        self._watchdog.start()
         deadline = time.monotonic() + self.scenario.startup_timeout_s
         while set(self.processes) - self._alive:
             self._check_processes()
@@ -349,14 +368,45 @@ class Orchestrator:
         return fallbacks
 
     # ------------------------------------------------------------------ stepping
+    def _watch_processes(self) -> None:
+        """Watchdog thread: a component process that stays stopped (state T) for
+        ``STOPPED_GRACE_S`` while a query to it is outstanding cannot answer; kill it, so that
+        zenoh closes the pending query at once, and remember why for the fault message."""
+        stopped_since: dict[str, float] = {}
+        while not self._watchdog_stop.wait(WATCHDOG_PERIOD_S):
+            now = time.monotonic()
+            for name, process in list(self.processes.items()):
+                if process_state(process.pid) == "T":
+                    stopped_since.setdefault(name, now)
+                else:
+                    stopped_since.pop(name, None)
+            outstanding = self._outstanding
+            if outstanding is None:
+                continue
+            op, t_ns, names = outstanding
+            for name in sorted(names & set(stopped_since)):
+                stopped_s = now - stopped_since[name]
+                if stopped_s >= STOPPED_GRACE_S and name not in self._hung:
+                    self._hung[name] = (
+                        f"component {name!r} did not answer {op} at t = {t_ns / 1e9:.3f} s: its "
+                        f"process {self.processes[name].pid} is stopped (state T, e.g. SIGSTOP) "
+                        f"for {stopped_s:.1f} s; killed it (log: {self.logs[name]})"
+                    )
+                    _signal_group(self.processes[name], signal.SIGKILL)
+
     def _check_processes(self, suspect: str | None = None, grace_s: float = 0.0) -> None:
-        """Raise ComponentFault for a component process that has exited or whose liveliness
-        token is gone; first give ``suspect`` up to ``grace_s`` to finish exiting."""
+        """Raise ComponentFault for a component the watchdog found hung, a component process
+        that has exited or whose liveliness token is gone; first give ``suspect`` up to
+        ``grace_s`` to finish exiting."""
+        for name, message in self._hung.items():
+            raise ComponentFault(name, message)
         if suspect is not None and grace_s > 0:
             try:
                 self.processes[suspect].wait(timeout=grace_s)
             except subprocess.TimeoutExpired:
                 pass
+        for name in self._hung:  # found while we waited
+            raise ComponentFault(name, self._hung[name])
         for name, process in self.processes.items():
             code = process.poll()
             if code is not None:
@@ -383,6 +433,15 @@ class Orchestrator:
         when the component's session goes away (a dead process).
         """
         assert self.session is not None
+        self._outstanding = (op, t_ns, frozenset(requests))
+        try:
+            return self._call_outstanding(op, requests, timeout_s, t_ns)
+        finally:
+            self._outstanding = None
+
+    def _call_outstanding(
+        self, op: str, requests: dict[str, object], timeout_s: float, t_ns: int
+    ) -> dict[str, list[wire.Port]]:
         pending = {
             name: self._querier(name, op, timeout_s).get(
                 payload=b"" if request is None else request.SerializeToString()
@@ -406,8 +465,8 @@ class Orchestrator:
                 if error == "Timeout":
                     raise ComponentFault(
                         name,
-                        f"component {name!r} missed its {op} deadline of {timeout_s:g} s at "
-                        f"t = {t_ns / 1e9:.3f} s (log: {self.logs[name]})",
+                        f"component {name!r} did not answer {op} at t = {t_ns / 1e9:.3f} s "
+                        f"within its deadline of {timeout_s:g} s (log: {self.logs[name]})",
                     )
                 raise ComponentFault(name, f"component {name!r}: {op} query failed: {error}")
             message = wire.Reply.FromString(reply.ok.payload.to_bytes())
@@ -444,7 +503,11 @@ class Orchestrator:
                 self.live.publish(name, port.name, port.payload, stamp)
             if self.recorder is not None and key in self._recorded:
                 if self._samples[key] % self._recorded[key] == 0:
-                    self.recorder.write(name, port.name, port.payload, stamp, step_t_ns)
+                    record = (name, port.name, port.payload, stamp, step_t_ns)
+                    if self._tick_records is None:
+                        self.recorder.write(*record)
+                    else:
+                        self._tick_records.append(record)
                 self._samples[key] += 1
             if (name, port.name) in self._watched:
                 array = wire.decode(description.outputs[port.name], port.payload)
@@ -513,6 +576,19 @@ class Orchestrator:
             self._store(name, [wire.Port(name=output, payload=payload)], t_ns, stamp)
 
     def step_tick(self, t_ns: int) -> None:
+        """Step every component due at ``t_ns``, wave by wave. The tick is atomic in the
+        recording: its samples are written once every wave has answered, so a run that fails
+        inside a tick ends its recording with the last complete tick."""
+        self._tick_records = []
+        try:
+            self._step_waves(t_ns)
+            if self.recorder is not None:
+                for record in self._tick_records:
+                    self.recorder.write(*record)
+        finally:
+            self._tick_records = None
+
+    def _step_waves(self, t_ns: int) -> None:
         due = tuple(self.plan.due(t_ns))
         if self.external:
             self._take_external_arrivals(t_ns)
@@ -565,6 +641,9 @@ class Orchestrator:
     # ------------------------------------------------------------------ shutdown
     def shutdown(self) -> None:
         """Terminate components politely, then by signal; reap every child; finish the file."""
+        self._watchdog_stop.set()
+        if self._watchdog is not None:
+            self._watchdog.join()
         try:
             if self.session is not None:
                 live = {
@@ -644,6 +723,17 @@ class Orchestrator:
                 self.worst_lag_s if self.realtime_speed else None,
             )
         return self.result
+
+
+def process_state(pid: int) -> str | None:
+    """The one-letter state of a Linux process (``R``, ``S``, ``T`` stopped, ``t`` traced,
+    ``Z`` zombie ...) from ``/proc/<pid>/stat``; None where it cannot be read."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as stream:
+            stat = stream.read()
+    except OSError:
+        return None
+    return stat[stat.rfind(b")") + 2 :][:1].decode() or None
 
 
 def _signal_group(process: subprocess.Popen, sig: int) -> None:

@@ -63,7 +63,7 @@ def test_crashing_component_is_named_and_everything_reaped(write_scenario, tmp_p
 def test_hanging_component_misses_its_deadline(write_scenario, tmp_path):
     orchestrator, fault = run_faulty(write_scenario, tmp_path, "{hang_at: 0.2}", timeout=1.0)
     assert fault.component == "victim"
-    assert "missed its step deadline of 1 s at t = 0.200 s" in str(fault)
+    assert "did not answer step at t = 0.200 s within its deadline of 1 s" in str(fault)
     assert_all_reaped(orchestrator)
     assert recorded_until(tmp_path) == 200_000_000
 
