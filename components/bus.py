@@ -16,6 +16,7 @@ Keys (``<c>`` = component instance name, ``<v>`` = variable name)::
 from __future__ import annotations
 
 import json
+import re
 import socket
 from collections.abc import Sequence
 
@@ -52,20 +53,55 @@ def free_loopback_port() -> int:
 
 
 def session_config(
-    listen: Sequence[str] = ("tcp/127.0.0.1:0",), connect: Sequence[str] = ()
+    listen: Sequence[str] = ("tcp/127.0.0.1:0",),
+    connect: Sequence[str] = (),
+    config_file: str | None = None,
 ) -> zenoh.Config:
-    """A peer-mode config with multicast scouting off and explicit endpoints only."""
+    """A peer-mode config with multicast scouting off and explicit endpoints only.
+
+    ``config_file`` (a Zenoh JSON5 config, e.g. with ``transport/auth/usrpwd`` or the TLS
+    certificates under ``transport/link/tls``) is read first; the mode, the endpoints and the
+    scouting settings here are then set on top of it, so the run stays isolated and its
+    processes find each other whatever the file says about those."""
     settings = {
         "mode": "peer",
         "listen": {"endpoints": list(listen)},
         "connect": {"endpoints": list(connect)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": True}},
     }
-    config = zenoh.Config()
+    config = read_zenoh_config(config_file) if config_file else zenoh.Config()
     for key, value in settings.items():
         config.insert_json5(key, json.dumps(value))
     return config
 
 
-def open_session(listen: Sequence[str] = ("tcp/127.0.0.1:0",), connect: Sequence[str] = ()):
-    return zenoh.open(session_config(listen, connect))
+class ZenohConfigError(ValueError):
+    """A ``--zenoh-config`` file that cannot be read or is not a valid Zenoh config."""
+
+
+def read_zenoh_config(path: str) -> zenoh.Config:
+    try:
+        return zenoh.Config.from_file(str(path))
+    except Exception as error:  # zenoh raises ZError with the parser's (multi-line) message
+        raise ZenohConfigError(
+            f"{path}: not a usable Zenoh config ({_parser_message(error)})"
+        ) from None
+
+
+def _parser_message(error: BaseException) -> str:
+    """Zenoh's config error as one line: where (line:column) and what, without the Rust
+    source location it appends."""
+    text = re.sub(r" at /\S+\.rs:\d+\.?$", "", str(error).strip())
+    lines = [line.strip() for line in text.splitlines()]
+    where = next((line[4:] for line in lines if line.startswith("--> ")), None)
+    what = [line.lstrip("= ") for line in lines if line.startswith("=")] or [lines[-1]]
+    message = "; ".join(what) if lines else type(error).__name__
+    return f"line:column {where}: {message}" if where else message
+
+
+def open_session(
+    listen: Sequence[str] = ("tcp/127.0.0.1:0",),
+    connect: Sequence[str] = (),
+    config_file: str | None = None,
+):
+    return zenoh.open(session_config(listen, connect, config_file))

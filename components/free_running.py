@@ -183,6 +183,7 @@ def serve_free_running(
     connect: list[str],
     listen: list[str],
     alive_key: str | None = None,
+    zenoh_config: str | None = None,
 ) -> int:
     """Subscribe to ``input_keys`` (input name -> key expression), step ``runner`` on the
     trigger, publish the ``output_keys`` outputs; until SIGINT / SIGTERM (exit 0)."""
@@ -199,7 +200,7 @@ def serve_free_running(
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    session = bus.open_session(listen=listen, connect=connect)
+    session = bus.open_session(listen=listen, connect=connect, config_file=zenoh_config)
     subscribers = []
     for name, key in input_keys.items():
 

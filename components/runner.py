@@ -6,6 +6,11 @@ orchestrator's life-cycle queries (describe, setup, step, terminate) in order on
 Each output of each step is also published on ``hector/<run_id>/<name>/<variable>`` for live
 observers (a viewer, a real robot's bridge). The process exits after ``terminate``, when the
 orchestrator's liveliness token disappears, or when its parent dies.
+
+Only the run's own orchestrator steers it: a query must carry a tag made with the run's key
+(:mod:`components.auth`, handed over in the environment); one that does not is dropped without
+an answer and counted (one log line per operation, a count at exit), so an outside program on
+the bus can neither stop nor step the component nor fill its log.
 """
 
 from __future__ import annotations
@@ -16,13 +21,14 @@ import json
 import os
 import signal
 import sys
+import threading
 import traceback
 from collections.abc import Mapping
 from typing import Any
 
 import zenoh
 
-from components import bus, wire
+from components import auth, bus, wire
 from components.protocol import Component, ComponentDescription, coerce, resolve_parameters
 from components.world import world_from_dict
 
@@ -102,26 +108,58 @@ def _die_with_parent() -> None:
 
 
 def serve(
-    component_class: type[Component], run_id: str, name: str, connect: list[str], listen: list[str]
+    component_class: type[Component],
+    run_id: str,
+    name: str,
+    connect: list[str],
+    listen: list[str],
+    zenoh_config: str | None = None,
 ) -> int:
+    try:
+        key = auth.RunKey.from_environment()
+    except auth.RunKeyError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     host = ComponentHost(component_class, name)
-    session = bus.open_session(listen=listen, connect=connect)
+    session = bus.open_session(listen=listen, connect=connect, config_file=zenoh_config)
     # The main thread blocks in zenoh's own channel (no GIL hand-off on the network thread):
     # every life-cycle call runs on this thread, in order (OpenGL contexts are thread-bound).
     control = session.declare_queryable(f"hector/{run_id}/{name}/_ctl/*")
 
+    def orchestrator_gone() -> None:
+        # a DELETE can also come from an outside session that declared and dropped a token of
+        # the same key: exit only if no orchestrator token answers any more
+        if not list(session.liveliness().get(bus.orchestrator_key(run_id), timeout=2.0)):
+            os.kill(os.getpid(), signal.SIGTERM)
+
     def on_orchestrator(sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:  # orchestrator gone: no orphans
-            os.kill(os.getpid(), signal.SIGTERM)
+            threading.Thread(target=orchestrator_gone, daemon=True).start()
 
     watcher = session.liveliness().declare_subscriber(bus.orchestrator_key(run_id), on_orchestrator)
     token = session.liveliness().declare_token(bus.alive_key(run_id, name))
     publishers: dict[str, zenoh.Publisher] = {}
+    last_sequence = 0
+    ignored: dict[str, int] = {}  # operation -> queries without the run's key
     try:
         while True:
             query = control.recv()
             op = str(query.key_expr).rsplit("/", 1)[-1]
             payload = query.payload.to_bytes() if query.payload is not None else b""
+            attachment = query.attachment.to_bytes() if query.attachment is not None else None
+            sequence = key.verify_query(run_id, name, op, attachment, payload)
+            if sequence is None or sequence <= last_sequence:  # not from our orchestrator
+                ignored[op] = ignored.get(op, 0) + 1
+                if ignored[op] == 1:
+                    print(
+                        f"{name}: ignored a {op!r} query without this run's key (or a replayed "
+                        "one), sent from outside the run; further ones are only counted",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+                query.drop()
+                continue
+            last_sequence = sequence
             reply = wire.Reply(ok=True)
             try:
                 if op == "step":
@@ -143,7 +181,13 @@ def serve(
             except Exception as error:  # reported to the orchestrator, which names us
                 reply = wire.Reply(ok=False, error=_one_line(error))
                 traceback.print_exc(file=sys.stderr)
-            query.reply(query.key_expr, reply.SerializeToString(), express=True)
+            answer = reply.SerializeToString()
+            query.reply(
+                query.key_expr,
+                answer,
+                express=True,
+                attachment=key.sign_reply(run_id, name, op, sequence, answer),
+            )
             query.drop()
             if reply.ok:
                 for port in reply.outputs:
@@ -153,6 +197,9 @@ def serve(
             if op == "terminate":
                 return 0
     finally:
+        if ignored:
+            counts = ", ".join(f"{op} {count}" for op, count in sorted(ignored.items()))
+            print(f"{name}: ignored queries from outside the run: {counts}", file=sys.stderr)
         host.terminate()
         token.undeclare()
         watcher.undeclare()
@@ -181,6 +228,10 @@ def parse_args(argv: list[str] | None = None, extra=None) -> argparse.Namespace:
         default=None,
         help="zenoh endpoint to listen on (default tcp/127.0.0.1:0)",
     )
+    parser.add_argument(
+        "--zenoh-config",
+        help="a Zenoh config file (JSON5) for TLS / user-password authentication on the bus",
+    )
     if extra is not None:
         extra(parser)
     return parser.parse_args(argv)
@@ -197,6 +248,7 @@ def serve_main(component_class: type[Component], argv: list[str] | None = None) 
             args.name,
             args.connect,
             args.listen or ["tcp/127.0.0.1:0"],
+            args.zenoh_config,
         )
     )
 
@@ -225,6 +277,7 @@ def main(argv: list[str] | None = None) -> None:
             args.name,
             args.connect,
             args.listen or ["tcp/127.0.0.1:0"],
+            args.zenoh_config,
         )
     )
 

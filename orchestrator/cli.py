@@ -84,6 +84,22 @@ def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> Non
         raise ProblemsError(problems)
 
 
+def _check_zenoh_config(path: str | None) -> None:
+    """A ``--zenoh-config`` file must exist and parse as a Zenoh config (one line if not)."""
+    if path is None:
+        return
+    from components.bus import ZenohConfigError, read_zenoh_config
+
+    if not Path(path).is_file():
+        raise ProblemsError([Problem("--zenoh-config", f"no file {path}", "give a JSON5 file")])
+    try:
+        read_zenoh_config(path)
+    except ZenohConfigError as error:
+        raise ProblemsError(
+            [Problem("--zenoh-config", str(error), "see the Zenoh config reference")]
+        ) from None
+
+
 def _stop_at_the_next_tick(signum, frame):
     from orchestrator.engine import request_stop
 
@@ -100,6 +116,7 @@ def cmd_run(args) -> int:
 
     scenario, plan = _load(args)
     _check_endpoints(args.listen, args.connect)
+    _check_zenoh_config(args.zenoh_config)
     _check_out(args.out)
     execution = "in_process" if args.in_process else scenario.execution
     problems = []
@@ -146,11 +163,11 @@ def cmd_run(args) -> int:
             f"{', '.join(outputs)}",
             flush=True,
         )
-    if execution == "in_process" and (args.listen or args.connect):
+    if execution == "in_process" and (args.listen or args.connect or args.zenoh_config):
         raise ProblemsError(
             [
                 Problem(
-                    "--listen/--connect",
+                    "--listen/--connect/--zenoh-config",
                     "an in-process run has no bus",
                     "drop them, or run on the bus (no --in-process, execution: bus)",
                 )
@@ -194,6 +211,7 @@ def cmd_run(args) -> int:
             Path(args.out),
             listen=args.listen,
             connect=args.connect,
+            zenoh_config=args.zenoh_config,
             progress=progress,
             execution=execution,
             on_fault=report_fault,
@@ -301,6 +319,8 @@ def cmd_component(args) -> int:
     from orchestrator.scenario import BUILTIN_COMPONENTS
 
     spec = BUILTIN_COMPONENTS.get(args.name, args.name)
+    _check_endpoints(args.listen, args.connect)
+    _check_zenoh_config(args.zenoh_config)
     if args.free_running:
         return _free_running(args, load_class(spec))
     if not args.run_id:
@@ -313,6 +333,7 @@ def cmd_component(args) -> int:
         args.instance or args.name,
         args.connect,
         args.listen or ["tcp/127.0.0.1:0"],
+        args.zenoh_config,
     )
 
 
@@ -373,6 +394,7 @@ def _free_running(args, component_class) -> int:
         connect=args.connect,
         listen=args.listen or ["tcp/127.0.0.1:0"],
         alive_key=args.alive_key,
+        zenoh_config=args.zenoh_config,
     )
 
 
@@ -431,6 +453,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--connect", action="append", help="zenoh endpoint to connect to (another host / a router)"
+    )
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh config (JSON5) for this process and every component: TLS, user/password "
+        "authentication (README: Bus layout and isolation)",
     )
     p.add_argument(
         "--in-process",
@@ -526,6 +554,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--instance", help="instance name (default: NAME)")
     p.add_argument("--connect", action="append", default=[])
     p.add_argument("--listen", action="append")
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh config (JSON5) for this process and every component: TLS, user/password "
+        "authentication (README: Bus layout and isolation)",
+    )
     free = p.add_argument_group(
         "free-running", "step on every sample of a trigger input, no orchestrator (robot I/O)"
     )

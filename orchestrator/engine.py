@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from components import bus, wire
+from components import auth, bus, wire
 from orchestrator.graph import Plan
 from orchestrator.recording import Recorder
 
@@ -166,6 +166,7 @@ class Orchestrator:
         realtime_speed: float | None = None,
         external: list[str] | None = None,
         live=None,
+        zenoh_config: str | None = None,
     ):
         self.plan = plan
         self.scenario = plan.scenario
@@ -174,6 +175,15 @@ class Orchestrator:
         port = bus.free_loopback_port()
         self.listen = listen or [f"tcp/127.0.0.1:{port}"]
         self.connect = list(connect or [])
+        #: a Zenoh config file (TLS, user/password auth) used by this process and every child
+        self.zenoh_config = str(Path(zenoh_config).resolve()) if zenoh_config else None
+        #: the run's key: signs every life-cycle query, verifies every reply (components.auth);
+        #: HECTOR_RUN_KEY in our environment gives it (components started by hand elsewhere)
+        self.run_key = (
+            auth.RunKey.from_environment() if os.environ.get(auth.ENV_VAR) else auth.RunKey.new()
+        )
+        self._sequence: dict[str, int] = {}  # component -> number of its last query
+        self.foreign_replies = 0  # replies that did not verify (an outside queryable), dropped
         self.progress = progress
         self.observers = list(observers or [])
         self.record = record
@@ -248,13 +258,15 @@ class Orchestrator:
 
     def start(self) -> None:
         self._open_outputs()
-        self.session = bus.open_session(listen=self.listen, connect=self.connect)
+        self.session = bus.open_session(
+            listen=self.listen, connect=self.connect, config_file=self.zenoh_config
+        )
         self._token = self.session.liveliness().declare_token(bus.orchestrator_key(self.run_id))
         self._alive: set[str] = set()
         self._liveliness = self.session.liveliness().declare_subscriber(
             f"hector/{self.run_id}/*/_alive", self._on_liveliness
         )
-        env = dict(os.environ)
+        env = dict(os.environ) | self.run_key.environment()
         root = str(Path(__file__).resolve().parent.parent)
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         for name in self.external:
@@ -280,6 +292,8 @@ class Orchestrator:
             ]
             for endpoint in self._component_endpoints():
                 command += ["--connect", endpoint]
+            if self.zenoh_config:
+                command += ["--zenoh-config", self.zenoh_config]
             log_path = self.out_dir / "logs" / f"{name}.log"
             self.logs[name] = log_path
             with open(log_path, "wb") as log:
@@ -414,10 +428,21 @@ class Orchestrator:
                     name, f"component {name!r} died (exit code {code}) (log: {self.logs[name]})"
                 )
         for name in self.processes:
-            if name in self._dead:
+            if name in self._dead and not self._still_alive(name):
                 raise ComponentFault(
                     name, f"component {name!r} lost its bus connection (log: {self.logs[name]})"
                 )
+
+    def _still_alive(self, name: str) -> bool:
+        """Whether ``name``'s liveliness token still answers (a DELETE can also come from an
+        outside session that declared and dropped a token of the same key)."""
+        if self.session is None:
+            return False
+        key = bus.alive_key(self.run_id, name)
+        if list(self.session.liveliness().get(key, timeout=0.5)):
+            self._dead.discard(name)
+            return True
+        return False
 
     def _call(
         self, op: str, requests: dict[str, object], timeout_s: float, t_ns: int
@@ -442,14 +467,27 @@ class Orchestrator:
     def _call_outstanding(
         self, op: str, requests: dict[str, object], timeout_s: float, t_ns: int
     ) -> dict[str, list[wire.Port]]:
-        pending = {
-            name: self._querier(name, op, timeout_s).get(
-                payload=b"" if request is None else request.SerializeToString()
-            )
-            for name, request in requests.items()
-        }
+        pending = {}
+        sent = time.monotonic()
+        for name, request in requests.items():
+            payload = b"" if request is None else request.SerializeToString()
+            sequence = self._sequence[name] = self._sequence.get(name, 0) + 1
+            attachment = self.run_key.sign_query(self.run_id, name, op, sequence, payload)
+            replies = self._querier(name, op, timeout_s).get(payload=payload, attachment=attachment)
+            pending[name] = (sequence, replies)
         results: dict[str, list[wire.Port]] = {}
-        for name, replies in pending.items():
+        for name, (sequence, replies) in pending.items():
+            results[name] = self._authentic_reply(
+                name, op, sequence, replies, timeout_s, t_ns, sent
+            )
+        return results
+
+    def _authentic_reply(
+        self, name: str, op: str, sequence: int, replies, timeout_s: float, t_ns: int, sent: float
+    ) -> list[wire.Port]:
+        """The first reply to query ``sequence`` that verifies with the run's key (replies from
+        anything else answering on the component's control key are dropped and counted)."""
+        while True:
             try:
                 reply = replies.recv()
             except zenoh.ZError:  # closed without a reply: the component went away
@@ -461,22 +499,30 @@ class Orchestrator:
                 ) from None
             if reply.ok is None:
                 error = reply.err.payload.to_string() if reply.err is not None else "?"
-                self._check_processes()
-                if error == "Timeout":
+                # our components answer errors as verified replies; zenoh's own timeout is the
+                # only error that is not one (anyone else's error reply is dropped)
+                if error == "Timeout" and time.monotonic() - sent >= 0.9 * timeout_s:
+                    self._check_processes()
                     raise ComponentFault(
                         name,
                         f"component {name!r} did not answer {op} at t = {t_ns / 1e9:.3f} s "
                         f"within its deadline of {timeout_s:g} s (log: {self.logs[name]})",
                     )
-                raise ComponentFault(name, f"component {name!r}: {op} query failed: {error}")
-            message = wire.Reply.FromString(reply.ok.payload.to_bytes())
+                self.foreign_replies += 1
+                continue
+            answer = reply.ok.payload.to_bytes()
+            attachment = reply.ok.attachment
+            attachment = attachment.to_bytes() if attachment is not None else None
+            if not self.run_key.verify_reply(self.run_id, name, op, sequence, answer, attachment):
+                self.foreign_replies += 1
+                continue
+            message = wire.Reply.FromString(answer)
             if not message.ok:
                 raise ComponentFault(
                     name,
                     f"component {name!r} failed in {op} at t = {t_ns / 1e9:.3f} s: {message.error}",
                 )
-            results[name] = message.outputs
-        return results
+            return message.outputs
 
     def _querier(self, name: str, op: str, timeout_s: float) -> zenoh.Querier:
         """A querier per (component, operation), declared once: cheaper than session.get.

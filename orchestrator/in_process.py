@@ -29,7 +29,7 @@ class InProcessOrchestrator(Orchestrator):
     execution = "in_process"
 
     #: engine options that only mean something on the bus
-    BUS_ONLY = ("listen", "connect", "external")
+    BUS_ONLY = ("listen", "connect", "external", "zenoh_config")
 
     def __init__(self, plan, out_dir, **options):
         """``options`` as for :class:`Orchestrator`, less the bus-only ones (:data:`BUS_ONLY`)."""

@@ -15,6 +15,7 @@ def run_scenario(
     out_dir: Path,
     listen: list[str] | None = None,
     connect: list[str] | None = None,
+    zenoh_config: str | None = None,
     progress=None,
     run_id: str | None = None,
     execution: str | None = None,
@@ -49,9 +50,9 @@ def run_scenario(
         "live": live,
     }
     if execution == "bus":
-        options.update(listen=listen, connect=connect, external=external)
-    elif external:
-        raise ValueError("external components need the bus (not --in-process)")
+        options.update(listen=listen, connect=connect, external=external, zenoh_config=zenoh_config)
+    elif external or zenoh_config:
+        raise ValueError("external components and a zenoh config need the bus (not --in-process)")
     orchestrator = engines[execution](plan, out_dir, **options)
     fault = None
     try:

@@ -80,14 +80,15 @@ def test_sweep_command_writes_results_and_heatmap(tmp_path):
 
 def test_component_command_serves_a_component_on_the_bus():
     """`hector component NAME` (what runs a block by hand, e.g. on another host) answers the
-    life-cycle queries on its run's keys."""
+    life-cycle queries on its run's keys that carry the run's key (HECTOR_RUN_KEY)."""
     import json as json_module
     import os
     import signal
     import time
 
-    from components import bus, wire
+    from components import auth, bus, wire
 
+    key = auth.RunKey.new()
     port = bus.free_loopback_port()
     session = bus.open_session(listen=[f"tcp/127.0.0.1:{port}"])
     token = session.liveliness().declare_token(bus.orchestrator_key("clitest"))
@@ -95,15 +96,23 @@ def test_component_command_serves_a_component_on_the_bus():
         [sys.executable, "-m", "orchestrator.cli", "component", "counter", "--run-id", "clitest",
          "--instance", "c1", "--connect", f"tcp/127.0.0.1:{port}"],
         cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        env=os.environ | key.environment(),
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 30
         while not list(session.liveliness().get(bus.alive_key("clitest", "c1"), timeout=1.0)):
             assert time.monotonic() < deadline and process.poll() is None, "component not up"
-        replies = list(session.get(bus.control_key("clitest", "c1", "describe"), timeout=10.0))
-        description = json_module.loads(
-            wire.Reply.FromString(replies[0].ok.payload.to_bytes()).description_json
+        attachment = key.sign_query("clitest", "c1", "describe", 1, b"")
+        replies = list(
+            session.get(
+                bus.control_key("clitest", "c1", "describe"), attachment=attachment, timeout=10.0
+            )
         )
+        answer = replies[0].ok.payload.to_bytes()
+        assert key.verify_reply(
+            "clitest", "c1", "describe", 1, answer, replies[0].ok.attachment.to_bytes()
+        )
+        description = json_module.loads(wire.Reply.FromString(answer).description_json)
         assert description["name"] == "counter"
         assert {v["name"] for v in description["variables"]} >= {"increment", "count"}
         token.undeclare()  # the orchestrator goes away: the component exits by itself
