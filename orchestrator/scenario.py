@@ -618,7 +618,8 @@ def parse_scenario(
             continue
         ref = signal(s.get("signal"), f"{where}.signal")
         op = s.get("op", "==")
-        if op not in OPERATORS:
+        known_op = isinstance(op, str) and op in OPERATORS  # a list or mapping is no operator
+        if not known_op:
             report(f"{where}.op", f"unknown operator {op!r}", f"use one of {' '.join(OPERATORS)}")
         value = s.get("value")
         if not isinstance(value, int | float) or value != value:  # value != value: NaN
@@ -627,7 +628,7 @@ def parse_scenario(
                 f"must be a number or true/false, got {value!r}",
                 number_fix(value, "e.g. value: 1.5"),
             )
-        elif ref and op in OPERATORS:
+        elif ref and known_op:
             stop_when.append(StopCondition(ref, op, float(value)))
 
     robot = RobotSignals()

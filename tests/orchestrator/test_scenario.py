@@ -72,6 +72,10 @@ MALFORMED = [
         GOOD + "stop_when:\n  - {signal: a.count, op: '=>', value: 3}\n",
         "stop_when[0].op: unknown operator",
     ),
+    (
+        GOOD + "stop_when:\n  - {signal: a.count, op: [1], value: 3}\n",
+        "stop_when[0].op: unknown operator [1]",
+    ),
     (GOOD + "robot: {body_pose: a.count}\n", "robot.body_pose: a.count is not a pose"),
     (GOOD + "world: {room: {size: [14, 14]}}\n", "world.room.size: must be a list of 3 numbers"),
     (GOOD + "record: {images: maybe}\n", "record.images: must be true or false"),
