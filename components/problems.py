@@ -122,3 +122,53 @@ def one_line(error: BaseException | str, limit: int = 300) -> str:
     text = str(error) or type(error).__name__
     text = "; ".join(part.strip(" -") for part in text.splitlines() if part.strip())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+# --------------------------------------------------------------------------- field tables
+#: What a :class:`Field` holds (``kind``); ``orchestrator.schema`` maps each to JSON Schema.
+FIELD_KINDS = (
+    "any",  # any value (read with str(), e.g. a description or a name)
+    "name",  # a non-empty string
+    "string",  # a string (matching ``pattern``)
+    "boolean",  # true or false
+    "number",  # a finite number (minimum / exclusive_minimum / maximum apply)
+    "integer",  # an integer (minimum / maximum apply), never a float or a boolean
+    "seed",  # an integer 0 .. 2**63 - 1 (check_seed)
+    "duration",  # seconds, > 0 (>= 0 with minimum=0), whole ns, int64 ns (check_duration)
+    "number_or_boolean",  # a number or true/false (not NaN)
+    "choice",  # one of ``choices``
+    "vector",  # a list of ``length`` finite numbers
+    "vectors",  # a list of such lists
+    "signal",  # "component.output"
+    "signals",  # a list of them
+    "counts",  # a mapping "component.output" -> integer >= 1
+    "mapping",  # a mapping of the ``fields`` table
+    "list",  # a list of mappings of the ``fields`` table
+    "instances",  # a mapping of instance name -> mapping of the ``fields`` table
+)
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a mapping in a scenario: what the validator accepts there (``kind`` and its
+    bounds), its default, unit and meaning. The parsers take their field names and defaults from
+    these tables (``orchestrator.scenario``, ``components.world``); ``orchestrator.schema``
+    writes the same tables as a JSON Schema, so the two cannot disagree about a field's name."""
+
+    kind: str
+    description: str
+    default: Any = None  # None: no default (required, or derived as the description says)
+    unit: str = ""
+    required: bool = False
+    nullable: bool = False  # null (and for a list or mapping: any empty value) reads as absent
+    minimum: float | None = None
+    exclusive_minimum: float | None = None
+    maximum: float | None = None
+    length: int | None = None  # of a vector
+    pattern: str | None = None  # a string's regular expression (re.search, as JSON Schema does)
+    choices: tuple[str, ...] = ()
+    fields: Any = None  # dict[str, Field] of a mapping, list or instances
+
+    def __post_init__(self) -> None:
+        if self.kind not in FIELD_KINDS:
+            raise ValueError(f"field kind {self.kind!r} is not one of {FIELD_KINDS}")

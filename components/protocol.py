@@ -39,7 +39,7 @@ import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -231,6 +231,10 @@ class Component(abc.ABC):
     Subclasses implement :meth:`describe` (static, may depend on parameter values, e.g. an image
     size) and :meth:`step`; :meth:`setup` and :meth:`terminate` are optional.
     """
+
+    #: String parameters that take one of a few values: name -> the values. ``hector validate``
+    #: checks them (``orchestrator.graph.check``) and the scenario schema lists them as an enum.
+    PARAMETER_CHOICES: ClassVar[Mapping[str, tuple[str, ...]]] = {}
 
     @classmethod
     @abc.abstractmethod

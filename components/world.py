@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from components.problems import (
+    Field,
     Problem,
     ProblemsError,
     check_seed,
@@ -308,6 +309,164 @@ def mesh_file_problem(path: str) -> str | None:
     return None
 
 
+# --------------------------------------------------------------------------- field tables
+#: The fields of each ``world`` mapping: :func:`parse_world` takes their names, defaults and
+#: bounds from here, and ``orchestrator.schema`` writes them into the scenario's JSON Schema.
+ROOM_FIELDS: dict[str, Field] = {
+    "size": Field(
+        "vector",
+        "length along x, width along y, height",
+        (14.0, 14.0, 10.0),
+        "m",
+        length=3,
+        exclusive_minimum=0.0,
+    ),
+    "center": Field("vector", "centre x, y of the floor", (0.0, 0.0), "m", length=2),
+}
+CYLINDER_FIELDS: dict[str, Field] = {
+    "center": Field("vector", "axis position x, y", (0.0, 0.0), "m", length=2),
+    "radius": Field("number", "radius", 1.0, "m", exclusive_minimum=0.0),
+    "height": Field("number", "height above the ground", 10.0, "m", exclusive_minimum=0.0),
+    "name": Field("any", "obstacle name in the metrics (default cylinder_<index>)"),
+}
+RANDOM_CYLINDERS_FIELDS: dict[str, Field] = {
+    "count": Field("integer", "how many cylinders to place", required=True, minimum=0),
+    "radius": Field(
+        "vector",
+        "[min, max] of the uniform radius, 0 < min <= max",
+        (0.25, 1.0),
+        "m",
+        length=2,
+        exclusive_minimum=0.0,
+    ),
+    "height": Field("number", "height of every cylinder", 10.0, "m", exclusive_minimum=0.0),
+    "seed": Field("seed", "seed of the layout", 0),
+    "clear_radius": Field(
+        "number",
+        "free distance around the start, the goal and keep_clear",
+        1.5,
+        "m",
+        minimum=0.0,
+    ),
+    "region": Field(
+        "vector",
+        "[xmin, ymin, xmax, ymax] to place them in (default: the room; needs one without a room)",
+        None,
+        "m",
+        length=4,
+    ),
+    "keep_clear": Field(
+        "vectors",
+        "more [x, y] points kept free like the start and the goal",
+        None,
+        "m",
+        length=2,
+        nullable=True,
+    ),
+}
+TEXTURE_FIELDS: dict[str, Field] = {
+    "frequency": Field(
+        "number",
+        "base spatial frequency on the surface",
+        Texture.frequency,
+        "1/m",
+        exclusive_minimum=0.0,
+    ),
+    "octaves": Field(
+        "integer",
+        "finer octaves at doubling frequency and halving amplitude",
+        Texture.octaves,
+        minimum=1,
+        maximum=8,
+    ),
+    "seed": Field("seed", "noise seed", Texture.seed),
+    "contrast": Field(
+        "number",
+        "deviation from mid-grey (1 = full range)",
+        Texture.contrast,
+        exclusive_minimum=0.0,
+    ),
+}
+#: a mesh's own texture: the world texture's fields (defaults: world.texture's) plus the grain
+MESH_TEXTURE_FIELDS: dict[str, Field] = {
+    **{
+        name: dataclasses.replace(
+            f, default=None, description=f"{f.description} (default: world.texture.{name})"
+        )
+        for name, f in TEXTURE_FIELDS.items()
+    },
+    "vertical_stretch": Field(
+        "number",
+        "noise cells this many times longer along z than across (vertical grain)",
+        MeshTexture.vertical_stretch,
+        minimum=1 / 64,
+        maximum=64.0,
+    ),
+}
+MESH_FIELDS: dict[str, Field] = {
+    "path": Field(
+        "string", "mesh file (OBJ, PLY, STL, GLB, ...), relative to the scenario", required=True
+    ),
+    "position": Field("vector", "placement x, y, z", (0.0, 0.0, 0.0), "m", length=3),
+    "yaw": Field("number", "rotation about +z, counter-clockwise", 0.0, "deg"),
+    "scale": Field("number", "scale factor", 1.0, exclusive_minimum=0.0),
+    "name": Field("any", "obstacle name in the metrics (default mesh_<index>)"),
+    "texture": Field(
+        "mapping",
+        "this mesh's own texture instead of world.texture",
+        fields=MESH_TEXTURE_FIELDS,
+        nullable=True,
+    ),
+}
+GROUND_FIELDS: dict[str, Field] = {
+    "friction": Field("number", "Coulomb friction of the ground", 1.0, exclusive_minimum=0.0),
+    "texture": Field("boolean", "draw the world texture on the ground", True),
+}
+START_FIELDS: dict[str, Field] = {
+    "position": Field("vector", "robot body x, y at the start", (0.0, 0.0), "m", length=2),
+    "yaw": Field("number", "heading, counter-clockwise from +x", 0.0, "deg"),
+}
+GOAL_FIELDS: dict[str, Field] = {
+    "position": Field("vector", "goal x, y", (0.0, 0.0), "m", length=2),
+    "radius": Field(
+        "number", "reached when the body centre is this close", 0.5, "m", exclusive_minimum=0.0
+    ),
+}
+WORLD_FIELDS: dict[str, Field] = {
+    "room": Field(
+        "mapping",
+        "a closed box room: four walls, floor and ceiling",
+        fields=ROOM_FIELDS,
+        nullable=True,
+    ),
+    "cylinders": Field(
+        "list", "vertical cylinders on the ground", fields=CYLINDER_FIELDS, nullable=True
+    ),
+    "random_cylinders": Field(
+        "mapping",
+        "non-overlapping cylinders at seeded random positions",
+        fields=RANDOM_CYLINDERS_FIELDS,
+    ),
+    "meshes": Field("list", "static triangle meshes from files", fields=MESH_FIELDS, nullable=True),
+    "texture": Field(
+        "mapping",
+        "Perlin texture of walls, obstacles and the ground",
+        fields=TEXTURE_FIELDS,
+        nullable=True,
+    ),
+    "ground": Field("mapping", "the ground plane z = 0", fields=GROUND_FIELDS, nullable=True),
+    "start": Field("mapping", "the robot's start pose", fields=START_FIELDS, nullable=True),
+    "goal": Field("mapping", "the goal area", fields=GOAL_FIELDS, nullable=True),
+    "collision_margin": Field(
+        "number",
+        "the camera closer than this to an obstacle surface is a collision",
+        0.5,
+        "m",
+        minimum=0.0,
+    ),
+}
+
+
 # --------------------------------------------------------------------------- parsing
 class _Reader:
     """Collects problems while reading nested YAML data."""
@@ -387,12 +546,28 @@ class _Reader:
             return default
         return seed
 
-    def unknown(self, data: Mapping, allowed: set[str], path: str) -> None:
+    def unknown(self, data: Mapping, allowed: Mapping[str, Field] | set[str], path: str) -> None:
         for key in data:
             if key not in allowed:
                 self.problem(
                     f"{path}{key}", "unknown field", f"use one of {', '.join(sorted(allowed))}"
                 )
+
+    def field(self, data: Mapping, fields: Mapping[str, Field], key: str, path: str):
+        """``data[key]`` read as ``fields[key]`` says (a number, vector or seed, with its
+        default and bounds)."""
+        spec = fields[key]
+        if spec.kind == "number":
+            if spec.exclusive_minimum not in (None, 0.0) or spec.maximum is not None:
+                raise ValueError(f"{path}{key}: bounds the reader does not check")  # a bug here
+            return self.number(
+                data, key, path, spec.default, spec.minimum, spec.exclusive_minimum == 0.0
+            )
+        if spec.kind == "vector":
+            return self.vector(data, key, path, spec.length, spec.default)
+        if spec.kind == "seed":
+            return self.seed(data, key, path, spec.default)
+        raise ValueError(f"{path}{key}: a {spec.kind} field is read by its own code")
 
 
 def parse_world(
@@ -413,29 +588,15 @@ def parse_world(
         name = prefix.rstrip(".") or "world"
         fix = "write world: {room: ..., cylinders: [...], start: ..., goal: ...}"
         return None, [Problem(name, f"must be a mapping, got {type(data).__name__}", fix, file)]
-    reader.unknown(
-        data,
-        {
-            "room",
-            "cylinders",
-            "random_cylinders",
-            "meshes",
-            "texture",
-            "ground",
-            "start",
-            "goal",
-            "collision_margin",
-        },
-        "",
-    )
+    reader.unknown(data, WORLD_FIELDS, "")
     room = None
     if "room" in data:
         r = reader.mapping(data["room"], "room")
-        reader.unknown(r, {"size", "center"}, "room.")
-        size = reader.vector(r, "size", "room.", 3, (14.0, 14.0, 10.0))
+        reader.unknown(r, ROOM_FIELDS, "room.")
+        size = reader.field(r, ROOM_FIELDS, "size", "room.")
         if any(s <= 0 for s in size):
             reader.problem("room.size", f"all sizes must be > 0, got {list(size)}", "use metres")
-        room = Room(size=size, center=reader.vector(r, "center", "room.", 2, (0.0, 0.0)))
+        room = Room(size=size, center=reader.field(r, ROOM_FIELDS, "center", "room."))
 
     cylinders: list[Cylinder] = []
     raw_cylinders = data.get("cylinders", []) or []
@@ -445,52 +606,51 @@ def parse_world(
     for i, c in enumerate(raw_cylinders):
         path = f"cylinders[{i}]."
         c = reader.mapping(c, path.rstrip("."))
-        reader.unknown(c, {"center", "radius", "height", "name"}, path)
+        reader.unknown(c, CYLINDER_FIELDS, path)
         cylinders.append(
             Cylinder(
-                center=reader.vector(c, "center", path, 2, (0.0, 0.0)),
-                radius=reader.number(c, "radius", path, 1.0, positive=True),
-                height=reader.number(c, "height", path, 10.0, positive=True),
+                center=reader.field(c, CYLINDER_FIELDS, "center", path),
+                radius=reader.field(c, CYLINDER_FIELDS, "radius", path),
+                height=reader.field(c, CYLINDER_FIELDS, "height", path),
                 name=str(c.get("name") or f"cylinder_{i}"),
             )
         )
 
     start_data = reader.mapping(data.get("start"), "start")
-    reader.unknown(start_data, {"position", "yaw"}, "start.")
+    reader.unknown(start_data, START_FIELDS, "start.")
     start = Pose2D(
-        position=reader.vector(start_data, "position", "start.", 2, (0.0, 0.0)),
-        yaw=math.radians(reader.number(start_data, "yaw", "start.", 0.0)),
+        position=reader.field(start_data, START_FIELDS, "position", "start."),
+        yaw=math.radians(reader.field(start_data, START_FIELDS, "yaw", "start.")),
     )
     goal = None
     if "goal" in data:
         g = reader.mapping(data["goal"], "goal")
-        reader.unknown(g, {"position", "radius"}, "goal.")
+        reader.unknown(g, GOAL_FIELDS, "goal.")
         goal = Goal(
-            position=reader.vector(g, "position", "goal.", 2, (0.0, 0.0)),
-            radius=reader.number(g, "radius", "goal.", 0.5, positive=True),
+            position=reader.field(g, GOAL_FIELDS, "position", "goal."),
+            radius=reader.field(g, GOAL_FIELDS, "radius", "goal."),
         )
 
     if "random_cylinders" in data:
         rc = reader.mapping(data["random_cylinders"], "random_cylinders")
-        reader.unknown(
-            rc,
-            {"count", "radius", "height", "seed", "clear_radius", "region", "keep_clear"},
-            "random_cylinders.",
-        )
+        reader.unknown(rc, RANDOM_CYLINDERS_FIELDS, "random_cylinders.")
         count = rc.get("count")
-        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
-            reader.problem("random_cylinders.count", f"must be an integer >= 0, got {count!r}")
+        lowest = RANDOM_CYLINDERS_FIELDS["count"].minimum
+        if not isinstance(count, int) or isinstance(count, bool) or count < lowest:
+            reader.problem(
+                "random_cylinders.count", f"must be an integer >= {lowest}, got {count!r}"
+            )
             count = 0
-        radius_range = reader.vector(rc, "radius", "random_cylinders.", 2, (0.25, 1.0))
+        radius_range = reader.field(rc, RANDOM_CYLINDERS_FIELDS, "radius", "random_cylinders.")
         if radius_range[0] <= 0 or radius_range[1] < radius_range[0]:
             reader.problem(
                 "random_cylinders.radius",
                 "must be [min, max] with 0 < min <= max",
                 "e.g. [0.25, 1]",
             )
-        height = reader.number(rc, "height", "random_cylinders.", 10.0, positive=True)
-        seed = reader.seed(rc, "seed", "random_cylinders.", 0)
-        clear = reader.number(rc, "clear_radius", "random_cylinders.", 1.5, minimum=0.0)
+        height = reader.field(rc, RANDOM_CYLINDERS_FIELDS, "height", "random_cylinders.")
+        seed = reader.field(rc, RANDOM_CYLINDERS_FIELDS, "seed", "random_cylinders.")
+        clear = reader.field(rc, RANDOM_CYLINDERS_FIELDS, "clear_radius", "random_cylinders.")
         if room is None and "region" not in rc:
             reader.problem(
                 "random_cylinders.region",
@@ -499,7 +659,11 @@ def parse_world(
             )
         elif not reader.problems:
             if "region" in rc:
-                region = reader.vector(rc, "region", "random_cylinders.", 4, (-5.0, -5.0, 5.0, 5.0))
+                region = (
+                    reader.vector(  # no default (the room's); this one is the message's example
+                        rc, "region", "random_cylinders.", 4, (-5.0, -5.0, 5.0, 5.0)
+                    )
+                )
             else:
                 hx, hy = room.half_extents
                 cx, cy = room.center
@@ -533,7 +697,7 @@ def parse_world(
     for i, m in enumerate(raw_meshes):
         path = f"meshes[{i}]."
         m = reader.mapping(m, path.rstrip("."))
-        reader.unknown(m, {"path", "position", "yaw", "scale", "name", "texture"}, path)
+        reader.unknown(m, MESH_FIELDS, path)
         file_path = m.get("path")
         if not isinstance(file_path, str):
             reader.problem(f"{path}path", "is required (a mesh file)", "give path: scene.obj")
@@ -550,9 +714,9 @@ def parse_world(
         meshes.append(
             Mesh(
                 path=str(resolved.resolve()),
-                position=reader.vector(m, "position", path, 3, (0.0, 0.0, 0.0)),
-                yaw=math.radians(reader.number(m, "yaw", path, 0.0)),
-                scale=reader.number(m, "scale", path, 1.0, positive=True),
+                position=reader.field(m, MESH_FIELDS, "position", path),
+                yaw=math.radians(reader.field(m, MESH_FIELDS, "yaw", path)),
+                scale=reader.field(m, MESH_FIELDS, "scale", path),
                 name=str(m.get("name") or f"mesh_{i}"),
             )
         )
@@ -564,13 +728,13 @@ def parse_world(
         fields = _read_texture(reader, raw, path, texture, grain=True)
         meshes[index] = dataclasses.replace(meshes[index], texture=MeshTexture(**fields))
     ground = reader.mapping(data.get("ground"), "ground")
-    reader.unknown(ground, {"friction", "texture"}, "ground.")
-    friction = reader.number(ground, "friction", "ground.", 1.0, positive=True)
-    ground_textured = ground.get("texture", True)
+    reader.unknown(ground, GROUND_FIELDS, "ground.")
+    friction = reader.field(ground, GROUND_FIELDS, "friction", "ground.")
+    ground_textured = ground.get("texture", GROUND_FIELDS["texture"].default)
     if not isinstance(ground_textured, bool):
         reader.problem("ground.texture", f"must be true or false, got {ground_textured!r}")
         ground_textured = True
-    margin = reader.number(data, "collision_margin", "", 0.5, minimum=0.0)
+    margin = reader.field(data, WORLD_FIELDS, "collision_margin", "")
 
     world = World(
         room=room,
@@ -600,13 +764,11 @@ def _read_texture(
     """The fields of a ``texture`` mapping at ``path`` (``texture`` or ``meshes[i].texture``),
     those left out taken from ``defaults``; ``grain`` also reads ``vertical_stretch``."""
     t = reader.mapping(raw, path)
-    allowed = {"frequency", "octaves", "seed", "contrast"} | (
-        {"vertical_stretch"} if grain else set()
-    )
-    reader.unknown(t, allowed, f"{path}.")
+    reader.unknown(t, MESH_TEXTURE_FIELDS if grain else TEXTURE_FIELDS, f"{path}.")
     octaves = t.get("octaves", defaults.octaves)
-    if not isinstance(octaves, int) or isinstance(octaves, bool) or not 1 <= octaves <= 8:
-        reader.problem(f"{path}.octaves", f"must be an integer in 1..8, got {octaves!r}")
+    low, high = TEXTURE_FIELDS["octaves"].minimum, TEXTURE_FIELDS["octaves"].maximum
+    if not isinstance(octaves, int) or isinstance(octaves, bool) or not low <= octaves <= high:
+        reader.problem(f"{path}.octaves", f"must be an integer in {low}..{high}, got {octaves!r}")
         octaves = defaults.octaves
     seed = reader.seed(t, "seed", f"{path}.", defaults.seed)
     fields = {
@@ -616,8 +778,9 @@ def _read_texture(
         "contrast": reader.number(t, "contrast", f"{path}.", defaults.contrast, positive=True),
     }
     if grain:
-        stretch = reader.number(t, "vertical_stretch", f"{path}.", 1.0, positive=True)
-        if stretch > 0 and not 1 / 64 <= stretch <= 64:
+        spec = MESH_TEXTURE_FIELDS["vertical_stretch"]
+        stretch = reader.number(t, "vertical_stretch", f"{path}.", spec.default, positive=True)
+        if stretch > 0 and not spec.minimum <= stretch <= spec.maximum:
             reader.problem(
                 f"{path}.vertical_stretch",
                 f"must be in 1/64..64, got {stretch}",

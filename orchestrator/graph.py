@@ -102,6 +102,17 @@ def check(scenario: Scenario) -> Plan:
         except ValueError as error:
             for part in str(error).split("; "):
                 report(f"{where}.parameters", part, "see `hector describe` / the component README")
+        else:  # what the component's setup would reject: checked here, before anything starts
+            choices = getattr(load_class(spec.class_spec), "PARAMETER_CHOICES", {})
+            for parameter, allowed in choices.items():
+                value = parameters[name].get(parameter)
+                if parameter in parameters[name] and value not in allowed:
+                    report(
+                        f"{where}.parameters",
+                        f"parameter {parameter!r} must be one of {', '.join(allowed)}, "
+                        f"got {value!r}",
+                        "see the component README",
+                    )
         period = spec.period_ns or description.period_ns
         if isinstance(period, bool) or not isinstance(period, int) or not 0 < period <= INT64_MAX:
             report(

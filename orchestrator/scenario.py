@@ -5,7 +5,9 @@ wrong and how to fix it (:class:`components.problems.ProblemsError`); no traceba
 The file is read as UTF-8 YAML with a loader that rejects a key given twice; every duration
 (``base_step``, ``stop_time``, the timeouts, ``period``, ``delay``) must be a whole number of
 nanoseconds in int64 and every seed an integer 0 .. 2**63 - 1 (``components.problems``); FMU files
-are checked by ``components.fmu.check`` and mesh files by ``components.world``.
+are checked by ``components.fmu.check`` and mesh files by ``components.world``. The fields of
+every mapping are the tables below (``TOP_LEVEL_FIELDS`` ..., ``components.problems.Field``), which
+``orchestrator.schema`` also writes as the format's JSON Schema (``hector schema``).
 
 Scenario YAML::
 
@@ -47,6 +49,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import operator
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,8 +57,15 @@ from typing import Any
 import yaml
 
 from components.fmu.check import check_fmu
-from components.problems import Problem, ProblemsError, check_duration, check_seed, number_fix
-from components.world import World, parse_world
+from components.problems import (
+    Field,
+    Problem,
+    ProblemsError,
+    check_duration,
+    check_seed,
+    number_fix,
+)
+from components.world import WORLD_FIELDS, World, parse_world
 
 #: Built-in components: instance type name -> (module run with ``python -m``, class spec).
 BUILTIN_COMPONENTS: dict[str, str] = {
@@ -82,24 +92,112 @@ OPERATORS = {
     ">": operator.gt,
     ">=": operator.ge,
 }
-TOP_LEVEL = {
-    "name",
-    "description",
-    "seed",
-    "base_step",
-    "stop_time",
-    "step_timeout",
-    "startup_timeout",
-    "world",
-    "components",
-    "connections",
-    "stop_when",
-    "robot",
-    "record",
-    "execution",
-}
 #: How a scenario's components are executed (``execution``; ``hector run --in-process``).
 EXECUTIONS = ("bus", "in_process")
+#: What a component instance is: exactly one of these keys.
+COMPONENT_KINDS = ("component", "class", "fmu")
+
+# The fields of every scenario mapping (components.problems.Field): parse_scenario takes their
+# names and defaults from these tables, and orchestrator.schema writes them as the JSON Schema.
+COMPONENT_FIELDS: dict[str, Field] = {
+    "component": Field(
+        "choice",
+        "a built-in component (python -m components.<name> or the runner)",
+        choices=tuple(BUILTIN_COMPONENTS),
+    ),
+    "class": Field(
+        "string", "any Component subclass, module:Class (on the PYTHONPATH)", pattern=":"
+    ),
+    "fmu": Field("string", "an FMI 2.0 co-simulation FMU file, relative to the scenario"),
+    "period": Field(
+        "duration",
+        "step period, a multiple of base_step (default: the component's own)",
+        unit="s",
+    ),
+    "parameters": Field(
+        "mapping",
+        "parameter values (see `hector graph` / the component's README)",
+        nullable=True,
+    ),
+}
+CONNECTION_FIELDS: dict[str, Field] = {
+    "from": Field("signal", "the producer's output, component.output", required=True),
+    "to": Field("signal", "the consumer's input, component.input", required=True),
+    "delay": Field(
+        "duration",
+        "the consumer at t gets the producer's value at t - delay (a multiple of "
+        "base_step; breaks an algebraic loop)",
+        0,
+        "s",
+        minimum=0,
+    ),
+}
+STOP_FIELDS: dict[str, Field] = {
+    "signal": Field("signal", "the output compared, component.output", required=True),
+    "op": Field("choice", "comparison", "==", choices=tuple(OPERATORS)),
+    "value": Field("number_or_boolean", "compared with (true = 1, false = 0)", required=True),
+}
+ROBOT_FIELDS: dict[str, Field] = {
+    "body_pose": Field("signal", "the robot body's pose output (trajectory, goal)"),
+    "camera_pose": Field("signal", "the camera's pose output (clearance, collision margin)"),
+    "contact": Field("signal", "a physical-contact flag output"),
+    "stop_on_goal": Field("boolean", "end the run when the goal is reached", True),
+    "stop_on_collision": Field("boolean", "end the run at a collision", True),
+}
+RECORD_FIELDS: dict[str, Field] = {
+    "images": Field("boolean", "false: leave out image outputs (frames, distances, maps)", True),
+    "exclude": Field("signals", "outputs not written", nullable=True),
+    "every": Field("counts", "write every n-th sample of these outputs", nullable=True),
+}
+TOP_LEVEL_FIELDS: dict[str, Field] = {
+    "name": Field("name", "the scenario's name (default: the file name without .yaml)"),
+    "description": Field("any", "what the scenario is", ""),
+    "seed": Field("seed", "run seed (--seed overrides it)", 0),
+    "base_step": Field("duration", "every period and delay is a multiple of it", 0.01, "s"),
+    "stop_time": Field("duration", "simulated time limit", 10.0, "s"),
+    "step_timeout": Field("duration", "wall-clock deadline of each component step", 10.0, "s"),
+    "startup_timeout": Field(
+        "duration", "wall-clock limit for every process to come up and set up", 60.0, "s"
+    ),
+    "execution": Field(
+        "choice",
+        "bus: a process per component over Zenoh; in_process: direct calls, one "
+        "process (the same recording)",
+        "bus",
+        choices=EXECUTIONS,
+    ),
+    "world": Field(
+        "mapping",
+        "the world shared by dynamics, renderer and the metrics (components.world)",
+        fields=WORLD_FIELDS,
+        nullable=True,
+    ),
+    "components": Field(
+        "instances",
+        "component instances by name (letters, digits and _)",
+        required=True,
+        fields=COMPONENT_FIELDS,
+    ),
+    "connections": Field(
+        "list", "which output feeds which input", fields=CONNECTION_FIELDS, nullable=True
+    ),
+    "stop_when": Field(
+        "list", "end the run when one of these holds", fields=STOP_FIELDS, nullable=True
+    ),
+    "robot": Field(
+        "mapping",
+        "what the run metrics (summary, plot) read",
+        fields=ROBOT_FIELDS,
+        nullable=True,
+    ),
+    "record": Field(
+        "mapping",
+        "what goes into recording.mcap (default: every output)",
+        fields=RECORD_FIELDS,
+        nullable=True,
+    ),
+}
+TOP_LEVEL = frozenset(TOP_LEVEL_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -478,17 +576,26 @@ def parse_scenario(
     if not isinstance(name, str) or not name:
         report("name", f"must be a non-empty string, got {name!r}")
         name = "scenario"
-    seed, message, fix = check_seed(data.get("seed", 0))
+    top = TOP_LEVEL_FIELDS
+    seed, message, fix = check_seed(data.get("seed", top["seed"].default))
     if seed is None:
         report("seed", message, fix)
         seed = 0
-    base_step_ns = _duration_ns(report, data, "base_step", 0.01, "base_step")
-    stop_time_ns = _duration_ns(report, data, "stop_time", 10.0, "stop_time")
+    base_step_ns = _duration_ns(report, data, "base_step", top["base_step"].default, "base_step")
+    stop_time_ns = _duration_ns(report, data, "stop_time", top["stop_time"].default, "stop_time")
     # timeouts are wall-clock seconds, checked like every duration (finite, whole ns, int64)
-    step_timeout = _duration_ns(report, data, "step_timeout", 10.0, "step_timeout") / 1e9
-    startup_timeout = _duration_ns(report, data, "startup_timeout", 60.0, "startup_timeout") / 1e9
+    step_timeout = (
+        _duration_ns(report, data, "step_timeout", top["step_timeout"].default, "step_timeout")
+        / 1e9
+    )
+    startup_timeout = (
+        _duration_ns(
+            report, data, "startup_timeout", top["startup_timeout"].default, "startup_timeout"
+        )
+        / 1e9
+    )
 
-    execution = data.get("execution", "bus")
+    execution = data.get("execution", top["execution"].default)
     if execution not in EXECUTIONS:
         report(
             "execution",
@@ -518,11 +625,11 @@ def parse_scenario(
             report(where, "must be a mapping", "write {component: NAME, parameters: {...}}")
             continue
         for key in spec:
-            if key not in {"component", "class", "fmu", "period", "parameters"}:
+            if key not in COMPONENT_FIELDS:
                 report(
                     f"{where}.{key}", "unknown field", "use component/class/fmu, period, parameters"
                 )
-        chosen = [k for k in ("component", "class", "fmu") if k in spec]
+        chosen = [k for k in COMPONENT_KINDS if k in spec]
         if len(chosen) != 1:
             report(
                 where, "needs exactly one of component, class or fmu", "e.g. component: dynamics"
@@ -544,7 +651,7 @@ def parse_scenario(
                 continue
         elif kind_key == "class":
             kind = "class"
-            if ":" not in target:
+            if re.search(COMPONENT_FIELDS["class"].pattern, target) is None:
                 report(
                     f"{where}.class",
                     f"{target!r} is not module:Class",
@@ -598,11 +705,12 @@ def parse_scenario(
             report(where, "must be a mapping", "write {from: a.out, to: b.in}")
             continue
         for key in c:
-            if key not in {"from", "to", "delay"}:
-                report(f"{where}.{key}", "unknown field", "use from, to, delay")
+            if key not in CONNECTION_FIELDS:
+                report(f"{where}.{key}", "unknown field", f"use {', '.join(CONNECTION_FIELDS)}")
         source = signal(c.get("from"), f"{where}.from")
         target = signal(c.get("to"), f"{where}.to")
-        delay_ns = _duration_ns(report, c, "delay", 0, f"{where}.delay", positive=False)
+        delay = CONNECTION_FIELDS["delay"].default
+        delay_ns = _duration_ns(report, c, "delay", delay, f"{where}.delay", positive=False)
         if source and target:
             connections.append(Connection(source, target, delay_ns))
 
@@ -616,8 +724,11 @@ def parse_scenario(
         if not isinstance(s, dict):
             report(where, "must be a mapping", "write {signal: a.b, op: '>', value: 1}")
             continue
+        for key in s:
+            if key not in STOP_FIELDS:
+                report(f"{where}.{key}", "unknown field", f"use {', '.join(STOP_FIELDS)}")
         ref = signal(s.get("signal"), f"{where}.signal")
-        op = s.get("op", "==")
+        op = s.get("op", STOP_FIELDS["op"].default)
         known_op = isinstance(op, str) and op in OPERATORS  # a list or mapping is no operator
         if not known_op:
             report(f"{where}.op", f"unknown operator {op!r}", f"use one of {' '.join(OPERATORS)}")
@@ -638,25 +749,15 @@ def parse_scenario(
             report("robot", "must be a mapping", "write {body_pose: dyn.body_pose}")
         else:
             for key in raw_robot:
-                if key not in {
-                    "body_pose",
-                    "camera_pose",
-                    "contact",
-                    "stop_on_goal",
-                    "stop_on_collision",
-                }:
-                    report(
-                        f"robot.{key}",
-                        "unknown field",
-                        "use body_pose, camera_pose, contact, stop_on_goal, stop_on_collision",
-                    )
+                if key not in ROBOT_FIELDS:
+                    report(f"robot.{key}", "unknown field", f"use {', '.join(ROBOT_FIELDS)}")
             refs = {
                 key: signal(raw_robot[key], f"robot.{key}") if key in raw_robot else None
                 for key in ("body_pose", "camera_pose", "contact")
             }
             flags = {}
             for key in ("stop_on_goal", "stop_on_collision"):
-                flags[key] = raw_robot.get(key, True)
+                flags[key] = raw_robot.get(key, ROBOT_FIELDS[key].default)
                 if not isinstance(flags[key], bool):
                     report(f"robot.{key}", f"must be true or false, got {flags[key]!r}")
                     flags[key] = True
@@ -669,9 +770,9 @@ def parse_scenario(
             report("record", "must be a mapping", "write {images: false, exclude: [a.b]}")
         else:
             for key in raw_record:
-                if key not in {"images", "exclude", "every"}:
-                    report(f"record.{key}", "unknown field", "use images, exclude, every")
-            images = raw_record.get("images", True)
+                if key not in RECORD_FIELDS:
+                    report(f"record.{key}", "unknown field", f"use {', '.join(RECORD_FIELDS)}")
+            images = raw_record.get("images", RECORD_FIELDS["images"].default)
             if not isinstance(images, bool):
                 report("record.images", f"must be true or false, got {images!r}")
                 images = True
@@ -715,7 +816,7 @@ def parse_scenario(
         robot=robot,
         record=record,
         execution=execution,
-        description=str(data.get("description", "")),
+        description=str(data.get("description", top["description"].default)),
         source_text=text,
         data=data,
     )

@@ -144,6 +144,7 @@ class Dynamics(Component):
     """
 
     NAME = "dynamics"
+    PARAMETER_CHOICES = {"collision_detector": DETECTORS}
 
     @classmethod
     def describe(cls, parameters: Mapping[str, Any] | None = None) -> ComponentDescription:

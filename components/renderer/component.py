@@ -77,6 +77,8 @@ class Renderer(Component):
     where nothing is hit within ``max_distance``).
     """
 
+    PARAMETER_CHOICES = {"fisheye_pass": FISHEYE_PASSES}
+
     def __init__(self) -> None:
         self.engine: FisheyeEngine | None = None
         self.lens: EquisolidLens | None = None

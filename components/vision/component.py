@@ -119,6 +119,13 @@ SCALAR_OUTPUTS: tuple[tuple[str, str, str], ...] = (
 class Vision(Component):
     """Insect-inspired visual collision avoidance (Meyer et al. 2016), see the module doc."""
 
+    PARAMETER_CHOICES = {
+        "comanv_reduction": REDUCTIONS,
+        "cad_reading": CAD_READINGS,
+        "averaging": AVERAGINGS,
+        "filters": DISCRETISATIONS,
+    }
+
     @classmethod
     def describe(cls, parameters: Mapping[str, Any] | None = None) -> ComponentDescription:
         given = dict(parameters or {})
@@ -203,12 +210,7 @@ class Vision(Component):
         world: Any = None,
     ) -> Mapping[str, Any] | None:
         p = resolve_parameters(self.describe(parameters), parameters)
-        for name, choices in (
-            ("comanv_reduction", REDUCTIONS),
-            ("cad_reading", CAD_READINGS),
-            ("averaging", AVERAGINGS),
-            ("filters", DISCRETISATIONS),
-        ):
+        for name, choices in self.PARAMETER_CHOICES.items():
             if p[name] not in choices:
                 raise ValueError(
                     f"parameter {name!r} must be one of {', '.join(choices)}, got {p[name]!r}"

@@ -76,6 +76,14 @@ MALFORMED = [
         GOOD + "stop_when:\n  - {signal: a.count, op: [1], value: 3}\n",
         "stop_when[0].op: unknown operator [1]",
     ),
+    (
+        GOOD + "stop_when:\n  - {signal: a.count, opp: '>', value: 3}\n",
+        "stop_when[0].opp: unknown field",
+    ),
+    (
+        "components: {v: {component: vision, parameters: {cad_reading: mirrored}}}\n",
+        "components.v.parameters: parameter 'cad_reading' must be one of negated_scaled, ",
+    ),
     (GOOD + "robot: {body_pose: a.count}\n", "robot.body_pose: a.count is not a pose"),
     (GOOD + "world: {room: {size: [14, 14]}}\n", "world.room.size: must be a list of 3 numbers"),
     (GOOD + "record: {images: maybe}\n", "record.images: must be true or false"),
