@@ -34,6 +34,29 @@ def cmd_validate(args) -> int:
     return 0
 
 
+def cmd_schema(args) -> int:
+    from orchestrator.schema import schema_text
+
+    text = schema_text()
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        Path(args.out).write_text(text, encoding="utf-8")
+    except OSError as error:
+        raise ProblemsError(
+            [
+                Problem(
+                    "--out",
+                    f"cannot write {args.out}: {error.strerror or error}",
+                    "name a writable file",
+                )
+            ]
+        ) from None
+    print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_graph(args) -> int:
     from orchestrator.graph import describe_graph
 
@@ -416,6 +439,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="check a scenario file and its wiring")
     scenario_args(p, True)
     p.set_defaults(func=cmd_validate)
+    p = sub.add_parser(
+        "schema",
+        help="print the JSON Schema (draft 2020-12) of scenario files, for editors",
+        description="Print the JSON Schema of the scenario format (built from the validator's "
+        "own definitions and the built-in components' parameters). Scenarios that start with "
+        "'# yaml-language-server: $schema=PATH' are checked by any yaml-language-server "
+        "editor (VS Code's YAML extension); hector validate checks more.",
+    )
+    p.add_argument("--out", metavar="FILE", help="write it to FILE instead of printing it")
+    p.set_defaults(func=cmd_schema)
     p = sub.add_parser("graph", help="print components and connections")
     scenario_args(p, True)
     p.set_defaults(func=cmd_graph)

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The standing robot's head-stabilised camera in the single-cylinder room: dynamics feeds the
 # renderer over the bus; the recording holds the 400 x 400 fisheye frames (foxglove.RawImage,
 # mono16 10-bit green channel) and the per-pixel distance image. Open it in Foxglove.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's artificial cluttered environment (Meyer et al. 2016, Fig. 3E): a 25 x 25 x 10 m box
 # with 30 Perlin-textured cylinders (h = 10 m, r uniform in [0.25, 1] m) at random positions
 # (seeded: the same layout for every start), the optical axis parallel to x at the start.

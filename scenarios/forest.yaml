@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's natural cluttered scene (Meyer et al. 2016, Fig. 3F), as a stand-in: the paper used
 # laser scans of a real forest (its ref. [22]), which are not available here. Instead 86 irregular
 # tree trunks (scenarios/forest/trunks.obj, written by scenarios/make_forest.py, seed 2026):

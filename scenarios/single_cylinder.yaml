@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's parameter-optimisation scene (Meyer et al. 2016, Fig. 3B-D): a 14 x 14 x 10 m box
 # with one Perlin-textured cylinder (r = 1 m, h = 10 m) at the centre; the robot starts in front
 # of it facing the goal behind it, |SG| = 10 m. Collision: the camera within 1.5 m of the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # Dynamics and Walknet as separate processes with a scripted walking command (no vision):
 # 20 s straight at 0.2 m/s, then 10 s turning on the spot at 0.2 rad/s.
 name: walk

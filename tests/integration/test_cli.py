@@ -22,7 +22,16 @@ def hector(*args, timeout=120):
 
 
 def test_help_everywhere():
-    for command in ([], ["run"], ["validate"], ["graph"], ["sweep"], ["component"], ["export-fmu"]):
+    for command in (
+        [],
+        ["run"],
+        ["validate"],
+        ["schema"],
+        ["graph"],
+        ["sweep"],
+        ["component"],
+        ["export-fmu"],
+    ):
         done = hector(*command, "--help")
         assert done.returncode == 0 and "usage: hector" in done.stdout
 
