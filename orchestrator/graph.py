@@ -101,7 +101,11 @@ def check(scenario: Scenario) -> Plan:
             parameters[name] = resolve_parameters(description, spec.effective_parameters())
         except ValueError as error:
             for part in str(error).split("; "):
-                report(f"{where}.parameters", part, "see `hector describe` / the component README")
+                report(
+                    f"{where}.parameters",
+                    part,
+                    "see the component's README, or its parameters in `hector schema`",
+                )
         else:  # what the component's setup would reject: checked here, before anything starts
             choices = getattr(load_class(spec.class_spec), "PARAMETER_CHOICES", {})
             for parameter, allowed in choices.items():
