@@ -230,7 +230,23 @@ class Component(abc.ABC):
 
     Subclasses implement :meth:`describe` (static, may depend on parameter values, e.g. an image
     size) and :meth:`step`; :meth:`setup` and :meth:`terminate` are optional.
+    ``PARAMETER_CHOICES`` names the string parameters that take one of a few values, and
+    :meth:`check_parameters` what else setup would reject, so that ``hector validate`` (and the
+    JSON Schema) catch it before anything starts.
     """
+
+    #: string parameter -> its allowed values
+    PARAMETER_CHOICES: Mapping[str, tuple[str, ...]] = {}
+
+    @classmethod
+    def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
+        """Problems that :meth:`setup` would raise for these parameter values (defaults filled
+        in, types coerced), found without setting anything up; one message per problem."""
+        return [
+            f"parameter {name!r} must be one of {', '.join(allowed)}, got {parameters[name]!r}"
+            for name, allowed in cls.PARAMETER_CHOICES.items()
+            if name in parameters and parameters[name] not in allowed
+        ]
 
     #: String parameters that take one of a few values: name -> the values. ``hector validate``
     #: checks them (``orchestrator.graph.check``) and the scenario schema lists them as an enum.

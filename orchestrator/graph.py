@@ -107,16 +107,13 @@ def check(scenario: Scenario) -> Plan:
                     "see the component's README, or its parameters in `hector schema`",
                 )
         else:  # what the component's setup would reject: checked here, before anything starts
-            choices = getattr(load_class(spec.class_spec), "PARAMETER_CHOICES", {})
-            for parameter, allowed in choices.items():
-                value = parameters[name].get(parameter)
-                if parameter in parameters[name] and value not in allowed:
-                    report(
-                        f"{where}.parameters",
-                        f"parameter {parameter!r} must be one of {', '.join(allowed)}, "
-                        f"got {value!r}",
-                        "see the component README",
-                    )
+            component_class = load_class(spec.class_spec)
+            try:
+                rejected = component_class.check_parameters(parameters[name])
+            except Exception as error:  # a user's class whose check itself fails
+                rejected = [f"check_parameters failed: {one_line(error)}"]
+            for message in rejected:
+                report(f"{where}.parameters", message, "see the component README")
         period = spec.period_ns or description.period_ns
         if isinstance(period, bool) or not isinstance(period, int) or not 0 < period <= INT64_MAX:
             report(

@@ -147,6 +147,14 @@ class Dynamics(Component):
     PARAMETER_CHOICES = {"collision_detector": DETECTORS}
 
     @classmethod
+    def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
+        try:
+            DynamicsConfig.from_parameters(parameters)
+        except (ValueError, KeyError) as error:
+            return [str(error)]
+        return []
+
+    @classmethod
     def describe(cls, parameters: Mapping[str, Any] | None = None) -> ComponentDescription:
         standing = rm.standing_posture()
         P, I, O = Causality.PARAMETER, Causality.INPUT, Causality.OUTPUT

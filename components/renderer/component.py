@@ -79,6 +79,10 @@ class Renderer(Component):
 
     PARAMETER_CHOICES = {"fisheye_pass": FISHEYE_PASSES}
 
+    @classmethod
+    def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
+        return parameter_problems(parameters)
+
     def __init__(self) -> None:
         self.engine: FisheyeEngine | None = None
         self.lens: EquisolidLens | None = None
@@ -192,6 +196,13 @@ class Renderer(Component):
 
 def _validate(values: Mapping[str, Any]) -> None:
     """Raise one ValueError naming every parameter out of range."""
+    problems = parameter_problems(values)
+    if problems:
+        raise ValueError("renderer: " + "; ".join(problems))
+
+
+def parameter_problems(values: Mapping[str, Any]) -> list[str]:
+    """One message per parameter out of its range."""
     problems = []
 
     def check(name: str, ok: bool, requirement: str) -> None:
@@ -215,5 +226,4 @@ def _validate(values: Mapping[str, Any]) -> None:
     check("texels_per_m", 1.0 <= values["texels_per_m"] <= 1024.0, "must be in 1..1024 per m")
     check("fisheye_pass", values["fisheye_pass"] in FISHEYE_PASSES, f"one of {FISHEYE_PASSES}")
     check("egl_device", values["egl_device"] >= 0, "must be >= 0")
-    if problems:
-        raise ValueError("renderer: " + "; ".join(problems))
+    return problems

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -127,6 +128,16 @@ class Vision(Component):
     }
 
     @classmethod
+    def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
+        problems = super().check_parameters(parameters)
+        if not problems:  # the configurations check their own ranges
+            try:
+                _configs(parameters)
+            except ValueError as error:
+                problems.append(str(error))
+        return problems
+
+    @classmethod
     def describe(cls, parameters: Mapping[str, Any] | None = None) -> ComponentDescription:
         given = dict(parameters or {})
         defaults = {name: default for name, _, default, _, _ in PARAMETERS}
@@ -210,44 +221,17 @@ class Vision(Component):
         world: Any = None,
     ) -> Mapping[str, Any] | None:
         p = resolve_parameters(self.describe(parameters), parameters)
-        for name, choices in self.PARAMETER_CHOICES.items():
-            if p[name] not in choices:
-                raise ValueError(
-                    f"parameter {name!r} must be one of {', '.join(choices)}, got {p[name]!r}"
-                )
+        problems = self.check_parameters(p)
+        if problems:
+            raise ValueError("; ".join(problems))
         self.params = p
-        self.lens = EquisolidLens(p["lens_width"], p["lens_height"], p["lens_fov_deg"])
-        retina_config = RetinaConfig(
-            n_receptors=p["n_receptors"],
-            spacing_deg=p["receptor_spacing_deg"],
-            acceptance_deg=p["acceptance_deg"],
-            oversample=p["remap_oversample"],
-        )
-        self.retina = Retina(self.lens, retina_config)
-        n = retina_config.n_receptors
-        self.emd = EMDArray((n, n), EMDConfig(p["tau_hp"], p["tau_lp"], p["filters"]))
-        self.controller = DirectionController(
-            self.retina.azimuth,
-            ControllerConfig(
-                gain=p["gain"],
-                threshold=p["threshold"],
-                fov=math.radians(retina_config.fov_deg),
-                reduction=p["comanv_reduction"],
-                cad_reading=p["cad_reading"],
-            ),
-        )
-        self.gaze = ActiveGaze(
-            GazeConfig(
-                forward_speed=p["forward_speed"],
-                translation_frames=p["translation_frames"],
-                averaging_frames=p["averaging_frames"],
-                turn_gain=p["turn_gain"],
-                max_turn_rate=p["max_turn_rate"],
-                centre_tolerance=math.radians(p["centre_tolerance_deg"]),
-                averaging=p["averaging"],
-            ),
-            self.controller,
-        )
+        configs = _configs(p)
+        self.lens = configs.lens
+        self.retina = Retina(self.lens, configs.retina)
+        n = configs.retina.n_receptors
+        self.emd = EMDArray((n, n), configs.emd)
+        self.controller = DirectionController(self.retina.azimuth, configs.controller)
+        self.gaze = ActiveGaze(configs.gaze, self.controller)
         self.intensity_scale = float(p["intensity_scale"])
         goal = getattr(world, "goal", None) if world is not None else None
         self.goal_xy = None if goal is None else tuple(float(c) for c in goal.position[:2])
@@ -278,3 +262,43 @@ class Vision(Component):
             "nearness": nearness.copy(),
             "phase": np.int32(phase),
         }
+
+
+@dataclass(frozen=True)
+class _Configs:
+    lens: EquisolidLens
+    retina: RetinaConfig
+    emd: EMDConfig
+    controller: ControllerConfig
+    gaze: GazeConfig
+
+
+def _configs(p: Mapping[str, Any]) -> _Configs:
+    """The stages' configurations from the (resolved) parameters; each checks its ranges."""
+    retina = RetinaConfig(
+        n_receptors=p["n_receptors"],
+        spacing_deg=p["receptor_spacing_deg"],
+        acceptance_deg=p["acceptance_deg"],
+        oversample=p["remap_oversample"],
+    )
+    return _Configs(
+        lens=EquisolidLens(p["lens_width"], p["lens_height"], p["lens_fov_deg"]),
+        retina=retina,
+        emd=EMDConfig(p["tau_hp"], p["tau_lp"], p["filters"]),
+        controller=ControllerConfig(
+            gain=p["gain"],
+            threshold=p["threshold"],
+            fov=math.radians(retina.fov_deg),
+            reduction=p["comanv_reduction"],
+            cad_reading=p["cad_reading"],
+        ),
+        gaze=GazeConfig(
+            forward_speed=p["forward_speed"],
+            translation_frames=p["translation_frames"],
+            averaging_frames=p["averaging_frames"],
+            turn_gain=p["turn_gain"],
+            max_turn_rate=p["max_turn_rate"],
+            centre_tolerance=math.radians(p["centre_tolerance_deg"]),
+            averaging=p["averaging"],
+        ),
+    )

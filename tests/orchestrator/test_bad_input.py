@@ -428,3 +428,36 @@ def test_run_rejects_a_bad_command_line_before_starting(tmp_path):
     done = hector("run", path, "--out", tmp_path / "out", "--listen", "nonsense")
     assert_problems(done, [("--listen", "'nonsense' is not a zenoh endpoint")])
     assert not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------- parameter ranges
+def test_parameters_setup_would_reject_are_rejected_by_validate(tmp_path):
+    """Ranges the components check when they set up (each component's check_parameters): a
+    scenario that validates starts."""
+    path = tmp_path / "ranges.yaml"
+    path.write_text(
+        "stop_time: 1\ncomponents:\n"
+        "  dynamics: {component: dynamics, parameters: {stiffness: -1}}\n"
+        "  renderer: {component: renderer, parameters: {fov_deg: 400, near_clip: 0}}\n"
+        "  vision: {component: vision, parameters: {tau_hp: -0.5}}\n"
+        "  v2: {component: vision, parameters: {cad_reading: mirrored}}\n"
+    )
+    expected = [
+        ("components.dynamics.parameters", "stiffness must be > 0, got -1.0"),
+        ("components.renderer.parameters", "'fov_deg' = 400.0: must be in (0, 360) degrees"),
+        ("components.renderer.parameters", "'near_clip' = 0.0: must be > 0 m"),
+        ("components.vision.parameters", "tau_hp and tau_lp must be > 0 s"),
+        ("components.v2.parameters", "'cad_reading' must be one of negated_scaled"),
+    ]
+    assert_problems(hector("validate", path), expected, file=path)
+
+
+@pytest.mark.parametrize("name", ["dynamics", "renderer", "vision", "walknet"])
+def test_every_packaged_components_defaults_pass_its_own_check(name):
+    from components.protocol import resolve_parameters
+    from components.runner import load_class
+    from orchestrator.scenario import BUILTIN_COMPONENTS
+
+    component_class = load_class(BUILTIN_COMPONENTS[name])
+    defaults = resolve_parameters(component_class.describe({}), {})
+    assert component_class.check_parameters(defaults) == []
