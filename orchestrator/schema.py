@@ -31,10 +31,10 @@ What ``hector validate`` checks and this schema cannot say (an editor shows no e
   ``random_cylinders.radius`` min <= max and that the cylinders fit, ``region`` being required
   without a room, the start and goal inside the room, an FMU or mesh file that exists and reads,
   a ``class:`` that imports, and an FMU's or a custom class's parameters;
-* ranges of component parameters: those a component checks in ``describe()`` (the renderer's
-  ``width`` and ``height`` in 8..8192) ``hector validate`` reports; those it checks when it
-  sets up (the renderer's ``fov_deg`` in (0, 360), dynamics' ``stiffness`` > 0) neither this
-  schema nor ``hector validate`` catch, ``hector run`` does;
+* ranges of component parameters, which a component checks in ``describe()`` (the renderer's
+  ``width`` and ``height`` in 8..8192) or in ``check_parameters()`` (the renderer's
+  ``fov_deg`` in (0, 360), dynamics' ``stiffness`` > 0, vision's time constants > 0):
+  ``hector validate`` reports them;
 * shapes of the example components' (``counter``, ``schedule``, ...) array parameters, which
   depend on the other parameters: the schema checks their nesting depth and element type.
 
