@@ -216,6 +216,16 @@ def serve_free_running(
 
         subscribers.append(session.declare_subscriber(key, deliver))
     publishers = {name: session.declare_publisher(key) for name, key in output_keys.items()}
+    listeners = []
+    for key, publisher in zip(output_keys.values(), publishers.values(), strict=True):
+
+        def on_matching(status, key=key) -> None:  # the operator sees whether anyone listens
+            if status.matching:
+                runner.log(f"{key}: a subscriber is listening")
+            else:
+                runner.log(f"{key}: no subscriber is listening any more")
+
+        listeners.append(publisher.declare_matching_listener(on_matching))
     token = session.liveliness().declare_token(alive_key) if alive_key else None
     runner.log(
         f"free-running {runner.description.name}: stepping on {input_keys[runner.trigger]}, "
@@ -236,6 +246,8 @@ def serve_free_running(
         runner.terminate()
         if token is not None:
             token.undeclare()
+        for listener in listeners:
+            listener.undeclare()
         for subscriber in subscribers:
             subscriber.undeclare()
         session.close()

@@ -137,6 +137,11 @@ def test_free_running_vision_on_the_bus(tmp_path, reap):
         while not (camera.matching_status.matching and poses.matching_status.matching):
             assert time.monotonic() < deadline, "the block's subscribers were not matched"
             time.sleep(0.02)
+        # and the block's command publisher has seen our subscriber (else the first command
+        # can be published before the route to us exists, on a loaded machine)
+        while f"{prefix}/command: a subscriber is listening" not in log_path.read_text():
+            assert time.monotonic() < deadline, "the block never saw our command subscriber"
+            time.sleep(0.02)
         payload = wire.encode(pose, [0, 0, 0.3, 0, 0, 0, 1], 0)
         poses.put(payload)
         sent.append(("body_pose", payload))
