@@ -636,6 +636,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted: all components stopped", file=sys.stderr)
         code = 130
+    except BrokenPipeError:  # `hector ... | head`: the reader left; no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit flush
+        code = 128 + signal.SIGPIPE
     sys.exit(code)
 
 

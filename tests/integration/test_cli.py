@@ -131,3 +131,19 @@ def test_component_command_serves_a_component_on_the_bus():
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
         session.close()
+
+
+def test_a_reader_that_leaves_early_gets_no_traceback(tmp_path):
+    """`hector run ... | head -1`: the pipe closes before the last lines; exit 141, no trace."""
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("stop_time: 0.5\ncomponents:\n  a: {component: counter}\n")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out",
+         str(tmp_path / "out"), "--in-process"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    process.stdout.close()  # the reader is gone before anything is printed
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 141, stderr
+    assert b"Traceback" not in stderr and b"BrokenPipe" not in stderr
+    assert (tmp_path / "out" / "summary.json").is_file()  # the run itself finished
