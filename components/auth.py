@@ -4,12 +4,19 @@ The orchestrator makes a random 256-bit key per run and hands it to the componen
 starts in the environment variable ``HECTOR_RUN_KEY`` (never on a command line, never on the
 bus). Every life-cycle query carries, as its Zenoh attachment, a sequence number and a tag
 (keyed BLAKE2b, 128 bit) over the run id, the component, the operation, the sequence number and
-the payload; every reply carries a tag over the same fields and the reply's bytes. So:
+the payload's length; every reply carries a tag over the same fields and the reply's length.
+So:
 
 * a query from outside the run (no key) cannot be made to verify, and a recorded query cannot be
   replayed (the component accepts only sequence numbers above the last one it accepted);
 * an outside queryable on a component's control key cannot answer in its place (its reply does
   not verify, the orchestrator drops it and waits for the real one).
+
+The payload bytes themselves are not hashed: a camera frame and its distance image are ~1 MB
+per step, and hashing them would cost ~1.5-3 ms of CPU per frame on each side (BLAKE2b at
+350-650 MB/s here). Changing a message's bytes in flight needs a position on the path between
+two processes, which an outside session on the bus does not have (it only sees copies; a copy of
+a query it re-sends carries a used sequence number); against that, use Zenoh's TLS.
 
 Not covered (use Zenoh's own TLS and user/password authentication, ``--zenoh-config``, when the
 bus spans hosts): confidentiality (anyone on the bus can read the samples and the queries'
@@ -77,8 +84,7 @@ class RunKey:
     ) -> bytes:
         """The attachment of a query: the sequence number (8 bytes, big endian) and its tag."""
         number = sequence.to_bytes(SEQUENCE_BYTES, "big")
-        fields = (run_id.encode(), component.encode(), op.encode(), number, payload)
-        return number + self._tag(b"query", fields)
+        return number + self._tag(b"query", _fields(run_id, component, op, number, payload))
 
     def verify_query(
         self, run_id: str, component: str, op: str, attachment: bytes | None, payload: bytes
@@ -87,7 +93,7 @@ class RunKey:
         if attachment is None or len(attachment) != SEQUENCE_BYTES + TAG_BYTES:
             return None
         number, tag = attachment[:SEQUENCE_BYTES], attachment[SEQUENCE_BYTES:]
-        fields = (run_id.encode(), component.encode(), op.encode(), number, payload)
+        fields = _fields(run_id, component, op, number, payload)
         if not hmac.compare_digest(tag, self._tag(b"query", fields)):
             return None
         return int.from_bytes(number, "big")
@@ -97,9 +103,7 @@ class RunKey:
     ) -> bytes:
         """The attachment of the reply to query ``sequence``: a tag over it and the reply."""
         number = sequence.to_bytes(SEQUENCE_BYTES, "big")
-        return self._tag(
-            b"reply", (run_id.encode(), component.encode(), op.encode(), number, reply)
-        )
+        return self._tag(b"reply", _fields(run_id, component, op, number, reply))
 
     def verify_reply(
         self,
@@ -115,3 +119,9 @@ class RunKey:
         return hmac.compare_digest(
             attachment, self.sign_reply(run_id, component, op, sequence, reply)
         )
+
+
+def _fields(run_id: str, component: str, op: str, number: bytes, message: bytes) -> tuple:
+    """What a tag covers: who, which operation, which query, and the message's length."""
+    length = len(message).to_bytes(8, "big")
+    return (run_id.encode(), component.encode(), op.encode(), number, length)

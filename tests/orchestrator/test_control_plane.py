@@ -40,7 +40,7 @@ def payloads(out_dir):
     return [(topic, t, data) for topic, _, t, data in read_messages(out_dir / "recording.mcap")]
 
 
-def test_queries_are_signed_per_component_operation_sequence_and_payload():
+def test_queries_are_signed_per_component_operation_sequence_and_length():
     key = auth.RunKey.new()
     tag = key.sign_query("run", "a", "step", 5, b"payload")
     assert key.verify_query("run", "a", "step", tag, b"payload") == 5
@@ -48,7 +48,7 @@ def test_queries_are_signed_per_component_operation_sequence_and_payload():
         ("other", "a", "step", tag, b"payload"),
         ("run", "b", "step", tag, b"payload"),
         ("run", "a", "terminate", tag, b"payload"),
-        ("run", "a", "step", tag, b"payloaD"),
+        ("run", "a", "step", tag, b"payload!"),
         ("run", "a", "step", tag[:8] + (6).to_bytes(8, "big")[::-1] + tag[16:], b"payload"),
         ("run", "a", "step", None, b"payload"),
         ("run", "a", "step", b"\x00" * 24, b"payload"),
@@ -60,7 +60,21 @@ def test_queries_are_signed_per_component_operation_sequence_and_payload():
     assert key.verify_reply("run", "a", "step", 5, b"answer", reply)
     assert not key.verify_reply("run", "a", "step", 6, b"answer", reply)
     assert not key.verify_reply("run", "a", "step", 5, b"answe", reply)
+    # the bytes themselves are not covered (hashing camera frames costs ms; see components.auth)
+    assert key.verify_query("run", "a", "step", tag, b"PAYLOAD") == 5
     assert not key.verify_reply("run", "a", "step", 5, b"answer", None)
+
+
+def test_the_protocol_documents_test_vector_holds():
+    """docs/protocol.md gives implementers in other languages a vector to check against."""
+    from pathlib import Path
+
+    key = auth.RunKey(bytes(range(32)))
+    query = key.sign_query("r1", "vision", "step", 1, b"abc").hex()
+    reply = key.sign_reply("r1", "vision", "step", 1, b"abcd").hex()
+    document = (Path(__file__).resolve().parents[2] / "docs" / "protocol.md").read_text()
+    assert f"query attachment is `{query}`" in document
+    assert f"reply attachment for a 4-byte reply is `{reply}`" in document
 
 
 def test_the_key_travels_by_environment_and_bad_ones_are_named():
