@@ -19,6 +19,7 @@ import pytest
 from components import auth, bus
 from orchestrator.engine import Orchestrator
 from orchestrator.graph import check
+from orchestrator.metrics import RunMetrics
 from orchestrator.recording import read_messages
 from orchestrator.scenario import load_scenario
 
@@ -162,10 +163,18 @@ class Outsider:
 
 def test_an_outside_session_cannot_steer_or_disturb_a_run(write_scenario, tmp_path):
     path = write_scenario(SCENARIO)
-    clean = Orchestrator(check(load_scenario(path)), tmp_path / "clean")
+    metrics = {name: RunMetrics(load_scenario(path)) for name in ("clean", "attacked")}
+    clean = Orchestrator(
+        check(load_scenario(path)), tmp_path / "clean", observers=[metrics["clean"].observe]
+    )
     clean.run()
     # paced at real time (pacing does not change the recording): the outsider has 3 s
-    attacked = Orchestrator(check(load_scenario(path)), tmp_path / "attacked", realtime_speed=1.0)
+    attacked = Orchestrator(
+        check(load_scenario(path)),
+        tmp_path / "attacked",
+        realtime_speed=1.0,
+        observers=[metrics["attacked"].observe],
+    )
     outsider = Outsider(attacked.listen[0], attacked.run_id)
     errors = []
     thread = threading.Thread(target=lambda: _run(attacked, errors))
@@ -180,6 +189,22 @@ def test_an_outside_session_cannot_steer_or_disturb_a_run(write_scenario, tmp_pa
     assert attacked.result.outcome == "time_limit"
     assert attacked.result.steps == clean.result.steps
     assert payloads(tmp_path / "attacked") == payloads(tmp_path / "clean")
+    summaries = {
+        name: {
+            key: value
+            for key, value in metrics[name].summary(run.result).items()
+            if key
+            not in (
+                "run_id",
+                "wall_time_s",
+                "real_time_factor",
+                "recording",
+                "realtime_worst_lag_s",
+            )
+        }
+        for name, run in (("clean", clean), ("attacked", attacked))
+    }
+    assert summaries["attacked"] == summaries["clean"]
     assert attacked.foreign_replies > 0  # the impostor's answers were seen and dropped
     for name in ("a", "g"):
         log = (tmp_path / "attacked" / "logs" / f"{name}.log").read_text()
