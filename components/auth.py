@@ -3,8 +3,8 @@
 The orchestrator makes a random 256-bit key per run and hands it to the component processes it
 starts in the environment variable ``HECTOR_RUN_KEY`` (never on a command line, never on the
 bus). Every life-cycle query carries, as its Zenoh attachment, a sequence number and a tag
-(keyed BLAKE2b, 128 bit) over the run id, the component, the operation, the sequence number and
-the payload's length; every reply carries a tag over the same fields and the reply's length.
+(HMAC-SHA256 truncated to 128 bit) over the run id, the component, the operation, the sequence
+number and the payload; every reply carries a tag over the same fields and the reply's bytes.
 So:
 
 * a query from outside the run (no key) cannot be made to verify, and a recorded query cannot be
@@ -12,11 +12,8 @@ So:
 * an outside queryable on a component's control key cannot answer in its place (its reply does
   not verify, the orchestrator drops it and waits for the real one).
 
-The payload bytes themselves are not hashed: a camera frame and its distance image are ~1 MB
-per step, and hashing them would cost ~1.5-3 ms of CPU per frame on each side (BLAKE2b at
-350-650 MB/s here). Changing a message's bytes in flight needs a position on the path between
-two processes, which an outside session on the bus does not have (it only sees copies; a copy of
-a query it re-sends carries a used sequence number); against that, use Zenoh's TLS.
+Cost: HMAC-SHA256 runs at ~1.5 GB/s here (OpenSSL, SHA extensions), so a camera frame and its
+distance image (~1 MB per renderer step) cost ~0.7 ms on each side.
 
 Not covered (use Zenoh's own TLS and user/password authentication, ``--zenoh-config``, when the
 bus spans hosts): confidentiality (anyone on the bus can read the samples and the queries'
@@ -25,7 +22,6 @@ payloads: outputs are published for observers on purpose) and who may join the b
 
 from __future__ import annotations
 
-import hashlib
 import hmac
 import os
 import secrets
@@ -73,11 +69,11 @@ class RunKey:
         return {ENV_VAR: self._key.hex()}
 
     def _tag(self, kind: bytes, fields: tuple[bytes, ...]) -> bytes:
-        mac = hashlib.blake2b(key=self._key, digest_size=TAG_BYTES, person=b"hector-" + kind)
+        mac = hmac.new(self._key, b"hector-" + kind, "sha256")
         for part in fields:  # length-prefixed: no two field lists give the same input
             mac.update(len(part).to_bytes(8, "big"))
             mac.update(part)
-        return mac.digest()
+        return mac.digest()[:TAG_BYTES]
 
     def sign_query(
         self, run_id: str, component: str, op: str, sequence: int, payload: bytes
@@ -122,6 +118,5 @@ class RunKey:
 
 
 def _fields(run_id: str, component: str, op: str, number: bytes, message: bytes) -> tuple:
-    """What a tag covers: who, which operation, which query, and the message's length."""
-    length = len(message).to_bytes(8, "big")
-    return (run_id.encode(), component.encode(), op.encode(), number, length)
+    """What a tag covers: who, which operation, which query, and the message."""
+    return (run_id.encode(), component.encode(), op.encode(), number, message)

@@ -235,9 +235,6 @@ class Component(abc.ABC):
     JSON Schema) catch it before anything starts.
     """
 
-    #: string parameter -> its allowed values
-    PARAMETER_CHOICES: Mapping[str, tuple[str, ...]] = {}
-
     @classmethod
     def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
         """Problems that :meth:`setup` would raise for these parameter values (defaults filled

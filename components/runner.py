@@ -149,11 +149,12 @@ def serve(
             attachment = query.attachment.to_bytes() if query.attachment is not None else None
             sequence = key.verify_query(run_id, name, op, attachment, payload)
             if sequence is None or sequence <= last_sequence:  # not from our orchestrator
-                ignored[op] = ignored.get(op, 0) + 1
-                if ignored[op] == 1:
+                kind = op if op in bus.CONTROL_OPS else "other"  # the sender picks the key
+                ignored[kind] = ignored.get(kind, 0) + 1
+                if ignored[kind] == 1:
                     print(
-                        f"{name}: ignored a {op!r} query without this run's key (or a replayed "
-                        "one), sent from outside the run; further ones are only counted",
+                        f"{name}: ignored a {kind!r} query without this run's key (or a "
+                        "replayed one), sent from outside the run; further ones are only counted",
                         file=sys.stderr,
                         flush=True,
                     )

@@ -158,6 +158,15 @@ def cmd_run(args) -> int:
                     f"use one of {', '.join(plan.descriptions)}",
                 )
             )
+    if execution == "bus" and os.environ.get("HECTOR_RUN_KEY"):
+        from components.auth import RunKey, RunKeyError
+
+        try:
+            RunKey.from_environment()
+        except RunKeyError as error:
+            problems.append(
+                Problem("HECTOR_RUN_KEY", str(error), "unset it, or give 64 hex digits")
+            )
     if external and execution == "in_process":
         problems.append(Problem("--external", "needs the bus", "drop --in-process"))
     if external and speed is None:

@@ -223,8 +223,9 @@ class Orchestrator:
                 (name, wire.schema_name(variable), connected.get(name))
                 for name, variable in description.inputs.items()
             ]
-        #: the query outstanding now, as (operation, t_ns, component names), for the watchdog
-        self._outstanding: tuple[str, int, frozenset[str]] | None = None
+        #: the query outstanding now, for the watchdog: (operation, t_ns, the components that
+        #: have not answered yet, when it was sent [monotonic s])
+        self._outstanding: tuple[str, int, frozenset[str], float] | None = None
         #: components the watchdog found stopped and killed -> what it saw
         self._hung: dict[str, str] = {}
         self._watchdog_stop = threading.Event()
@@ -397,9 +398,9 @@ class Orchestrator:
             outstanding = self._outstanding
             if outstanding is None:
                 continue
-            op, t_ns, names = outstanding
+            op, t_ns, names, sent = outstanding
             for name in sorted(names & set(stopped_since)):
-                stopped_s = now - stopped_since[name]
+                stopped_s = now - max(stopped_since[name], sent)
                 if stopped_s >= STOPPED_GRACE_S and name not in self._hung:
                     self._hung[name] = (
                         f"component {name!r} did not answer {op} at t = {t_ns / 1e9:.3f} s: its "
@@ -412,15 +413,15 @@ class Orchestrator:
         """Raise ComponentFault for a component the watchdog found hung, a component process
         that has exited or whose liveliness token is gone; first give ``suspect`` up to
         ``grace_s`` to finish exiting."""
-        for name, message in self._hung.items():
+        for name, message in list(self._hung.items()):  # the watchdog may add one meanwhile
             raise ComponentFault(name, message)
         if suspect is not None and grace_s > 0:
             try:
                 self.processes[suspect].wait(timeout=grace_s)
             except subprocess.TimeoutExpired:
                 pass
-        for name in self._hung:  # found while we waited
-            raise ComponentFault(name, self._hung[name])
+        for name, message in list(self._hung.items()):  # found while we waited
+            raise ComponentFault(name, message)
         for name, process in self.processes.items():
             code = process.poll()
             if code is not None:
@@ -458,7 +459,7 @@ class Orchestrator:
         when the component's session goes away (a dead process).
         """
         assert self.session is not None
-        self._outstanding = (op, t_ns, frozenset(requests))
+        self._outstanding = (op, t_ns, frozenset(requests), time.monotonic())
         try:
             return self._call_outstanding(op, requests, timeout_s, t_ns)
         finally:
@@ -476,39 +477,45 @@ class Orchestrator:
             replies = self._querier(name, op, timeout_s).get(payload=payload, attachment=attachment)
             pending[name] = (sequence, replies)
         results: dict[str, list[wire.Port]] = {}
+        waiting = set(requests)
         for name, (sequence, replies) in pending.items():
             results[name] = self._authentic_reply(
                 name, op, sequence, replies, timeout_s, t_ns, sent
             )
+            waiting.discard(name)  # answered: the watchdog leaves it alone from now on
+            self._outstanding = (op, t_ns, frozenset(waiting), sent)
         return results
 
     def _authentic_reply(
         self, name: str, op: str, sequence: int, replies, timeout_s: float, t_ns: int, sent: float
     ) -> list[wire.Port]:
-        """The first reply to query ``sequence`` that verifies with the run's key (replies from
-        anything else answering on the component's control key are dropped and counted)."""
+        """The first reply to query ``sequence`` that verifies with the run's key. Replies from
+        anything else answering on the component's control key are dropped and counted, error
+        replies included: zenoh's own "Timeout" cannot be told from a forged one, so the
+        deadline is decided when the query closes without a verified reply (zenoh closes it at
+        the deadline), by the time elapsed since it was sent."""
+        timed_out = False
         while True:
             try:
                 reply = replies.recv()
-            except zenoh.ZError:  # closed without a reply: the component went away
-                self._check_processes(suspect=name, grace_s=1.0)
-                raise ComponentFault(
-                    name,
-                    f"component {name!r} vanished from the bus during {op} at "
-                    f"t = {t_ns / 1e9:.3f} s (log: {self.logs[name]})",
-                ) from None
-            if reply.ok is None:
-                error = reply.err.payload.to_string() if reply.err is not None else "?"
-                # our components answer errors as verified replies; zenoh's own timeout is the
-                # only error that is not one (anyone else's error reply is dropped)
-                if error == "Timeout" and time.monotonic() - sent >= 0.9 * timeout_s:
+            except zenoh.ZError:  # closed without a verified reply
+                if timed_out and time.monotonic() - sent >= 0.9 * timeout_s:
                     self._check_processes()
                     raise ComponentFault(
                         name,
                         f"component {name!r} did not answer {op} at t = {t_ns / 1e9:.3f} s "
                         f"within its deadline of {timeout_s:g} s (log: {self.logs[name]})",
-                    )
-                self.foreign_replies += 1
+                    ) from None
+                self._check_processes(suspect=name, grace_s=1.0)  # the component went away
+                raise ComponentFault(
+                    name,
+                    f"component {name!r} vanished from the bus during {op} at "
+                    f"t = {t_ns / 1e9:.3f} s (log: {self.logs[name]})",
+                ) from None
+            if reply.ok is None:  # our components answer errors as verified replies
+                error = reply.err.payload.to_string() if reply.err is not None else ""
+                timed_out = timed_out or error == "Timeout"
+                self.foreign_replies += error != "Timeout"
                 continue
             answer = reply.ok.payload.to_bytes()
             attachment = reply.ok.attachment
@@ -533,6 +540,9 @@ class Orchestrator:
             querier = self.session.declare_querier(
                 bus.control_key(self.run_id, name, op),
                 consolidation=zenoh.ConsolidationMode.NONE,
+                # every matching queryable, not the "best" one: an outside queryable declared
+                # complete would otherwise take the component's queries away from it
+                target=zenoh.QueryTarget.ALL,
                 timeout=timeout_s,
                 express=True,
             )

@@ -41,7 +41,7 @@ def payloads(out_dir):
     return [(topic, t, data) for topic, _, t, data in read_messages(out_dir / "recording.mcap")]
 
 
-def test_queries_are_signed_per_component_operation_sequence_and_length():
+def test_queries_are_signed_per_component_operation_sequence_and_payload():
     key = auth.RunKey.new()
     tag = key.sign_query("run", "a", "step", 5, b"payload")
     assert key.verify_query("run", "a", "step", tag, b"payload") == 5
@@ -50,6 +50,7 @@ def test_queries_are_signed_per_component_operation_sequence_and_length():
         ("run", "b", "step", tag, b"payload"),
         ("run", "a", "terminate", tag, b"payload"),
         ("run", "a", "step", tag, b"payload!"),
+        ("run", "a", "step", tag, b"payloaD"),
         ("run", "a", "step", tag[:8] + (6).to_bytes(8, "big")[::-1] + tag[16:], b"payload"),
         ("run", "a", "step", None, b"payload"),
         ("run", "a", "step", b"\x00" * 24, b"payload"),
@@ -61,8 +62,7 @@ def test_queries_are_signed_per_component_operation_sequence_and_length():
     assert key.verify_reply("run", "a", "step", 5, b"answer", reply)
     assert not key.verify_reply("run", "a", "step", 6, b"answer", reply)
     assert not key.verify_reply("run", "a", "step", 5, b"answe", reply)
-    # the bytes themselves are not covered (hashing camera frames costs ms; see components.auth)
-    assert key.verify_query("run", "a", "step", tag, b"PAYLOAD") == 5
+    assert not key.verify_reply("run", "a", "step", 5, b"answeR", reply)
     assert not key.verify_reply("run", "a", "step", 5, b"answer", None)
 
 
@@ -75,7 +75,7 @@ def test_the_protocol_documents_test_vector_holds():
     reply = key.sign_reply("r1", "vision", "step", 1, b"abcd").hex()
     document = (Path(__file__).resolve().parents[2] / "docs" / "protocol.md").read_text()
     assert f"query attachment is `{query}`" in document
-    assert f"reply attachment for a 4-byte reply is `{reply}`" in document
+    assert f"reply attachment for the reply `abcd` is `{reply}`" in document
 
 
 def test_the_key_travels_by_environment_and_bad_ones_are_named():
@@ -111,9 +111,11 @@ class Outsider:
         self.session = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=[endpoint])
         self.captured: list[tuple[str, bytes, bytes | None]] = []
         self.lock = threading.Lock()
-        # answers every control query in the components' place, with junk
+        # answers every control query in the components' place, with junk and with a fake
+        # "Timeout" error; declared complete, so that a querier sending only to the best
+        # matching queryable would send to it alone
         self.impostor = self.session.declare_queryable(
-            f"hector/{run_id}/*/_ctl/*", self._answer_with_junk
+            f"hector/{run_id}/*/_ctl/*", self._answer_with_junk, complete=True
         )
 
     def _answer_with_junk(self, query) -> None:
@@ -121,6 +123,7 @@ class Outsider:
         attachment = query.attachment.to_bytes() if query.attachment is not None else None
         with self.lock:
             self.captured.append((str(query.key_expr), payload, attachment))
+        query.reply_err("Timeout")
         query.reply(query.key_expr, os.urandom(40), attachment=os.urandom(16))
 
     def wait_until_up(self, names, timeout_s=60.0) -> None:
@@ -139,6 +142,8 @@ class Outsider:
                                           timeout=0.3))  # fmt: skip
             for output in ("count", "y"):
                 self.session.put(bus.output_key(self.run_id, name, output), os.urandom(32))
+            for op in ("made_up", "made_up_too"):  # counted together, one log line
+                list(self.session.get(bus.control_key(self.run_id, name, op), timeout=0.3))
         # replay a step query the orchestrator really sent (seen by the impostor)
         deadline = time.monotonic() + 10
         step = None
@@ -209,9 +214,11 @@ def test_an_outside_session_cannot_steer_or_disturb_a_run(write_scenario, tmp_pa
     for name in ("a", "g"):
         log = (tmp_path / "attacked" / "logs" / f"{name}.log").read_text()
         assert "Traceback" not in log, log
-        for op in OPS:  # one line per kind of ignored query, however many came
+        for op in (*OPS, "other"):  # one line per kind of ignored query, however many came
             assert log.count(f"ignored a {op!r} query without this run's key") == 1, log
-        assert "ignored queries from outside the run: describe 3, setup 3, step " in log, log
+        assert "ignored queries from outside the run: describe 3, other 2, setup 3, step " in log, (
+            log
+        )
 
 
 def _run(orchestrator, errors):
