@@ -271,6 +271,10 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from orchestrator.sweep import Axis, run_sweep
 
+    # Ctrl-C cancels the queued runs, also where the shell started us with SIGINT ignored
+    # (a background job of a non-interactive shell), as `hector run` does
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
     axes = [Axis.parse(text) for text in args.vary]
     scenario, _ = _load(args)  # validate the scenario (with --set and --seed) before starting
     problems = []

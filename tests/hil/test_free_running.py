@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import pytest
+import zenoh
 
 from components import bus, wire
 from components.free_running import FreeRunner, parse_goal
@@ -132,8 +133,11 @@ def test_free_running_vision_on_the_bus(tmp_path, reap):
         while not list(session.liveliness().get(f"{prefix}/alive", timeout=1.0)):
             assert child.poll() is None, log_path.read_text()
             assert time.monotonic() < deadline, "free-running vision did not come up"
-        camera = session.declare_publisher(f"{prefix}/camera")
-        poses = session.declare_publisher(f"{prefix}/pose")
+        # the stand-in robot must not lose a frame on a loaded machine (zenoh's default
+        # congestion control drops samples when the link's queue is full): block instead
+        block = zenoh.CongestionControl.BLOCK
+        camera = session.declare_publisher(f"{prefix}/camera", congestion_control=block)
+        poses = session.declare_publisher(f"{prefix}/pose", congestion_control=block)
         while not (camera.matching_status.matching and poses.matching_status.matching):
             assert time.monotonic() < deadline, "the block's subscribers were not matched"
             time.sleep(0.02)
