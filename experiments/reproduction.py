@@ -241,10 +241,61 @@ def cmd_grid(args) -> None:
                         + [f"vision.gain={gain}", f"vision.threshold={threshold}"],
                     }
                 )
-    # low thresholds wander longest: start them first
-    jobs.sort(key=lambda j: j["threshold"])
+    # coarse to fine, trial by trial, so that a study cut short has the whole grid's shape;
+    # n0 = 0 (W = 1 whatever the gain: the same run at every g) last
+    jobs.sort(key=lambda j: grid_priority(j["gain"], j["threshold"], j["seed"] - args.seed))
     study = Study(args.out, args.study)
     study.run(jobs, args.workers)
+
+
+#: coarse to fine: the coarse grid first (g 1, 4, 7, 10 x n0 0, 4, ..., 20), then the points
+#: between
+GAIN_ORDER = [1.0, 10.0, 4.0, 7.0, 2.0, 5.0, 8.0, 3.0, 6.0, 9.0]
+THRESHOLD_ORDER = [float(n) for n in (0, 20, 4, 8, 12, 16, 2, 6, 10, 14, 18)] + [
+    float(n) for n in range(1, 21, 2)
+]
+
+
+def grid_priority(gain: float, threshold: float, trial: int) -> tuple:
+    g = GAIN_ORDER.index(gain) if gain in GAIN_ORDER else len(GAIN_ORDER)
+    n = THRESHOLD_ORDER.index(threshold) if threshold in THRESHOLD_ORDER else len(THRESHOLD_ORDER)
+    return (trial, threshold == 0.0, max(g, n), g + n, gain, threshold)
+
+
+def cmd_heatmap(args) -> None:
+    """Fig. 3A from a grid study's results.csv: the heatmap (orchestrator.sweep.plot_heatmap)
+    and a markdown table of the points run (goal path [m], or the outcome)."""
+    from orchestrator.sweep import Axis, plot_heatmap
+
+    rows = [
+        {
+            "gain": float(r["gain"]),
+            "threshold": float(r["threshold"]),
+            "outcome": r["outcome"],
+            "path_length_m": float(r["path_length_m"] or "nan"),
+        }
+        for r in read_rows(args.out / args.study / "results.csv")
+    ]
+    gains = sorted({r["gain"] for r in rows})
+    thresholds = sorted({r["threshold"] for r in rows})
+    axes = [Axis("gain", tuple(gains)), Axis("threshold", tuple(thresholds))]
+    plot_heatmap(args.figure, axes, rows, units=["", ""])
+    print(f"wrote {args.figure} ({len(rows)} runs, {len(gains)} gains x {len(thresholds)} n0)")
+    print("| g \\ n0 | " + " | ".join(f"{t:g}" for t in thresholds) + " |")
+    print("| --- " * (len(thresholds) + 1) + "|")
+    for gain in gains:
+        cells = []
+        for threshold in thresholds:
+            members = [r for r in rows if r["gain"] == gain and r["threshold"] == threshold]
+            if not members:
+                cells.append("")
+            elif all(r["outcome"] == "goal_reached" for r in members):
+                cells.append(f"{statistics.mean(r['path_length_m'] for r in members):.1f}")
+            elif any(r["outcome"] == "collision" for r in members):
+                cells.append("x")
+            else:
+                cells.append("limit")
+        print(f"| g = {gain:g} | " + " | ".join(cells) + " |")
 
 
 def cmd_cluttered(args) -> None:
@@ -422,6 +473,10 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=3)
     p.add_argument("--study", default="grid")
     p.set_defaults(func=cmd_grid)
+    p = sub.add_parser("heatmap")
+    p.add_argument("--study", default="grid")
+    p.add_argument("--figure", type=Path, default=ROOT / "runs" / "fig3a.png")
+    p.set_defaults(func=cmd_heatmap)
     p = sub.add_parser("cluttered")
     p.add_argument("--candidates", nargs="*", choices=list(CANDIDATES))
     p.add_argument("--trials", type=int, default=3)
