@@ -459,32 +459,27 @@ class Orchestrator:
         when the component's session goes away (a dead process).
         """
         assert self.session is not None
-        self._outstanding = (op, t_ns, frozenset(requests), time.monotonic())
+        sent = time.monotonic()
+        self._outstanding = (op, t_ns, frozenset(requests), sent)
         try:
-            return self._call_outstanding(op, requests, timeout_s, t_ns)
+            pending = {}
+            for name, request in requests.items():
+                payload = b"" if request is None else request.SerializeToString()
+                sequence = self._sequence[name] = self._sequence.get(name, 0) + 1
+                attachment = self.run_key.sign_query(self.run_id, name, op, sequence, payload)
+                querier = self._querier(name, op, timeout_s)
+                pending[name] = (sequence, querier.get(payload=payload, attachment=attachment))
+            results: dict[str, list[wire.Port]] = {}
+            waiting = set(requests)
+            for name, (sequence, replies) in pending.items():
+                results[name] = self._authentic_reply(
+                    name, op, sequence, replies, timeout_s, t_ns, sent
+                )
+                waiting.discard(name)  # answered: the watchdog leaves it alone from now on
+                self._outstanding = (op, t_ns, frozenset(waiting), sent)
+            return results
         finally:
             self._outstanding = None
-
-    def _call_outstanding(
-        self, op: str, requests: dict[str, object], timeout_s: float, t_ns: int
-    ) -> dict[str, list[wire.Port]]:
-        pending = {}
-        sent = time.monotonic()
-        for name, request in requests.items():
-            payload = b"" if request is None else request.SerializeToString()
-            sequence = self._sequence[name] = self._sequence.get(name, 0) + 1
-            attachment = self.run_key.sign_query(self.run_id, name, op, sequence, payload)
-            replies = self._querier(name, op, timeout_s).get(payload=payload, attachment=attachment)
-            pending[name] = (sequence, replies)
-        results: dict[str, list[wire.Port]] = {}
-        waiting = set(requests)
-        for name, (sequence, replies) in pending.items():
-            results[name] = self._authentic_reply(
-                name, op, sequence, replies, timeout_s, t_ns, sent
-            )
-            waiting.discard(name)  # answered: the watchdog leaves it alone from now on
-            self._outstanding = (op, t_ns, frozenset(waiting), sent)
-        return results
 
     def _authentic_reply(
         self, name: str, op: str, sequence: int, replies, timeout_s: float, t_ns: int, sent: float

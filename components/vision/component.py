@@ -221,9 +221,9 @@ class Vision(Component):
         world: Any = None,
     ) -> Mapping[str, Any] | None:
         p = resolve_parameters(self.describe(parameters), parameters)
-        problems = self.check_parameters(p)
-        if problems:
-            raise ValueError("; ".join(problems))
+        choices = super().check_parameters(p)  # the string choices; _configs the ranges
+        if choices:
+            raise ValueError("; ".join(choices))
         self.params = p
         configs = _configs(p)
         self.lens = configs.lens
