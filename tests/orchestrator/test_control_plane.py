@@ -263,7 +263,12 @@ def test_zenoh_user_password_authentication_keeps_strangers_off_the_bus(write_sc
     thread.start()
     sessions = []
     try:
-        time.sleep(0.5)  # the orchestrator's session listens
+        # open the observers once the orchestrator's session listens (a connect that fails
+        # first is retried only after a back-off that can outlast the 3 s run) and before the
+        # components, which start after it, are up: the member's links to them form at once
+        deadline = time.monotonic() + 60
+        while run.session is None and thread.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.01)
         member = _listener(endpoint, run.run_id, str(config))
         stranger = _listener(endpoint, run.run_id)
         impostor = _listener(endpoint, run.run_id, str(_usrpwd_config(tmp_path, password="nope")))
