@@ -220,3 +220,44 @@ def running_run_id() -> str | None:
         if "--run-id" in line and "--name victim" in line:
             return line.split("--run-id")[1].split()[0]
     return None
+
+
+def test_a_component_paused_shorter_than_the_grace_is_left_alone(write_scenario, tmp_path):
+    """SIGSTOP for 0.4 of the watchdog's grace, then SIGCONT (a user pausing a process to look at
+    it): the run goes on to its end with the same recording as an undisturbed run."""
+    from orchestrator import engine
+
+    text = SCENARIO.format(parameters="{}", timeout=30.0).replace(
+        "stop_time: 5.0", "stop_time: 2.0"
+    )
+    path = write_scenario(text)
+    paused = Orchestrator(check(load_scenario(path)), tmp_path / "out", realtime_speed=1.0)
+    errors = []
+
+    def run():
+        try:
+            paused.run()
+        except ComponentFault as fault:
+            errors.append(fault)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    try:
+        while paused.steps.get("victim", 0) < 50 and thread.is_alive():
+            thread.join(timeout=0.01)
+        group = paused.processes["victim"].pid
+        os.killpg(group, 19)  # SIGSTOP
+        thread.join(timeout=0.4 * engine.STOPPED_GRACE_S)
+        os.killpg(group, 18)  # SIGCONT
+        thread.join(timeout=60)
+    finally:
+        assert not thread.is_alive()
+    assert errors == [] and paused.result.outcome == "time_limit"
+    assert paused.steps["victim"] == 200
+    clean = Orchestrator(check(load_scenario(path)), tmp_path / "clean")
+    clean.run()
+
+    def samples(out):
+        return [(topic, t, data) for topic, _, t, data in read_messages(out / "recording.mcap")]
+
+    assert samples(tmp_path / "out") == samples(tmp_path / "clean")
