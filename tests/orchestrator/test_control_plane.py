@@ -111,6 +111,7 @@ class Outsider:
         self.session = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=[endpoint])
         self.captured: list[tuple[str, bytes, bytes | None]] = []
         self.lock = threading.Lock()
+        self.own_payloads: set[bytes] = set()
         # answers every control query in the components' place, with junk and with a fake
         # "Timeout" error; declared complete, so that a querier sending only to the best
         # matching queryable would send to it alone
@@ -138,7 +139,9 @@ class Outsider:
             for op in OPS:
                 key = bus.control_key(self.run_id, name, op)
                 for attachment in (None, os.urandom(24), os.urandom(3)):
-                    list(self.session.get(key, payload=os.urandom(64), attachment=attachment,
+                    junk = os.urandom(64)
+                    self.own_payloads.add(junk)  # the impostor sees these queries too
+                    list(self.session.get(key, payload=junk, attachment=attachment,
                                           timeout=0.3))  # fmt: skip
             for output in ("count", "y"):
                 self.session.put(bus.output_key(self.run_id, name, output), os.urandom(32))
@@ -149,7 +152,14 @@ class Outsider:
         step = None
         while step is None and time.monotonic() < deadline:
             with self.lock:
-                step = next((c for c in self.captured if c[0].endswith("/_ctl/step")), None)
+                step = next(
+                    (
+                        c
+                        for c in self.captured
+                        if c[0].endswith("/_ctl/step") and c[1] not in self.own_payloads
+                    ),
+                    None,
+                )
             time.sleep(0.01)
         assert step is not None, "the impostor saw no step query"
         key, payload, attachment = step
@@ -228,61 +238,101 @@ def _run(orchestrator, errors):
         errors.append(error)
 
 
-def _usrpwd_config(folder, user="hector", password="s3cret"):
-    """A Zenoh config file that turns on user/password authentication of every link."""
-    credentials = folder / "credentials.txt"
-    credentials.write_text("hector:s3cret\n")
+def _usrpwd_config(folder, user="hector", password="s3cret", accepts="hector:s3cret"):
+    """A Zenoh config file that turns on user/password authentication of every link: this
+    session presents ``user``/``password`` when it dials and accepts the ``accepts`` lines
+    (``user:password``) from sessions that dial it."""
+    credentials = folder / f"accepts-{user}-{password}.txt"
+    credentials.write_text(accepts + "\n")
     config = folder / f"zenoh-{user}-{password}.json5"
     usrpwd = json.dumps({"user": user, "password": password, "dictionary_file": str(credentials)})
     config.write_text(f"{{ transport: {{ auth: {{ usrpwd: {usrpwd} }} }} }}\n")
     return config
 
 
-def _listener(endpoint, run_id, config=None):
-    """An observer session (optionally authenticated) counting the run's samples."""
-    settings = bus.session_config(["tcp/127.0.0.1:0"], [endpoint], config)
-    settings.insert_json5("connect/timeout_ms", "3000")
-    settings.insert_json5("connect/exit_on_failure", "false")
+def _listener(run_id, config=None):
+    """An observer session (optionally authenticated) listening on a free loopback port and
+    counting the run's samples; returns (endpoint, session, subscriber, samples)."""
     import zenoh
 
-    session = zenoh.open(settings)
+    endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
+    session = zenoh.open(bus.session_config([endpoint], [], config))
     samples = []
     subscriber = session.declare_subscriber(f"hector/{run_id}/a/count", samples.append)
-    return session, subscriber, samples
+    return endpoint, session, subscriber, samples
+
+
+def _dialler(endpoint, config=None):
+    """A session that dials ``endpoint`` (and goes on without a link if it is refused)."""
+    import zenoh
+
+    settings = bus.session_config(["tcp/127.0.0.1:0"], [endpoint], config and str(config))
+    settings.insert_json5("connect/timeout_ms", "3000")
+    settings.insert_json5("connect/exit_on_failure", "false")
+    return zenoh.open(settings)
 
 
 def test_zenoh_user_password_authentication_keeps_strangers_off_the_bus(write_scenario, tmp_path):
+    """Every process of the run dials the observers itself (the ``connect`` endpoints): one with
+    the credentials gets every sample; one without authentication and one that knows the user
+    name but guesses the password refuse the run's credentials, and see nothing although the
+    run reached them. The check is one way (documented in the README): a listener that accepts
+    the run's credentials is sent the data whatever password it would present itself. And a
+    session that dials an authenticated listener is linked with the credentials, refused
+    without or with a wrong password."""
     path = write_scenario(SCENARIO)
     config = _usrpwd_config(tmp_path)
-    run = Orchestrator(
-        check(load_scenario(path)), tmp_path / "auth", realtime_speed=1.0, zenoh_config=config
-    )
-    endpoint = run.listen[0]
-    errors = []
-    thread = threading.Thread(target=lambda: _run(run, errors))
-    thread.start()
-    sessions = []
+    run_id = "usrpwd"
+    observers = {
+        "member": _listener(run_id, str(config)),
+        "stranger": _listener(run_id),
+        "guesser": _listener(
+            run_id, str(_usrpwd_config(tmp_path, "hector", "guess", "hector:guess"))
+        ),
+        "one_way": _listener(run_id, str(_usrpwd_config(tmp_path, "hector", "wrong"))),
+    }
     try:
-        # open the observers once the orchestrator's session listens (a connect that fails
-        # first is retried only after a back-off that can outlast the 3 s run) and before the
-        # components, which start after it, are up: the member's links to them form at once
-        deadline = time.monotonic() + 60
-        while run.session is None and thread.is_alive() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        member = _listener(endpoint, run.run_id, str(config))
-        stranger = _listener(endpoint, run.run_id)
-        impostor = _listener(endpoint, run.run_id, str(_usrpwd_config(tmp_path, password="nope")))
-        sessions = [member, stranger, impostor]
+        run = Orchestrator(
+            check(load_scenario(path)),
+            tmp_path / "auth",
+            run_id=run_id,
+            connect=[endpoint for endpoint, *_ in observers.values()],
+            realtime_speed=1.0,
+            zenoh_config=config,
+        )
+        run.run()
+        endpoint, member, *_ = observers["member"]
+        member_zid = str(member.info.zid())
+        linked = {}
+        for name, dialler_config in (
+            ("credentials", config),
+            ("none", None),
+            ("wrong password", _usrpwd_config(tmp_path, "hector", "wrong")),
+        ):
+            dialler = _dialler(endpoint, dialler_config)
+            # a link is made at open, so wait for it with the credentials (bounded) and give a
+            # refused one a second to show up without
+            deadline = time.monotonic() + (10 if dialler_config is config else 1)
+            while time.monotonic() < deadline:
+                peers = [str(zid) for zid in dialler.info.peers_zid()]
+                if peers and dialler_config is config:
+                    break
+                time.sleep(0.05)
+            linked[name] = peers
+            dialler.close()
     finally:
-        thread.join(timeout=120)
-        for session, subscriber, _ in sessions:
+        for _, session, subscriber, _ in observers.values():
             subscriber.undeclare()
             session.close()
-    assert not thread.is_alive() and errors == []
+    assert member_zid in linked["credentials"]  # (and whom gossip adds)
+    assert linked["none"] == [] and linked["wrong password"] == []
     assert run.result.outcome == "time_limit"  # every component joined with the credentials
-    assert len(sessions[0][2]) > 50  # the member saw the run's samples
-    assert sessions[1][2] == [] and sessions[2][2] == []  # without them: nothing
-    clean = Orchestrator(check(load_scenario(path)), tmp_path / "clean")
+    published = [data for topic, _, data in payloads(tmp_path / "auth") if topic == "/a/count"]
+    seen = {name: [s.payload.to_bytes() for s in o[3]] for name, o in observers.items()}
+    assert seen["member"] == published  # a direct link: every sample
+    assert seen["stranger"] == [] and seen["guesser"] == []
+    assert seen["one_way"] == published
+    clean = Orchestrator(check(load_scenario(path)), tmp_path / "clean", run_id=run_id)
     clean.run()
     assert payloads(tmp_path / "auth") == payloads(tmp_path / "clean")
 
