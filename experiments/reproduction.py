@@ -275,10 +275,19 @@ def cmd_heatmap(args) -> None:
             "path_length_m": float(r["path_length_m"] or "nan"),
         }
         for r in read_rows(args.out / args.study / "results.csv")
+        if args.seeds is None or int(r["seed"]) in args.seeds
     ]
+    if not rows:
+        raise SystemExit(
+            f"{args.study}: no runs" + (f" with seeds {args.seeds}" if args.seeds else "")
+        )
     gains = sorted({r["gain"] for r in rows})
     thresholds = sorted({r["threshold"] for r in rows})
-    axes = [Axis("gain", tuple(gains)), Axis("threshold", tuple(thresholds))]
+
+    def ticks(values):  # 1 rather than 1.0 on the axes
+        return tuple(int(v) if v.is_integer() else v for v in values)
+
+    axes = [Axis("gain", ticks(gains)), Axis("threshold", ticks(thresholds))]
     plot_heatmap(args.figure, axes, rows, units=["", ""])
     print(f"wrote {args.figure} ({len(rows)} runs, {len(gains)} gains x {len(thresholds)} n0)")
     print("| g \\ n0 | " + " | ".join(f"{t:g}" for t in thresholds) + " |")
@@ -287,15 +296,24 @@ def cmd_heatmap(args) -> None:
         cells = []
         for threshold in thresholds:
             members = [r for r in rows if r["gain"] == gain and r["threshold"] == threshold]
-            if not members:
-                cells.append("")
-            elif all(r["outcome"] == "goal_reached" for r in members):
-                cells.append(f"{statistics.mean(r['path_length_m'] for r in members):.1f}")
-            elif any(r["outcome"] == "collision" for r in members):
-                cells.append("x")
-            else:
-                cells.append("limit")
+            cells.append(grid_cell(members))
         print(f"| g = {gain:g} | " + " | ".join(cells) + " |")
+
+
+def grid_cell(members: list[dict]) -> str:
+    """One grid point's table cell. One trial: its goal path [m], ``x`` (collision) or
+    ``limit`` (240 s without the goal). Several: the mean goal path with goals/trials, then
+    ``xK`` for K collisions; ``limit`` when nothing reached the goal or collided."""
+    if not members:
+        return ""
+    goals = [r["path_length_m"] for r in members if r["outcome"] == "goal_reached"]
+    collisions = sum(r["outcome"] == "collision" for r in members)
+    if len(members) == 1:
+        return f"{goals[0]:.1f}" if goals else ("x" if collisions else "limit")
+    parts = [f"{statistics.mean(goals):.1f} ({len(goals)}/{len(members)})"] if goals else []
+    if collisions:
+        parts.append(f"x{collisions}")
+    return " ".join(parts) or "limit"
 
 
 def cmd_cluttered(args) -> None:
@@ -476,6 +494,7 @@ def main() -> None:
     p = sub.add_parser("heatmap")
     p.add_argument("--study", default="grid")
     p.add_argument("--figure", type=Path, default=ROOT / "runs" / "fig3a.png")
+    p.add_argument("--seeds", nargs="*", type=int, help="only these trials' seeds (default: all)")
     p.set_defaults(func=cmd_heatmap)
     p = sub.add_parser("cluttered")
     p.add_argument("--candidates", nargs="*", choices=list(CANDIDATES))
