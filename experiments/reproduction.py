@@ -213,6 +213,9 @@ def cmd_screen(args) -> None:
     seeds = range(args.seed, args.seed + args.seeds)
     candidates = args.candidates or list(CANDIDATES)
     jobs = single_cylinder_jobs(args.study, args.out, candidates, args.points, seeds)
+    if args.stop_time is not None:  # a longer limit than the scenario's 240 s (claim B)
+        for job in jobs:
+            job["overrides"] = job["overrides"] + [f"stop_time={args.stop_time:g}"]
     study = Study(args.out, args.study)
     study.run(jobs, args.workers)
     print_table(read_rows(study.results))
@@ -483,6 +486,7 @@ def main() -> None:
         p.add_argument("--points", nargs="*", default=["B", "C", "D"], choices=list(POINTS))
         p.add_argument("--seeds", type=int, default=3)
         p.add_argument("--study", default=name)
+        p.add_argument("--stop-time", type=float, help="simulated-time limit [s] (default: 240)")
         p.set_defaults(func=cmd_screen)
     p = sub.add_parser("grid")
     p.add_argument("--candidate", required=True, choices=list(CANDIDATES))
