@@ -63,6 +63,11 @@ class ComponentFault(RuntimeError):
         super().__init__(message)
 
 
+class _Unanswered(ComponentFault):
+    """A control query closed without any verified answer before its deadline: nothing of the
+    component's took it (it went away, or is not on the bus yet)."""
+
+
 @dataclass
 class RunResult:
     run_id: str
@@ -210,6 +215,9 @@ class Orchestrator:
         self._events: queue.Queue = queue.Queue()
         self._dead: set[str] = set()
         self.session: zenoh.Session | None = None
+        #: start-up queries sent again because nothing answered the first (e.g. a liveliness
+        #: token declared by someone else before the component was up)
+        self.start_up_retries = 0
         self._queriers: dict[tuple[str, str, float], zenoh.Querier] = {}
         self.recorder: Recorder | None = None
         self.steps = {name: 0 for name in plan.descriptions}
@@ -360,7 +368,9 @@ class Orchestrator:
             for name in self.plan.descriptions
             if name not in self.external
         }
-        replies = self._call("setup", requests, max(1.0, deadline - time.monotonic()), t_ns=0)
+        replies = self._call(
+            "setup", requests, max(1.0, deadline - time.monotonic()), t_ns=0, retry_until=deadline
+        )
         self.history: dict[tuple[str, str], History] = {}
         keep = {}
         for connections in self.plan.inputs_by_consumer.values():
@@ -446,7 +456,12 @@ class Orchestrator:
         return False
 
     def _call(
-        self, op: str, requests: dict[str, object], timeout_s: float, t_ns: int
+        self,
+        op: str,
+        requests: dict[str, object],
+        timeout_s: float,
+        t_ns: int,
+        retry_until: float | None = None,
     ) -> dict[str, list[wire.Port]]:
         """Send one control query to each named component at once, then collect every reply
         (each component's output ports).
@@ -457,29 +472,47 @@ class Orchestrator:
         Each wait blocks in zenoh's reply channel (no Python thread in between) and is bounded:
         the query times out after ``timeout_s`` (a hung component), and zenoh closes it at once
         when the component's session goes away (a dead process).
+
+        ``retry_until`` (a ``time.monotonic()`` value; start-up only): a query that closes
+        without any verified answer while the component's process runs is sent again until
+        then. A component's liveliness token is only a hint that it is up (anyone on the bus
+        can declare one); its signed answer is the proof.
         """
         assert self.session is not None
         sent = time.monotonic()
         self._outstanding = (op, t_ns, frozenset(requests), sent)
         try:
-            pending = {}
-            for name, request in requests.items():
-                payload = b"" if request is None else request.SerializeToString()
-                sequence = self._sequence[name] = self._sequence.get(name, 0) + 1
-                attachment = self.run_key.sign_query(self.run_id, name, op, sequence, payload)
-                querier = self._querier(name, op, timeout_s)
-                pending[name] = (sequence, querier.get(payload=payload, attachment=attachment))
+            pending = {
+                name: self._send(name, op, request, timeout_s) for name, request in requests.items()
+            }
             results: dict[str, list[wire.Port]] = {}
             waiting = set(requests)
-            for name, (sequence, replies) in pending.items():
-                results[name] = self._authentic_reply(
-                    name, op, sequence, replies, timeout_s, t_ns, sent
-                )
+            for name in pending:
+                while name not in results:
+                    sequence, replies, sent_at = pending[name]
+                    try:
+                        results[name] = self._authentic_reply(
+                            name, op, sequence, replies, timeout_s, t_ns, sent_at
+                        )
+                    except _Unanswered:
+                        if retry_until is None or time.monotonic() >= retry_until:
+                            raise
+                        self.start_up_retries += 1
+                        time.sleep(POLL_S)  # not on the bus yet: ask again
+                        pending[name] = self._send(name, op, requests[name], timeout_s)
                 waiting.discard(name)  # answered: the watchdog leaves it alone from now on
                 self._outstanding = (op, t_ns, frozenset(waiting), sent)
             return results
         finally:
             self._outstanding = None
+
+    def _send(self, name: str, op: str, request, timeout_s: float):
+        """Sign and send one control query; (sequence number, reply channel, time sent)."""
+        payload = b"" if request is None else request.SerializeToString()
+        sequence = self._sequence[name] = self._sequence.get(name, 0) + 1
+        attachment = self.run_key.sign_query(self.run_id, name, op, sequence, payload)
+        querier = self._querier(name, op, timeout_s)
+        return sequence, querier.get(payload=payload, attachment=attachment), time.monotonic()
 
     def _authentic_reply(
         self, name: str, op: str, sequence: int, replies, timeout_s: float, t_ns: int, sent: float
@@ -502,7 +535,7 @@ class Orchestrator:
                         f"within its deadline of {timeout_s:g} s (log: {self.logs[name]})",
                     ) from None
                 self._check_processes(suspect=name, grace_s=1.0)  # the component went away
-                raise ComponentFault(
+                raise _Unanswered(
                     name,
                     f"component {name!r} vanished from the bus during {op} at "
                     f"t = {t_ns / 1e9:.3f} s (log: {self.logs[name]})",

@@ -52,9 +52,15 @@ class InProcessOrchestrator(Orchestrator):
         self._setup_all(deadline=float("inf"))
 
     def _call(
-        self, op: str, requests: dict[str, object], timeout_s: float, t_ns: int
+        self,
+        op: str,
+        requests: dict[str, object],
+        timeout_s: float,
+        t_ns: int,
+        retry_until: float | None = None,
     ) -> dict[str, list[wire.Port]]:
-        """One life-cycle call per named component, in the given order (the wave's)."""
+        """One life-cycle call per named component, in the given order (the wave's).
+        ``retry_until`` has no use here: a hosted component always answers."""
         results: dict[str, list[wire.Port]] = {}
         clock = time.perf_counter
         for name, request in requests.items():

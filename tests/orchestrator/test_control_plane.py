@@ -354,3 +354,36 @@ def test_a_bad_zenoh_config_is_one_line(write_scenario, tmp_path, content):
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr, done.stderr
     assert "--zenoh-config" in done.stderr and str(config) in done.stderr
+
+
+def test_spoofed_liveliness_tokens_at_start_up_do_not_stop_the_run(write_scenario, tmp_path):
+    """An outsider on the bus declares the components' liveliness tokens before they are up:
+    the orchestrator takes the tokens as a hint only and waits for each component's own signed
+    answer, so the run starts and its recording is the clean run's."""
+    path = write_scenario(SCENARIO)
+    clean = Orchestrator(check(load_scenario(path)), tmp_path / "clean")
+    clean.run()
+    spoofed = Orchestrator(check(load_scenario(path)), tmp_path / "spoofed")
+    errors = []
+    thread = threading.Thread(target=lambda: _run(spoofed, errors))
+    thread.start()
+    outsider = tokens = None
+    try:
+        deadline = time.monotonic() + 60
+        while spoofed.session is None and thread.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        outsider = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=spoofed.listen)
+        tokens = [
+            outsider.liveliness().declare_token(bus.alive_key(spoofed.run_id, name))
+            for name in ("a", "g")
+        ]
+    finally:
+        thread.join(timeout=120)
+        for token in tokens or []:
+            token.undeclare()
+        if outsider is not None:
+            outsider.close()
+    assert not thread.is_alive() and errors == [], errors
+    assert spoofed.result.outcome == "time_limit"
+    assert spoofed.start_up_retries > 0  # the spoofed tokens came first and were not believed
+    assert payloads(tmp_path / "spoofed") == payloads(tmp_path / "clean")
