@@ -276,6 +276,7 @@ def cmd_heatmap(args) -> None:
             "threshold": float(r["threshold"]),
             "outcome": r["outcome"],
             "path_length_m": float(r["path_length_m"] or "nan"),
+            "seed": int(r["seed"]),
         }
         for r in read_rows(args.out / args.study / "results.csv")
         if args.seeds is None or int(r["seed"]) in args.seeds
@@ -286,6 +287,7 @@ def cmd_heatmap(args) -> None:
         )
     gains = sorted({r["gain"] for r in rows})
     thresholds = sorted({r["threshold"] for r in rows})
+    trials = len({r["seed"] for r in rows})
 
     def ticks(values):  # 1 rather than 1.0 on the axes
         return tuple(int(v) if v.is_integer() else v for v in values)
@@ -299,24 +301,25 @@ def cmd_heatmap(args) -> None:
         cells = []
         for threshold in thresholds:
             members = [r for r in rows if r["gain"] == gain and r["threshold"] == threshold]
-            cells.append(grid_cell(members))
+            cells.append(grid_cell(members, trials))
         print(f"| g = {gain:g} | " + " | ".join(cells) + " |")
 
 
-def grid_cell(members: list[dict]) -> str:
-    """One grid point's table cell. One trial: its goal path [m], ``x`` (collision) or
-    ``limit`` (240 s without the goal). Several: the mean goal path with goals/trials, then
-    ``xK`` for K collisions; ``limit`` when nothing reached the goal or collided."""
+def grid_cell(members: list[dict], trials: int = 1) -> str:
+    """One grid point's table cell. One trial per point: its goal path [m], ``x`` (collision)
+    or ``limit`` (240 s without the goal). Several (``trials`` > 1): the mean goal path with
+    goals/trials run, then ``xK`` for K collisions; ``limit (n)`` when none of the n trials run
+    reached the goal or collided."""
     if not members:
         return ""
     goals = [r["path_length_m"] for r in members if r["outcome"] == "goal_reached"]
     collisions = sum(r["outcome"] == "collision" for r in members)
-    if len(members) == 1:
+    if trials == 1:
         return f"{goals[0]:.1f}" if goals else ("x" if collisions else "limit")
     parts = [f"{statistics.mean(goals):.1f} ({len(goals)}/{len(members)})"] if goals else []
     if collisions:
-        parts.append(f"x{collisions}")
-    return " ".join(parts) or "limit"
+        parts.append(f"x{collisions}/{len(members)}" if not goals else f"x{collisions}")
+    return " ".join(parts) or f"limit ({len(members)})"
 
 
 def cmd_cluttered(args) -> None:
