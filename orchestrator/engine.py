@@ -486,7 +486,6 @@ class Orchestrator:
                 name: self._send(name, op, request, timeout_s) for name, request in requests.items()
             }
             results: dict[str, list[wire.Port]] = {}
-            waiting = set(requests)
             for name in pending:
                 while name not in results:
                     sequence, replies, sent_at = pending[name]
@@ -500,8 +499,8 @@ class Orchestrator:
                         self.start_up_retries += 1
                         time.sleep(POLL_S)  # not on the bus yet: ask again
                         pending[name] = self._send(name, op, requests[name], timeout_s)
-                waiting.discard(name)  # answered: the watchdog leaves it alone from now on
-                self._outstanding = (op, t_ns, frozenset(waiting), sent)
+                # answered: the watchdog leaves it alone from now on
+                self._outstanding = (op, t_ns, frozenset(requests.keys() - results.keys()), sent)
             return results
         finally:
             self._outstanding = None

@@ -41,6 +41,21 @@ def run_faulty(write_scenario, tmp_path, parameters: str, timeout: float = 1.0):
     return orchestrator, caught.value
 
 
+def start_in_thread(orchestrator: Orchestrator) -> tuple[threading.Thread, list[ComponentFault]]:
+    """Run ``orchestrator`` in a started thread; the list collects the fault it ends with."""
+    errors: list[ComponentFault] = []
+
+    def run():
+        try:
+            orchestrator.run()
+        except ComponentFault as fault:
+            errors.append(fault)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    return thread, errors
+
+
 def recorded_until(tmp_path) -> int:
     stamps = [
         t
@@ -80,16 +95,7 @@ def test_component_killed_from_outside_mid_run(write_scenario, tmp_path):
         SCENARIO.format(parameters="{}", timeout=5.0).replace("stop_time: 5.0", "stop_time: 600")
     )
     orchestrator = Orchestrator(check(load_scenario(path)), tmp_path / "out")
-    errors = []
-
-    def run():
-        try:
-            orchestrator.run()
-        except ComponentFault as fault:
-            errors.append(fault)
-
-    thread = threading.Thread(target=run)
-    thread.start()
+    thread, errors = start_in_thread(orchestrator)
     try:
         deadline_steps = 30
         while orchestrator.steps.get("victim", 0) < deadline_steps and thread.is_alive():
@@ -232,16 +238,7 @@ def test_a_component_paused_shorter_than_the_grace_is_left_alone(write_scenario,
     )
     path = write_scenario(text)
     paused = Orchestrator(check(load_scenario(path)), tmp_path / "out", realtime_speed=1.0)
-    errors = []
-
-    def run():
-        try:
-            paused.run()
-        except ComponentFault as fault:
-            errors.append(fault)
-
-    thread = threading.Thread(target=run)
-    thread.start()
+    thread, errors = start_in_thread(paused)
     try:
         while paused.steps.get("victim", 0) < 50 and thread.is_alive():
             thread.join(timeout=0.01)
