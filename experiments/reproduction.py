@@ -78,10 +78,19 @@ class Study:
         self.results = self.folder / "results.csv"
         self.lock = threading.Lock()
         self.keys = list(COLUMNS) + list(FIELDS) + ["run_dir", "error"]
-        self.done = {row["run_dir"] for row in read_rows(self.results)}
+        self.done = {self.run_key(row["run_dir"]) for row in read_rows(self.results)}
+
+    def run_key(self, run_dir) -> tuple[str, ...]:
+        """A run's folder relative to the study's folder: what identifies a run in
+        ``results.csv`` wherever the repository (or the copied csv) lives now."""
+        parts = Path(run_dir).parts
+        if self.folder.name not in parts:
+            return parts
+        last = len(parts) - 1 - parts[::-1].index(self.folder.name)
+        return parts[last + 1 :]
 
     def run(self, jobs: list[dict], workers: int) -> None:
-        todo = [j for j in jobs if str(j["run_dir"]) not in self.done]
+        todo = [j for j in jobs if self.run_key(j["run_dir"]) not in self.done]
         print(f"{self.folder.name}: {len(jobs)} runs, {len(jobs) - len(todo)} already done")
         with ThreadPoolExecutor(max_workers=workers) as pool:
             futures = {pool.submit(self._one, job): job for job in todo}

@@ -1,0 +1,70 @@
+"""The reproduction study's bookkeeping: resuming a study and the Fig. 3A table cells."""
+
+import csv
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location(
+    "reproduction_study", ROOT / "experiments" / "reproduction.py"
+)
+reproduction = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(reproduction)
+
+
+def write_results(path: Path, run_dirs: list[str]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    keys = list(reproduction.COLUMNS) + list(reproduction.FIELDS) + ["run_dir", "error"]
+    with open(path, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=keys)
+        writer.writeheader()
+        for run_dir in run_dirs:
+            writer.writerow({"study": "grid", "outcome": "goal_reached", "run_dir": run_dir})
+
+
+def test_a_study_resumes_from_a_results_file_written_in_another_checkout(tmp_path, monkeypatch):
+    # rows written by a checkout at /elsewhere: the runs they name are done here too
+    write_results(
+        tmp_path / "grid" / "results.csv",
+        ["/elsewhere/runs/reproduction/grid/g1_n12/seed0", "/elsewhere/runs/grid/g2_n4/seed1"],
+    )
+    jobs = [
+        {"run_dir": tmp_path / "grid" / "g1_n12" / "seed0"},
+        {"run_dir": tmp_path / "grid" / "g2_n4" / "seed1"},
+        {"run_dir": tmp_path / "grid" / "g2_n4" / "seed0"},
+        {"run_dir": tmp_path / "grid" / "g1_n12" / "seed1"},
+    ]
+    study = reproduction.Study(tmp_path, "grid")
+    todo_rows = []
+    monkeypatch.setattr(
+        reproduction.Study,
+        "_one",
+        lambda self, job: (
+            todo_rows.append(job["run_dir"])
+            or {**dict.fromkeys(reproduction.COLUMNS, ""), "outcome": "goal_reached"}
+        ),
+    )
+    study.run(jobs, workers=1)
+    assert sorted(todo_rows) == sorted(
+        [tmp_path / "grid" / "g2_n4" / "seed0", tmp_path / "grid" / "g1_n12" / "seed1"]
+    )
+
+
+def test_a_run_key_is_the_folder_below_the_last_occurrence_of_the_study_name(tmp_path):
+    study = reproduction.Study(tmp_path, "grid")
+    assert study.run_key("/a/grid/runs/grid/g1_n0/seed2") == ("g1_n0", "seed2")
+    assert study.run_key(tmp_path / "grid" / "S1" / "seed0") == ("S1", "seed0")
+
+
+def test_grid_cells_count_goals_collisions_and_time_limits():
+    goal = {"outcome": "goal_reached", "path_length_m": 20.0}
+    other_goal = {"outcome": "goal_reached", "path_length_m": 17.0}
+    collision = {"outcome": "collision", "path_length_m": 3.0}
+    limit = {"outcome": "time_limit", "path_length_m": 30.0}
+    assert reproduction.grid_cell([goal]) == "20.0"
+    assert reproduction.grid_cell([collision]) == "x"
+    assert reproduction.grid_cell([limit]) == "limit"
+    assert reproduction.grid_cell([goal, other_goal, collision], trials=3) == "18.5 (2/3) x1"
+    assert reproduction.grid_cell([collision, collision, limit], trials=3) == "x2/3"
+    assert reproduction.grid_cell([limit, limit], trials=3) == "limit (2)"
+    assert reproduction.grid_cell([], trials=3) == ""
