@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -11,6 +13,8 @@ from orchestrator.engine import Orchestrator
 from orchestrator.graph import check
 from orchestrator.recording import read_signals
 from orchestrator.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture
@@ -41,3 +45,21 @@ def run_scenario_file():
 @pytest.fixture
 def read_recording():
     return read_signals
+
+
+def run_hector_cli(*args, timeout=120):
+    """``hector ARGS...`` in a fresh Python process from the repository root; the completed
+    process with its stdout and stderr as text."""
+    return subprocess.run(
+        [sys.executable, "-m", "orchestrator.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
+
+
+@pytest.fixture
+def hector():
+    """hector(*args, timeout=120) -> subprocess.CompletedProcess of the CLI (text output)."""
+    return run_hector_cli

@@ -11,17 +11,7 @@ from fmpy.validation import validate_fmu
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def hector(*args, timeout=120):
-    return subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-    )
-
-
-def test_help_everywhere():
+def test_help_everywhere(hector):
     for command in (
         [],
         ["run"],
@@ -36,7 +26,7 @@ def test_help_everywhere():
         assert done.returncode == 0 and "usage: hector" in done.stdout
 
 
-def test_graph_of_the_closed_loop_names_every_connection():
+def test_graph_of_the_closed_loop_names_every_connection(hector):
     done = hector("graph", "scenarios/single_cylinder.yaml")
     assert done.returncode == 0, done.stderr
     assert "[renderer] builtin renderer  period 0.05 s  (feedthrough)" in done.stdout
@@ -45,7 +35,7 @@ def test_graph_of_the_closed_loop_names_every_connection():
     assert "walknet.joint_targets -> dynamics.joint_targets  (next step)" in done.stdout
 
 
-def test_export_fmu_writes_a_valid_fmi2_cosimulation_fmu(tmp_path):
+def test_export_fmu_writes_a_valid_fmi2_cosimulation_fmu(hector, tmp_path):
     done = hector("export-fmu", "walknet", "--out", str(tmp_path / "walknet.fmu"))
     assert done.returncode == 0, done.stderr
     fmu = tmp_path / "walknet.fmu"
@@ -57,7 +47,7 @@ def test_export_fmu_writes_a_valid_fmi2_cosimulation_fmu(tmp_path):
     assert {f"joint_target_{i}" for i in range(18)} <= names
 
 
-def test_run_with_overrides_writes_recording_summary_and_plot(tmp_path):
+def test_run_with_overrides_writes_recording_summary_and_plot(hector, tmp_path):
     out = tmp_path / "run"
     done = hector(
         "run", "scenarios/walk.yaml", "--out", str(out), "--set", "stop_time=1", "--seed", "3"
@@ -70,7 +60,7 @@ def test_run_with_overrides_writes_recording_summary_and_plot(tmp_path):
     assert (out / "trajectory.png").stat().st_size > 5_000
 
 
-def test_sweep_command_writes_results_and_heatmap(tmp_path):
+def test_sweep_command_writes_results_and_heatmap(hector, tmp_path):
     scenario = tmp_path / "count.yaml"
     scenario.write_text(
         "base_step: 0.01\nstop_time: 1\ncomponents:\n  c: {component: counter}\n"

@@ -7,8 +7,6 @@ in-process tests below them cover every field of a class with every kind of bad 
 """
 
 import shutil
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -20,16 +18,6 @@ from orchestrator.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 COUNTER = "components:\n  a: {component: counter}\n"
-
-
-def hector(*args, timeout=120):
-    return subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-    )
 
 
 def assert_problems(done, expected, file=None):
@@ -64,7 +52,9 @@ ENCODINGS = {
 
 
 @pytest.mark.parametrize("name", ENCODINGS)
-def test_scenario_that_is_not_utf8_yaml_text_is_one_line_naming_file_and_offset(tmp_path, name):
+def test_scenario_that_is_not_utf8_yaml_text_is_one_line_naming_file_and_offset(
+    hector, tmp_path, name
+):
     content, offset = ENCODINGS[name]
     path = tmp_path / f"{name}.yaml"
     path.write_bytes(content)
@@ -153,7 +143,7 @@ def _bad_fmus(scaler_fmu: Path, folder: Path) -> dict[str, tuple[Path, str]]:
     return made
 
 
-def test_unusable_fmus_and_meshes_are_one_line_each_at_validation(scaler_fmu, tmp_path):
+def test_unusable_fmus_and_meshes_are_one_line_each_at_validation(hector, scaler_fmu, tmp_path):
     fmus = _bad_fmus(scaler_fmu, tmp_path)
     meshes = {
         "missing.obj": "file not found",
@@ -288,7 +278,7 @@ def test_the_extremes_of_the_ranges_are_accepted(write_scenario):
     assert scenario.stop_time_ns <= INT64_MAX and scenario.base_step_ns == 1
 
 
-def test_numbers_out_of_range_through_the_cli(tmp_path):
+def test_numbers_out_of_range_through_the_cli(hector, tmp_path):
     path = tmp_path / "numbers.yaml"
     path.write_text(
         "stop_time: 1.0e+300\nseed: 18446744073709551616\nstep_timeout: .nan\n"
@@ -315,7 +305,7 @@ def test_numbers_out_of_range_through_the_cli(tmp_path):
     assert not out.exists()
 
 
-def test_a_scenario_at_the_edges_of_the_ranges_runs(tmp_path):
+def test_a_scenario_at_the_edges_of_the_ranges_runs(hector, tmp_path):
     path = tmp_path / "edge.yaml"
     path.write_text(f"seed: {SEED_MAX}\nbase_step: 1.0e-9\nstop_time: 3.0e-9\n{COUNTER}")
     done = hector("run", path, "--out", tmp_path / "out", "--in-process", "--quiet")
@@ -324,7 +314,7 @@ def test_a_scenario_at_the_edges_of_the_ranges_runs(tmp_path):
 
 
 # --------------------------------------------------------------------------- duplicate keys
-def test_a_key_given_twice_names_the_key_and_both_lines(tmp_path):
+def test_a_key_given_twice_names_the_key_and_both_lines(hector, tmp_path):
     path = tmp_path / "dup.yaml"
     path.write_text(
         "stop_time: 1\n"  # line 1
@@ -378,7 +368,7 @@ def test_values_json_cannot_carry_are_rejected_and_dates_read_as_text(write_scen
 
 
 # --------------------------------------------------------------------------- messages
-def test_a_float_without_a_dot_is_explained_and_fields_are_named_as_written(tmp_path):
+def test_a_float_without_a_dot_is_explained_and_fields_are_named_as_written(hector, tmp_path):
     path = tmp_path / "messages.yaml"
     path.write_text(
         "stop_time: 1e300\nbase_step: 1E-3\nseed: 1e3\n"
@@ -418,7 +408,7 @@ def test_world_numbers_get_the_same_hint(write_scenario):
 
 
 # --------------------------------------------------------------------------- command line
-def test_run_rejects_a_bad_command_line_before_starting(tmp_path):
+def test_run_rejects_a_bad_command_line_before_starting(hector, tmp_path):
     path = tmp_path / "ok.yaml"
     path.write_text(COUNTER)
     blocker = tmp_path / "a_file"
@@ -431,7 +421,7 @@ def test_run_rejects_a_bad_command_line_before_starting(tmp_path):
 
 
 # --------------------------------------------------------------------------- parameter ranges
-def test_parameters_setup_would_reject_are_rejected_by_validate(tmp_path):
+def test_parameters_setup_would_reject_are_rejected_by_validate(hector, tmp_path):
     """Ranges the components check when they set up (each component's check_parameters): a
     scenario that validates starts."""
     path = tmp_path / "ranges.yaml"

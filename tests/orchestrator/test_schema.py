@@ -8,8 +8,6 @@ from __future__ import annotations
 import copy
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -42,16 +40,6 @@ def draft7():
     return Draft7Validator(schema)
 
 
-def hector(*args, timeout=120):
-    return subprocess.run(
-        [sys.executable, "-m", "orchestrator.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-    )
-
-
 def where(path) -> str:
     """A jsonschema error path as the validator names fields: ``connections[0].delay``."""
     text = ""
@@ -65,7 +53,7 @@ def errors(validator, data) -> list[tuple[str, str]]:
     return [(where(e.absolute_path), e.message) for e in validator.iter_errors(data)]
 
 
-def test_the_schema_is_a_valid_draft_2020_12_schema_and_hector_schema_prints_it(tmp_path):
+def test_the_schema_is_a_valid_draft_2020_12_schema_and_hector_schema_prints_it(hector, tmp_path):
     done = hector("schema")
     assert done.returncode == 0, done.stderr
     assert done.stdout.endswith("}\n") and done.stdout == schema_text()
@@ -186,7 +174,7 @@ MALFORMED = [
 
 @pytest.mark.parametrize("case", MALFORMED, ids=[c[0] for c in MALFORMED])
 def test_malformed_scenarios_fail_the_schema_at_the_field_and_hector_validate(
-    case, validator, draft7, write_scenario
+    hector, case, validator, draft7, write_scenario
 ):
     name, text, field, message, validator_field = case
     found = errors(validator, read_yaml(text))
