@@ -312,6 +312,77 @@ def cmd_heatmap(args) -> None:
             members = [r for r in rows if r["gain"] == gain and r["threshold"] == threshold]
             cells.append(grid_cell(members, trials))
         print(f"| g = {gain:g} | " + " | ".join(cells) + " |")
+    if trials > 1:
+        print()
+        print("\n".join(grid_findings(rows)))
+
+
+#: Fig. 3A regions for the outcome counts of grid_findings: name -> (gains, thresholds)
+GAIN_BANDS = {"g 1-2": (1, 2), "g 3-5": (3, 5), "g 6-10": (6, 10)}
+THRESHOLD_BANDS = {"n0 0": (0, 0), "n0 1-10": (1, 10), "n0 11-14": (11, 14), "n0 15-20": (15, 20)}
+
+
+def grid_findings(rows: list[dict]) -> list[str]:
+    """What a several-trial Fig. 3A grid says, as markdown lines: which points collide in every
+    trial, how often the trials agree, the outcome counts per region (goal / time limit /
+    collision), the paper's operating point (g 1, n0 12) and the shortest goal paths. ``rows``
+    as cmd_heatmap builds them (gain, threshold, outcome, path_length_m, seed)."""
+    seeds = sorted({r["seed"] for r in rows})
+    points: dict[tuple[float, float], dict[int, dict]] = {}
+    for r in rows:
+        points.setdefault((r["gain"], r["threshold"]), {})[r["seed"]] = r
+    complete = {p: runs for p, runs in points.items() if len(runs) == len(seeds)}
+    lines = [f"- {len(rows)} runs; {len(complete)} of {len(points)} points have all "
+             f"{len(seeds)} trials (seeds {', '.join(map(str, seeds))})"]  # fmt: skip
+    always = sorted(p for p, runs in complete.items()
+                    if all(r["outcome"] == "collision" for r in runs.values()))  # fmt: skip
+    lines.append(
+        f"- collide in every trial: {len(always)} points: "
+        + (", ".join(f"g {g:g} / n0 {n:g}" for g, n in always) or "none")
+    )
+    agree = sum(len({r["outcome"] for r in runs.values()}) == 1 for runs in complete.values())
+    lines.append(f"- every trial the same outcome: {agree} of {len(complete)} complete points")
+    if len(seeds) >= 2:
+        first, second = seeds[:2]
+        both = [runs for runs in points.values() if first in runs and second in runs]
+        same = sum(runs[first]["outcome"] == runs[second]["outcome"] for runs in both)
+        lines.append(f"- seeds {first} and {second} agree at {same} of {len(both)} points")
+    lines.append("")
+    lines.append("| region (goal / limit / collision) | " + " | ".join(THRESHOLD_BANDS) + " |")
+    lines.append("| --- " * (len(THRESHOLD_BANDS) + 1) + "|")
+    for band, (g_low, g_high) in GAIN_BANDS.items():
+        cells = []
+        for n_low, n_high in THRESHOLD_BANDS.values():
+            members = [r for r in rows if g_low <= r["gain"] <= g_high
+                       and n_low <= r["threshold"] <= n_high]  # fmt: skip
+            counts = [sum(r["outcome"] == o for r in members)
+                      for o in ("goal_reached", "time_limit", "collision")]  # fmt: skip
+            cells.append(" / ".join(map(str, counts)))
+        lines.append(f"| {band} | " + " | ".join(cells) + " |")
+    lines.append("")
+    operating = points.get((1.0, 12.0), {})
+    if operating:
+        lines.append(
+            "- g 1 / n0 12: "
+            + ", ".join(_outcome_text(operating[seed]) for seed in sorted(operating))
+        )
+    goals = sorted((r for r in rows if r["outcome"] == "goal_reached"),
+                   key=lambda r: r["path_length_m"])  # fmt: skip
+    lines.append(
+        "- shortest goal paths: "
+        + ", ".join(
+            f"{r['path_length_m']:.1f} m (g {r['gain']:g} / n0 {r['threshold']:g}, "
+            f"seed {r['seed']})"
+            for r in goals[:3]
+        )  # fmt: skip
+    )
+    return lines
+
+
+def _outcome_text(row: dict) -> str:
+    if row["outcome"] == "goal_reached":
+        return f"goal {row['path_length_m']:.1f} m (seed {row['seed']})"
+    return f"{row['outcome']} (seed {row['seed']})"
 
 
 def grid_cell(members: list[dict], trials: int = 1) -> str:

@@ -68,3 +68,29 @@ def test_grid_cells_count_goals_collisions_and_time_limits():
     assert reproduction.grid_cell([collision, collision, limit], trials=3) == "x2/3"
     assert reproduction.grid_cell([limit, limit], trials=3) == "limit (2)"
     assert reproduction.grid_cell([], trials=3) == ""
+
+
+def test_grid_findings_count_regions_agreement_and_the_operating_point():
+    def run(gain, threshold, seed, outcome, path=0.0):
+        return {"gain": gain, "threshold": threshold, "seed": seed, "outcome": outcome,
+                "path_length_m": path}  # fmt: skip
+
+    rows = [
+        run(10.0, 20.0, 0, "collision"), run(10.0, 20.0, 1, "collision"),
+        run(1.0, 12.0, 0, "goal_reached", 20.4), run(1.0, 12.0, 1, "goal_reached", 17.6),
+        run(2.0, 5.0, 0, "time_limit"), run(2.0, 5.0, 1, "goal_reached", 31.0),
+        run(7.0, 3.0, 0, "goal_reached", 16.5),
+    ]  # fmt: skip
+    lines = reproduction.grid_findings(rows)
+    assert lines[0] == "- 7 runs; 3 of 4 points have all 2 trials (seeds 0, 1)"
+    assert lines[1] == "- collide in every trial: 1 points: g 10 / n0 20"
+    assert lines[2] == "- every trial the same outcome: 2 of 3 complete points"
+    assert lines[3] == "- seeds 0 and 1 agree at 2 of 3 points"
+    table = {line.split(" | ")[0]: line for line in lines if line.startswith("| g ")}
+    assert table["| g 1-2"] == "| g 1-2 | 0 / 0 / 0 | 1 / 1 / 0 | 2 / 0 / 0 | 0 / 0 / 0 |"
+    assert table["| g 6-10"] == "| g 6-10 | 0 / 0 / 0 | 1 / 0 / 0 | 0 / 0 / 0 | 0 / 0 / 2 |"
+    assert "- g 1 / n0 12: goal 20.4 m (seed 0), goal 17.6 m (seed 1)" in lines
+    assert lines[-1] == (
+        "- shortest goal paths: 16.5 m (g 7 / n0 3, seed 0), 17.6 m (g 1 / n0 12, seed 1), "
+        "20.4 m (g 1 / n0 12, seed 0)"
+    )
