@@ -356,6 +356,39 @@ def test_a_bad_zenoh_config_is_one_line(write_scenario, tmp_path, content):
     assert "--zenoh-config" in done.stderr and str(config) in done.stderr
 
 
+class SpoofedAtStartUp(Orchestrator):
+    """An orchestrator whose bus, once open, gets an outsider that declares the liveliness
+    tokens of every component before any component process is started (the hook runs just
+    before the first one is spawned), and waits until the orchestrator has seen them."""
+
+    outsider = None
+    tokens: list = []
+
+    def _component_endpoints(self) -> list[str]:
+        if self.outsider is None:
+            self.outsider = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=self.listen)
+            names = set(self.scenario.components)
+            self.tokens = [
+                self.outsider.liveliness().declare_token(bus.alive_key(self.run_id, name))
+                for name in sorted(names)
+            ]
+            deadline = time.monotonic() + 30
+            while not names <= self._alive and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert names <= self._alive, "the orchestrator never saw the spoofed tokens"
+            assert not self.processes  # no component is running yet
+        return super()._component_endpoints()
+
+    def shutdown(self) -> None:
+        try:
+            super().shutdown()
+        finally:
+            for token in self.tokens:
+                token.undeclare()
+            if self.outsider is not None:
+                self.outsider.close()
+
+
 def test_spoofed_liveliness_tokens_at_start_up_do_not_stop_the_run(write_scenario, tmp_path):
     """An outsider on the bus declares the components' liveliness tokens before they are up:
     the orchestrator takes the tokens as a hint only and waits for each component's own signed
@@ -363,27 +396,9 @@ def test_spoofed_liveliness_tokens_at_start_up_do_not_stop_the_run(write_scenari
     path = write_scenario(SCENARIO)
     clean = Orchestrator(check(load_scenario(path)), tmp_path / "clean")
     clean.run()
-    spoofed = Orchestrator(check(load_scenario(path)), tmp_path / "spoofed")
-    errors = []
-    thread = threading.Thread(target=lambda: _run(spoofed, errors))
-    thread.start()
-    outsider = tokens = None
-    try:
-        deadline = time.monotonic() + 60
-        while spoofed.session is None and thread.is_alive() and time.monotonic() < deadline:
-            time.sleep(0.001)
-        outsider = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=spoofed.listen)
-        tokens = [
-            outsider.liveliness().declare_token(bus.alive_key(spoofed.run_id, name))
-            for name in ("a", "g")
-        ]
-    finally:
-        thread.join(timeout=120)
-        for token in tokens or []:
-            token.undeclare()
-        if outsider is not None:
-            outsider.close()
-    assert not thread.is_alive() and errors == [], errors
-    assert spoofed.result.outcome == "time_limit"
-    assert spoofed.start_up_retries > 0  # the spoofed tokens came first and were not believed
+    spoofed = SpoofedAtStartUp(check(load_scenario(path)), tmp_path / "spoofed")
+    result = spoofed.run()
+    assert result.outcome == "time_limit"
+    # every token was there before any component: setup went out at once and was sent again
+    assert spoofed.start_up_retries > 0
     assert payloads(tmp_path / "spoofed") == payloads(tmp_path / "clean")
