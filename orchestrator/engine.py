@@ -33,6 +33,7 @@ import numpy as np
 import zenoh
 
 from components import auth, bus, wire
+from orchestrator.environment import software_environment
 from orchestrator.graph import Plan
 from orchestrator.recording import Recorder
 
@@ -360,6 +361,7 @@ class Orchestrator:
             "descriptions", {n: json.dumps(d.to_dict()) for n, d in self.plan.descriptions.items()}
         )
         self.recorder.metadata("periods_ns", {n: str(p) for n, p in self.plan.periods_ns.items()})
+        self.recorder.metadata("environment", software_environment())
 
     def _setup_all(self, deadline: float) -> None:
         world_json = world_to_json(self.scenario)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from components.world import yaw_from_pose
+from orchestrator.environment import software_environment
 from orchestrator.scenario import Scenario
 
 
@@ -102,6 +103,8 @@ class RunMetrics:
             "collision": bool(self.collided_with or self.contact),
             "collided_with": self.collided_with or ("contact" if self.contact else None),
             "recording": str(result.recording) if result.recording else None,
+            # the versions that decide the last bits of every step (orchestrator.environment)
+            "environment": software_environment(),
         }
         if result.outcome == "fault":
             out["failed_component"] = result.component

@@ -5,8 +5,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
+
+from orchestrator.environment import package_version
+from orchestrator.recording import read_metadata
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -56,6 +60,10 @@ def test_run_with_overrides_writes_recording_summary_and_plot(hector, tmp_path):
     assert "time_limit: reached stop_time 1 s" in done.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seed"] == 3 and summary["steps"]["dynamics"] == 100
+    # the versions the run's numbers depend on, in the summary and in the recording
+    assert summary["environment"]["dartpy"] == package_version("dartpy") != "not installed"
+    assert summary["environment"]["numpy"] == np.__version__
+    assert read_metadata(out / "recording.mcap")["environment"] == summary["environment"]
     assert (out / "recording.mcap").stat().st_size > 10_000
     assert (out / "trajectory.png").stat().st_size > 5_000
 
