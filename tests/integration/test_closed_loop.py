@@ -101,7 +101,10 @@ def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path):
     bus_records = mcap_records(tmp_path / "bus" / "recording.mcap")
     local_records = mcap_records(tmp_path / "local" / "recording.mcap")
     kinds = [r[0] for r in bus_records]
-    assert kinds.count("Message") > 1000 and kinds.count("Metadata") == 4
+    assert kinds.count("Message") > 1000
+    metadata_names = [r[1] if r[1] == "run" else dict(r[1])["name"] for r in bus_records
+                      if r[0] == "Metadata"]  # fmt: skip
+    assert metadata_names == ["run", "scenario", "descriptions", "periods_ns", "environment"]
     assert local_records == bus_records  # schemas, channels, every message, its times and bytes
     run_metadata = {
         name: read_metadata(tmp_path / name / "recording.mcap")["run"] for name in ("bus", "local")
