@@ -10,6 +10,7 @@ bit only with the same versions of the numerical libraries (measured: ``dartpy``
 
 from __future__ import annotations
 
+import functools
 import platform
 from importlib import metadata
 
@@ -37,12 +38,18 @@ def package_version(name: str) -> str:
         return "not installed"
 
 
+@functools.cache
+def _environment() -> tuple[tuple[str, str], ...]:
+    return (
+        ("python", platform.python_version()),
+        ("platform", platform.platform()),
+        *((name, package_version(name)) for name in NUMERICAL_PACKAGES),
+    )
+
+
 def software_environment() -> dict[str, str]:
     """Python, the platform and the version of every :data:`NUMERICAL_PACKAGES` entry, as
     strings (``{"python": "3.11.7", "platform": "Linux-...-x86_64", "dartpy": "6.20.0", ...}``).
-    """
-    return {
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        **{name: package_version(name) for name in NUMERICAL_PACKAGES},
-    }
+    Looked up once per process (the recording and the summary both write it); a fresh dict
+    each call."""
+    return dict(_environment())

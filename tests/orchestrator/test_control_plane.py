@@ -362,7 +362,7 @@ class SpoofedAtStartUp(Orchestrator):
     before the first one is spawned), and waits until the orchestrator has seen them."""
 
     outsider = None
-    tokens: list = []
+    tokens = ()  # the outsider's liveliness tokens, once declared
 
     def _component_endpoints(self) -> list[str]:
         if self.outsider is None:

@@ -4,19 +4,22 @@ import platform
 from importlib import metadata
 from pathlib import Path
 
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
+
 from orchestrator.environment import NUMERICAL_PACKAGES, package_version, software_environment
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def pinned_versions() -> dict[str, str]:
-    """constraints.txt as {distribution name (lower case, '_' as '-'): version}."""
+    """constraints.txt as {canonical distribution name: version}."""
     pins = {}
     for line in (ROOT / "constraints.txt").read_text().splitlines():
         line = line.split("#", 1)[0].strip()
         if line:
             name, version = line.split("==")
-            pins[name.strip().lower().replace("_", "-")] = version.strip()
+            pins[canonicalize_name(name)] = version.strip()
     return pins
 
 
@@ -36,7 +39,6 @@ def test_constraints_pin_every_numerical_package_and_the_set_up_installed_them()
     for name in NUMERICAL_PACKAGES:  # scripts/setup.sh installs with -c constraints.txt
         assert package_version(name) == pins[name], (name, package_version(name), pins[name])
     dependencies = {
-        requirement.split(";")[0].split("[")[0].split(">")[0].split("<")[0].split("=")[0].strip()
-        for requirement in metadata.requires("hector-cosim") or []
+        canonicalize_name(Requirement(text).name) for text in metadata.requires("hector-cosim")
     }
-    assert {d.lower() for d in dependencies} <= set(pins)  # every direct dependency pinned
+    assert dependencies <= set(pins)  # every direct dependency, the dev extra's too
