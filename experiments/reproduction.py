@@ -39,23 +39,40 @@ SINGLE = ROOT / "scenarios" / "single_cylinder.yaml"
 CLUTTERED = ROOT / "scenarios" / "cluttered.yaml"
 FOREST = ROOT / "scenarios" / "forest.yaml"
 
-#: the readings of the paper's ambiguous text, as vision parameter overrides
+#: the readings of the paper's ambiguous text, as vision parameter overrides. Every candidate
+#: names each reading option explicitly (the camera-azimuth ones included), so a candidate
+#: means the same runs whatever the component's defaults are.
+_CAMERA = {"comanv_azimuth": "camera"}
+_STRETCHED = {"comanv_azimuth": "stretched"}
 CANDIDATES: dict[str, dict[str, str]] = {
-    "negated_gamma": {"cad_reading": "negated_scaled", "averaging": "gamma_circular"},
-    "negated_comanv": {"cad_reading": "negated_scaled", "averaging": "comanv"},
-    "opposite_gamma": {"cad_reading": "opposite_scaled", "averaging": "gamma_circular"},
-    "opposite_comanv": {"cad_reading": "opposite_scaled", "averaging": "comanv"},
+    "negated_gamma": {"cad_reading": "negated_scaled", "averaging": "gamma_circular", **_CAMERA},
+    "negated_comanv": {"cad_reading": "negated_scaled", "averaging": "comanv", **_CAMERA},
+    "opposite_gamma": {"cad_reading": "opposite_scaled", "averaging": "gamma_circular", **_CAMERA},
+    "opposite_comanv": {"cad_reading": "opposite_scaled", "averaging": "comanv", **_CAMERA},
     "negated_gamma_recursive": {
         "cad_reading": "negated_scaled",
         "averaging": "gamma_circular",
         "filters": "recursive",
+        **_CAMERA,
     },
     "opposite_comanv_recursive": {
         "cad_reading": "opposite_scaled",
         "averaging": "comanv",
         "filters": "recursive",
+        **_CAMERA,
     },
-    "unscaled_opposite_comanv": {"cad_reading": "opposite", "averaging": "comanv"},
+    "unscaled_opposite_comanv": {"cad_reading": "opposite", "averaging": "comanv", **_CAMERA},
+    # the field of view spread over a full circle before eq. 2 (BIVAC's EMD.py, Bertrand et al.)
+    "stretched_opposite_comanv": {
+        "cad_reading": "opposite_scaled",
+        "averaging": "comanv",
+        **_STRETCHED,
+    },
+    "stretched_opposite_gamma": {
+        "cad_reading": "opposite_scaled",
+        "averaging": "gamma_circular",
+        **_STRETCHED,
+    },
 }
 #: Fig. 3E starts of scenarios/cluttered.yaml (goal (10, 0))
 STARTS = {"S1": "[-10, 7.5]", "S2": "[-10, 0]", "S3": "[-10, -7.5]"}

@@ -42,6 +42,8 @@ from components.protocol import (
 from components.vision.controller import (
     AVERAGINGS,
     CAD_READINGS,
+    COMANV_AZIMUTHS,
+    NORMALISATIONS,
     REDUCTIONS,
     ActiveGaze,
     ControllerConfig,
@@ -50,7 +52,7 @@ from components.vision.controller import (
     goal_direction,
     yaw_from_pose,
 )
-from components.vision.emd import DISCRETISATIONS, EMDArray, EMDConfig
+from components.vision.emd import DISCRETISATIONS, NEARNESS_TRANSFORMS, EMDArray, EMDConfig
 from components.vision.retina import Retina, RetinaConfig
 
 PERIOD_NS = 50_000_000
@@ -73,6 +75,29 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
         "1",
         "eq. 3: 'negated_scaled' (-psi 2pi/theta), 'opposite_scaled' (wrap(psi+pi) theta/2pi), "
         "'opposite' (wrap(psi+pi))",
+    ),
+    (
+        "comanv_azimuth",
+        "str",
+        "camera",
+        "1",
+        "eq. 2's angle of each receptor column: 'camera' (its azimuth) or 'stretched' "
+        "(azimuth x 2pi/theta, the field of view spread over a full circle)",
+    ),
+    (
+        "nearness_transform",
+        "str",
+        "sqrt",
+        "1",
+        "local nearness from the EMD outputs: 'sqrt' (eq. 1) or 'log1p' (log(1 + h^2 + v^2))",
+    ),
+    (
+        "nearness_normalisation",
+        "str",
+        "none",
+        "1",
+        "per-frame normalisation of the elevation-mean nearness before eq. 2: 'none' or "
+        "'minmax' (onto [0, 1]; CAN then in [0, 1])",
     ),
     (
         "averaging",
@@ -125,6 +150,9 @@ class Vision(Component):
         "cad_reading": CAD_READINGS,
         "averaging": AVERAGINGS,
         "filters": DISCRETISATIONS,
+        "comanv_azimuth": COMANV_AZIMUTHS,
+        "nearness_transform": NEARNESS_TRANSFORMS,
+        "nearness_normalisation": NORMALISATIONS,
     }
 
     @classmethod
@@ -284,13 +312,15 @@ def _configs(p: Mapping[str, Any]) -> _Configs:
     return _Configs(
         lens=EquisolidLens(p["lens_width"], p["lens_height"], p["lens_fov_deg"]),
         retina=retina,
-        emd=EMDConfig(p["tau_hp"], p["tau_lp"], p["filters"]),
+        emd=EMDConfig(p["tau_hp"], p["tau_lp"], p["filters"], p["nearness_transform"]),
         controller=ControllerConfig(
             gain=p["gain"],
             threshold=p["threshold"],
             fov=math.radians(retina.fov_deg),
             reduction=p["comanv_reduction"],
             cad_reading=p["cad_reading"],
+            comanv_azimuth=p["comanv_azimuth"],
+            normalisation=p["nearness_normalisation"],
         ),
         gaze=GazeConfig(
             forward_speed=p["forward_speed"],

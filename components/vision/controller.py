@@ -6,6 +6,22 @@ like yaw), 0 straight ahead along the optical axis / body heading.
 (c) From the nearness map ``mu_r`` (rows = elevation, columns = azimuth):
 
 * ``m(phi) = mean over elevation of mu_r`` for every azimuth column;
+* ``normalisation`` (:data:`NORMALISATIONS`): ``"none"`` (the paper) or ``"minmax"``, m(phi)
+  mapped per frame onto [0, 1] by its minimum and maximum (as the first author's later code,
+  hgmeyer/BIVAC ``EMD.py``, does before its COMANV sum). ``"minmax"`` makes CAN independent of
+  the nearness map's absolute scale (texture contrast, intensity units, filter discretisation):
+  CAN then lies in [0, 1] (``"mean"``), so n0 means a fraction of the most-near column's
+  weight, and the paper's n0 = 0..20 no longer spans a regime change.
+* ``comanv_azimuth`` (:data:`COMANV_AZIMUTHS`): the angle phi each receptor column stands for
+  in eq. 2. ``"camera"``: its viewing azimuth (+-86.25 deg for the 116 x 1.5 deg array).
+  ``"stretched"``: its azimuth times 2 pi / theta, i.e. the forward field of view spread over a
+  full circle, as if the array were the panoramic eye of Bertrand et al. 2015 (BIVAC's
+  ``EMD.py``: ``azimuth = linspace(pi, -pi, n_columns)``, "assuming 360 degree"; +-178.4 deg
+  here). With it, side walls (camera azimuth beyond +-45 deg) point COMANV backwards, so their
+  opposite vector points ahead (CAD ~ 0), while an object ahead points COMANV forwards and its
+  opposite vector makes a hard turn. COMANV and CAD are then in that stretched frame; eq. 3's
+  ``theta / (2 pi)`` (``"opposite_scaled"``) maps the opposite vector back into the field of
+  view.
 * ``COMANV = s * sum_phi m(phi) (cos phi, sin phi)`` (eq. 2), where the paper writes
   ``s = 1/n`` (n = azimuth elements). The ``reduction`` option picks the reading:
   ``"mean"`` (s = 1/n, the paper's text, the default) or ``"sum"`` (s = 1). They differ by
@@ -32,8 +48,11 @@ like yaw), 0 straight ahead along the optical axis / body heading.
     al.'s panoramic formula; for a forward field of view it means turning ~180 deg away from
     an object ahead).
 
-  Since every azimuth lies in (-theta/2, theta/2), COMANV_x >= 0, so in every reading a
-  nearness centroid to the left (COMANV_y > 0) gives CAD_fov < 0, a turn to the right.
+  With camera azimuths every phi lies in (-theta/2, theta/2), so COMANV_x >= 0 and in every
+  reading a nearness centroid to the left (COMANV_y > 0) gives CAD_fov < 0, a turn to the
+  right. With stretched azimuths phi spans nearly (-pi, pi): the opposite readings still turn
+  away from a centroid to the left; ``"negated_scaled"`` there reflects an angle of up to pi
+  and stretches it again (up to 2 pi before gamma's wrap), so it is not a meaningful pairing.
 * ``CAN = |COMANV|`` (eq. 4), in the units of mu_r ((10-bit counts)^2).
 * ``W(CAN) = 1 / (1 + (CAN / n0)^-g)`` (eq. 6), with W(0) = 0 and, for n0 = 0 and CAN > 0,
   W = 1 (the limits of eq. 6), computed as a logistic in ``g ln(CAN / n0)`` (no overflow).
@@ -75,6 +94,10 @@ REDUCTIONS = ("sum", "mean")
 CAD_READINGS = ("negated_scaled", "opposite_scaled", "opposite")
 #: what the active gaze averages over the last frames of a translation (module docstring)
 AVERAGINGS = ("gamma_circular", "gamma_arithmetic", "comanv")
+#: the azimuth each receptor column has in eq. 2 (module docstring)
+COMANV_AZIMUTHS = ("camera", "stretched")
+#: per-frame normalisation of the elevation-mean nearness before eq. 2 (module docstring)
+NORMALISATIONS = ("none", "minmax")
 
 
 def wrap_angle(angle: float) -> float:
@@ -129,13 +152,15 @@ def collision_avoidance_direction(
 @dataclass(frozen=True)
 class ControllerConfig:
     """Eqs. 2-6. gain g [1], threshold n0 [mu_r units], fov theta [rad], eq. 2 reduction,
-    eq. 3 reading."""
+    eq. 2 azimuths, per-frame normalisation, eq. 3 reading."""
 
     gain: float = 1.0
     threshold: float = 12.0
     fov: float = math.radians(174.0)
     reduction: str = "mean"
     cad_reading: str = "opposite_scaled"
+    comanv_azimuth: str = "camera"
+    normalisation: str = "none"
 
     def __post_init__(self) -> None:
         if self.gain < 0:
@@ -148,6 +173,14 @@ class ControllerConfig:
             raise ValueError(f"reduction must be one of {REDUCTIONS}, got {self.reduction!r}")
         if self.cad_reading not in CAD_READINGS:
             raise ValueError(f"cad_reading must be one of {CAD_READINGS}, got {self.cad_reading!r}")
+        if self.comanv_azimuth not in COMANV_AZIMUTHS:
+            raise ValueError(
+                f"comanv_azimuth must be one of {COMANV_AZIMUTHS}, got {self.comanv_azimuth!r}"
+            )
+        if self.normalisation not in NORMALISATIONS:
+            raise ValueError(
+                f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -169,6 +202,10 @@ class DirectionController:
     def __init__(self, azimuth: np.ndarray, config: ControllerConfig | None = None):
         self.config = config if config is not None else ControllerConfig()
         azimuth = np.asarray(azimuth, dtype=np.float64)
+        if self.config.comanv_azimuth == "stretched":  # the field of view spread over 2 pi
+            azimuth = azimuth * (2.0 * math.pi / self.config.fov)
+        #: the angle [rad, + left] each receptor column stands for in eq. 2
+        self.comanv_azimuth = azimuth
         scale = 1.0 if self.config.reduction == "sum" else 1.0 / azimuth.size
         # rows of the projection: (cos phi, sin phi) * s, float32 to match the map
         self._projection = (np.stack([np.cos(azimuth), np.sin(azimuth)]) * scale).astype(np.float32)
@@ -176,8 +213,14 @@ class DirectionController:
 
     def comanv(self, nearness: np.ndarray) -> tuple[float, float]:
         """Eq. 2 on a nearness map (rows = elevation, columns = azimuth)."""
-        np.mean(nearness, axis=0, out=self._column_mean)
-        x, y = self._projection @ self._column_mean
+        column = self._column_mean
+        np.mean(nearness, axis=0, out=column)
+        if self.config.normalisation == "minmax":  # per frame onto [0, 1]; a flat map is 0
+            column -= column.min()
+            peak = column.max()
+            if peak > 0.0:
+                column /= peak
+        x, y = self._projection @ column
         return float(x), float(y)
 
     def __call__(self, nearness: np.ndarray, alpha: float) -> Heading:

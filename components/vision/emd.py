@@ -7,6 +7,13 @@ multiplies the low-pass-delayed (tau_lp = 35 ms) signal of one input with the un
 of its neighbour, and each EMD subtracts its two mirror-symmetric half-detectors. The local
 motion energy ``mu_r = sqrt(h^2 + v^2)`` (eq. 1) is the contrast-weighted relative nearness.
 
+``nearness_transform`` (:data:`NEARNESS_TRANSFORMS`): ``"sqrt"`` is eq. 1; ``"log1p"`` is
+``log(1 + h^2 + v^2)``, the form of the first author's later code (hgmeyer/BIVAC ``EMD.py``:
+``log(h^2 + v^2 + e^0)``). The logarithm compresses the map's dynamic range: one near, high-
+contrast patch no longer outweighs the rest of the view, and the map's scale grows only with
+the log of the contrast (for 10-bit counts, where h^2 + v^2 reaches 1e4..1e8, mu_r ~ 9-18, so
+CAN sits on another scale than eq. 1's and n0 has another meaning).
+
 Discretisation (exact for the frame interval ``dt``): both filters are the zero-order-hold
 (step-invariant, ``c2d(..., 'zoh')``) discretisation of their continuous first-order systems,
 i.e. the exact solution of the ODE when each frame's value is held until the next frame, sampled
@@ -63,16 +70,20 @@ import numpy as np
 
 #: discretisations of the two first-order filters (module docstring)
 DISCRETISATIONS = ("zoh", "recursive")
+#: the local nearness from the two EMD outputs (module docstring)
+NEARNESS_TRANSFORMS = ("sqrt", "log1p")
 
 
 @dataclass(frozen=True)
 class EMDConfig:
-    """Time constants of the EMD array [s] (paper: tau_hp = 0.020, tau_lp = 0.035) and the
-    filters' discretisation (:data:`DISCRETISATIONS`)."""
+    """Time constants of the EMD array [s] (paper: tau_hp = 0.020, tau_lp = 0.035), the
+    filters' discretisation (:data:`DISCRETISATIONS`) and the nearness transform
+    (:data:`NEARNESS_TRANSFORMS`)."""
 
     tau_hp: float = 0.020
     tau_lp: float = 0.035
     discretisation: str = "zoh"
+    nearness_transform: str = "sqrt"
 
     def __post_init__(self) -> None:
         if not self.tau_hp > 0 or not self.tau_lp > 0:
@@ -80,6 +91,11 @@ class EMDConfig:
         if self.discretisation not in DISCRETISATIONS:
             raise ValueError(
                 f"discretisation must be one of {DISCRETISATIONS}, got {self.discretisation!r}"
+            )
+        if self.nearness_transform not in NEARNESS_TRANSFORMS:
+            raise ValueError(
+                f"nearness_transform must be one of {NEARNESS_TRANSFORMS}, "
+                f"got {self.nearness_transform!r}"
             )
 
     def coefficients(self, dt: float) -> tuple[float, float]:
@@ -184,10 +200,13 @@ class EMDArray:
         v[1:-1] *= 0.5
         v[0] = vpairs[0]
         v[-1] = vpairs[-1]
-        # eq. 1: mu_r = sqrt(h^2 + v^2)
+        # eq. 1: mu_r = sqrt(h^2 + v^2) (or log(1 + h^2 + v^2))
         mu = self.mu
         np.multiply(h, h, out=mu)
         np.multiply(v, v, out=tmp)
         mu += tmp
-        np.sqrt(mu, out=mu)
+        if self.config.nearness_transform == "sqrt":
+            np.sqrt(mu, out=mu)
+        else:
+            np.log1p(mu, out=mu)
         return mu
