@@ -11,8 +11,10 @@ motion energy ``mu_r = sqrt(h^2 + v^2)`` (eq. 1) is the contrast-weighted relati
 ``log(1 + h^2 + v^2)``, the form of the first author's later code (hgmeyer/BIVAC ``EMD.py``:
 ``log(h^2 + v^2 + e^0)``). The logarithm compresses the map's dynamic range: one near, high-
 contrast patch no longer outweighs the rest of the view, and the map's scale grows only with
-the log of the contrast (for 10-bit counts, where h^2 + v^2 reaches 1e4..1e8, mu_r ~ 9-18, so
-CAN sits on another scale than eq. 1's and n0 has another meaning).
+the log of the contrast. The map is then nearly uniform, so CAN sits on another scale than
+eq. 1's (measured with ``python -m components.vision.can_scale --options``: 0.2-0.8 on the
+single-cylinder walk, where eq. 1 gives 2-56, components/vision/README.md), and the paper's
+n0 = 0..20 has another meaning.
 
 Discretisation (exact for the frame interval ``dt``): both filters are the zero-order-hold
 (step-invariant, ``c2d(..., 'zoh')``) discretisation of their continuous first-order systems,

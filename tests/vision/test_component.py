@@ -172,6 +172,27 @@ def test_reading_parameters_are_validated_and_reach_the_pipeline():
     assert vision.controller.config.cad_reading == "opposite_scaled"
     assert vision.gaze.config.averaging == "comanv"
     assert vision.emd.config.discretisation == "recursive"
-    for name, bad in (("cad_reading", "inverse"), ("averaging", "median"), ("filters", "tustin")):
+    vision = Vision()
+    vision.setup(
+        {
+            "comanv_azimuth": "stretched",
+            "nearness_transform": "log1p",
+            "nearness_normalisation": "minmax",
+        },
+        0,
+        0,
+        None,
+    )
+    assert vision.controller.config.comanv_azimuth == "stretched"
+    assert vision.controller.config.normalisation == "minmax"
+    assert vision.emd.config.nearness_transform == "log1p"
+    for name, bad in (
+        ("cad_reading", "inverse"),
+        ("averaging", "median"),
+        ("filters", "tustin"),
+        ("comanv_azimuth", "panoramic"),
+        ("nearness_transform", "log"),
+        ("nearness_normalisation", "zscore"),
+    ):
         with pytest.raises(ValueError, match=f"parameter '{name}' must be one of"):
             Vision().setup({name: bad}, 0, 0, None)

@@ -141,3 +141,19 @@ def test_recursive_filters_detect_motion_with_the_same_signs_on_a_smaller_scale(
     assert (
         0.02 < ratio < 0.1
     )  # ~1/20 here: a different absolute scale of mu_r (hence of what n0 means)
+
+
+def test_log1p_transform_is_log_of_one_plus_the_squared_outputs():
+    rng = np.random.default_rng(2)
+    frames = [rng.uniform(0, 1023, (N, N)).astype(np.float32) for _ in range(5)]
+    plain, logged = EMDArray((N, N)), EMDArray((N, N), EMDConfig(nearness_transform="log1p"))
+    for frame in frames:
+        plain.step(frame, DT)
+        logged.step(frame, DT)
+    assert np.array_equal(logged.h, plain.h) and np.array_equal(logged.v, plain.v)
+    assert np.allclose(logged.mu, np.log1p(plain.h**2 + plain.v**2), rtol=1e-5)
+    # a monotone transform of eq. 1: the same ordering of receptors, a compressed range
+    assert np.allclose(logged.mu, np.log1p(plain.mu.astype(np.float64) ** 2), rtol=1e-4)
+    assert logged.mu.max() / np.median(logged.mu) < plain.mu.max() / np.median(plain.mu)
+    with pytest.raises(ValueError, match="nearness_transform must be one of"):
+        EMDConfig(nearness_transform="log")
