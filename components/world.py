@@ -257,6 +257,18 @@ def yaw_from_pose(pose) -> float:
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
+def quaternion_matrix(q) -> np.ndarray:
+    """Rotation matrix (3, 3) of a quaternion (qx, qy, qz, qw), normalised first."""
+    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
 @functools.lru_cache(maxsize=64)
 def mesh_vertices_world(mesh: Mesh) -> np.ndarray:
     """The mesh's vertices (n, 3) in the world frame [m], computed once per mesh placement

@@ -31,6 +31,7 @@ import numpy as np
 from components.lens import EquisolidLens
 from components.renderer.cubemap import CubeAtlas, plan_cube_atlas
 from components.renderer.scene import Scene
+from components.world import quaternion_matrix
 
 INSTALL_HINT = (
     "install a headless OpenGL (EGL) stack; on Debian/Ubuntu: "
@@ -305,18 +306,6 @@ class FrameTimings:
     cube_s: float = 0.0
     fisheye_s: float = 0.0
     readback_s: float = 0.0
-
-
-def quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a quaternion (qx, qy, qz, qw), normalised first."""
-    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 _LAYOUTS = {

@@ -54,8 +54,15 @@ from components.vision.controller import (
 )
 from components.vision.emd import DISCRETISATIONS, NEARNESS_TRANSFORMS, EMDArray, EMDConfig
 from components.vision.retina import Retina, RetinaConfig
+from components.vision.true_nearness import TrueNearness
+from components.world import quaternion_matrix
 
 PERIOD_NS = 50_000_000
+#: what the controller steers by (``nearness_source``)
+NEARNESS_SOURCES = ("emd", "true_nearness", "true_flow")
+#: CAN_EMD / CAN_true on the single cylinder's head-on walk (README, "Swapping the front end")
+TRUE_NEARNESS_SCALE = 1.0
+TRUE_FLOW_SCALE = 1.0
 
 #: (name, dtype, default, unit, description) of every parameter.
 PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
@@ -98,6 +105,36 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
         "1",
         "per-frame normalisation of the elevation-mean nearness before eq. 2: 'none' or "
         "'minmax' (onto [0, 1]; CAN then in [0, 1])",
+    ),
+    (
+        "nearness_source",
+        "str",
+        "emd",
+        "1",
+        "what the controller steers by: 'emd' (the EMD map, eq. 1), 'true_nearness' (1/d of the "
+        "renderer's distance image on the receptor grid) or 'true_flow' (ideal translational "
+        "optic-flow magnitude); the true sources add the inputs distance and camera_pose",
+    ),
+    (
+        "true_nearness_scale",
+        "float64",
+        TRUE_NEARNESS_SCALE,
+        "counts^2 m",
+        "true_nearness: factor on 1/d [1/m] that puts CAN on the EMD map's scale (README)",
+    ),
+    (
+        "true_flow_scale",
+        "float64",
+        TRUE_FLOW_SCALE,
+        "counts^2 s",
+        "true_flow: factor on the flow magnitude [rad/s] that puts CAN on the EMD map's scale",
+    ),
+    (
+        "true_exclude_floor",
+        "bool",
+        True,
+        "1",
+        "true sources: leave the floor out (the paper's untextured floor shows no motion)",
     ),
     (
         "averaging",
@@ -153,6 +190,7 @@ class Vision(Component):
         "comanv_azimuth": COMANV_AZIMUTHS,
         "nearness_transform": NEARNESS_TRANSFORMS,
         "nearness_normalisation": NORMALISATIONS,
+        "nearness_source": NEARNESS_SOURCES,
     }
 
     @classmethod
@@ -233,6 +271,29 @@ class Vision(Component):
             ),
             Variable("phase", Causality.OUTPUT, "int32", (), "1", 0, "0 translation, 1 rotation"),
         ]
+        if given.get("nearness_source", "emd") != "emd":  # the true front ends' inputs
+            variables += [
+                Variable(
+                    "distance",
+                    Causality.INPUT,
+                    "float32",
+                    (height, width),
+                    "m",
+                    0.0,
+                    "distance along each fisheye pixel's ray (renderer.distance); 0 = no hit",
+                    kind="image",
+                ),
+                Variable(
+                    "camera_pose",
+                    Causality.INPUT,
+                    "float64",
+                    (7,),
+                    "m, 1",
+                    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                    "camera pose [x, y, z, qx, qy, qz, qw] in the world frame",
+                    kind="pose",
+                ),
+            ]
         return ComponentDescription(
             name="vision",
             variables=tuple(variables),
@@ -264,14 +325,40 @@ class Vision(Component):
         goal = getattr(world, "goal", None) if world is not None else None
         self.goal_xy = None if goal is None else tuple(float(c) for c in goal.position[:2])
         self._scaled = np.empty((n, n), np.float32)
+        self.source = p["nearness_source"]
+        self.true = None if self.source == "emd" else TrueNearness(self.lens, configs.retina)
+        self.true_scale = float(
+            p["true_flow_scale"] if self.source == "true_flow" else p["true_nearness_scale"]
+        )
+        self.exclude_floor = bool(p["true_exclude_floor"])
+        self._previous_camera: np.ndarray | None = None
         return None
 
+    def _true_map(self, inputs: Mapping[str, np.ndarray], dt: float) -> np.ndarray:
+        """The true front end's map (n, n) float32 in mu_r units: scale x 1/d, or scale x the
+        ideal translational flow magnitude |T - (T.r) r| / d [rad/s] with the camera's
+        translation T [m/s, camera frame] since the previous frame (0 on the first frame)."""
+        camera = np.asarray(inputs["camera_pose"], dtype=np.float64)
+        true = self.true.nearness(
+            inputs["distance"], camera_z=float(camera[2]), exclude_floor=self.exclude_floor
+        )
+        if self.source == "true_flow":
+            previous = camera if self._previous_camera is None else self._previous_camera
+            velocity = quaternion_matrix(camera[3:]).T @ ((camera[:3] - previous[:3]) / dt)
+            true = self.true.flow_magnitude(true, velocity, 0.0)
+            self._previous_camera = camera
+        np.multiply(true, self.true_scale, out=self._scaled, casting="same_kind")
+        return self._scaled
+
     def step(self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]) -> Mapping[str, Any]:
-        receptors = self.retina(np.asarray(inputs["image"]))
-        if self.intensity_scale != 1.0:
-            np.multiply(receptors, self.intensity_scale, out=self._scaled)
-            receptors = self._scaled
-        nearness = self.emd.step(receptors, dt_ns / NS_PER_S)
+        if self.true is not None:
+            nearness = self._true_map(inputs, dt_ns / NS_PER_S)
+        else:
+            receptors = self.retina(np.asarray(inputs["image"]))
+            if self.intensity_scale != 1.0:
+                np.multiply(receptors, self.intensity_scale, out=self._scaled)
+                receptors = self._scaled
+            nearness = self.emd.step(receptors, dt_ns / NS_PER_S)
         pose = np.asarray(inputs["body_pose"], dtype=np.float64)
         alpha = goal_direction(pose, self.goal_xy)
         heading = self.controller(nearness, alpha)

@@ -175,8 +175,8 @@ def test_every_surface_shows_the_solid_noise_at_its_world_point():
     the solid noise field evaluated at the 3-D point that pixel sees (point = camera + distance
     * ray): texture coordinates are metric and consistent on walls, floor, ceiling and the
     ray-cast cylinder (side and cap)."""
-    from components.renderer.engine import quaternion_matrix
     from components.renderer.textures import NoiseSpec, solid_noise
+    from components.world import quaternion_matrix
 
     world = _world(
         {
