@@ -73,7 +73,25 @@ CANDIDATES: dict[str, dict[str, str]] = {
         "averaging": "gamma_circular",
         **_STRETCHED,
     },
+    # perception out of the question: the same controller on the true nearness / ideal flow
+    "stretched_true_nearness": {
+        "cad_reading": "opposite_scaled",
+        "averaging": "comanv",
+        "nearness_source": "true_nearness",
+        **_STRETCHED,
+    },
+    "stretched_true_flow": {
+        "cad_reading": "opposite_scaled",
+        "averaging": "comanv",
+        "nearness_source": "true_flow",
+        **_STRETCHED,
+    },
 }
+#: the connections the true front ends (``nearness_source``) add to a scenario
+TRUE_SOURCE_CONNECTIONS = (
+    {"from": "renderer.distance", "to": "vision.distance"},
+    {"from": "dynamics.camera_pose", "to": "vision.camera_pose"},
+)
 #: Fig. 3E starts of scenarios/cluttered.yaml (goal (10, 0))
 STARTS = {"S1": "[-10, 7.5]", "S2": "[-10, 0]", "S3": "[-10, -7.5]"}
 #: the paper's three single-cylinder claims: name -> (gain g, threshold n0)
@@ -84,6 +102,28 @@ SHORT_PATH_M = 13.0
 
 def overrides_of(candidate: str) -> list[str]:
     return [f"vision.{key}={value}" for key, value in CANDIDATES[candidate].items()]
+
+
+def scenario_for(candidate: str, scenario: Path, folder: Path) -> Path:
+    """The scenario file a candidate runs: ``scenario`` itself, or, for a true front end, a copy
+    in ``folder`` with :data:`TRUE_SOURCE_CONNECTIONS` added (nothing else changed). Scenarios
+    with mesh files (relative paths) are refused: the copy lives elsewhere."""
+    if CANDIDATES[candidate].get("nearness_source", "emd") == "emd":
+        return scenario
+    import yaml
+
+    data = yaml.safe_load(scenario.read_text())
+    if data.get("world", {}).get("meshes"):
+        raise SystemExit(f"{candidate}: {scenario.name} has meshes; wire the true source by hand")
+    data["connections"] = list(data["connections"]) + [dict(c) for c in TRUE_SOURCE_CONNECTIONS]
+    data["name"] = f"{data['name']}_{CANDIDATES[candidate]['nearness_source']}"
+    folder.mkdir(parents=True, exist_ok=True)
+    derived = folder / f"{scenario.stem}_{CANDIDATES[candidate]['nearness_source']}.yaml"
+    derived.write_text(
+        f"# {scenario.name} with the true front end's connections added "
+        "(experiments/reproduction.py scenario_for)\n" + yaml.safe_dump(data, sort_keys=False)
+    )
+    return derived
 
 
 class Study:
@@ -163,7 +203,7 @@ def single_cylinder_jobs(study: str, out: Path, candidates, points, seeds) -> li
                         "gain": gain,
                         "threshold": threshold,
                         "seed": seed,
-                        "scenario": SINGLE,
+                        "scenario": scenario_for(candidate, SINGLE, out / study),
                         "run_dir": out / study / candidate / point / f"seed{seed}",
                         "overrides": overrides_of(candidate)
                         + [f"vision.gain={gain}", f"vision.threshold={threshold}"],
@@ -264,7 +304,7 @@ def cmd_grid(args) -> None:
                         "gain": gain,
                         "threshold": threshold,
                         "seed": seed,
-                        "scenario": SINGLE,
+                        "scenario": scenario_for(args.candidate, SINGLE, args.out / args.study),
                         "run_dir": args.out / args.study / point / f"seed{seed}",
                         "overrides": overrides_of(args.candidate)
                         + [f"vision.gain={gain}", f"vision.threshold={threshold}"],
@@ -436,7 +476,7 @@ def cmd_cluttered(args) -> None:
                         "threshold": 12.0,
                         "start": start,
                         "seed": seed,
-                        "scenario": CLUTTERED,
+                        "scenario": scenario_for(candidate, CLUTTERED, args.out / args.study),
                         "run_dir": args.out / args.study / candidate / start / f"seed{seed}",
                         "overrides": overrides_of(candidate)
                         + [f"world.start.position={position}", "world.collision_margin=0.0"],
@@ -487,7 +527,7 @@ def cmd_worlds(args) -> None:
                     "threshold": 12.0,
                     "start": "S2",
                     "seed": args.seed,
-                    "scenario": CLUTTERED,
+                    "scenario": scenario_for(candidate, CLUTTERED, args.out / args.study),
                     "run_dir": args.out / args.study / candidate / f"world{world_seed}",
                     "overrides": overrides_of(candidate)
                     + [
@@ -547,7 +587,7 @@ def cmd_table(args) -> None:
     rows = read_rows(args.out / args.study / "results.csv")
     if rows and rows[0]["point"].startswith("world"):
         print_worlds(rows)
-    elif rows and rows[0]["scenario"] in ("cluttered", "forest"):
+    elif rows and rows[0]["scenario"].startswith(("cluttered", "forest")):
         print_cluttered(rows)
     else:
         print_table(rows)

@@ -94,3 +94,28 @@ def test_grid_findings_count_regions_agreement_and_the_operating_point():
         "- shortest goal paths: 16.5 m (g 7 / n0 3, seed 0), 17.6 m (g 1 / n0 12, seed 1), "
         "20.4 m (g 1 / n0 12, seed 0)"
     )
+
+
+def test_every_candidate_names_its_eq2_azimuths():
+    """A candidate means the same runs whatever the vision block's defaults are."""
+    for name, overrides in reproduction.CANDIDATES.items():
+        assert overrides["comanv_azimuth"] in ("camera", "stretched"), name
+        assert "cad_reading" in overrides and "averaging" in overrides, name
+
+
+def test_a_true_source_candidate_runs_a_copy_with_the_true_inputs_wired(tmp_path):
+    from orchestrator.graph import check
+    from orchestrator.scenario import load_scenario
+
+    cluttered = reproduction.CLUTTERED
+    assert reproduction.scenario_for("stretched_opposite_comanv", cluttered, tmp_path) == cluttered
+    derived = reproduction.scenario_for("stretched_true_nearness", cluttered, tmp_path)
+    assert derived.parent == tmp_path
+    overrides = reproduction.overrides_of("stretched_true_nearness")
+    scenario = load_scenario(derived, overrides)
+    check(scenario)  # validates, wiring included
+    targets = {str(c.target) for c in scenario.connections}
+    assert {"vision.distance", "vision.camera_pose"} <= targets
+    original = load_scenario(cluttered)
+    assert len(scenario.connections) == len(original.connections) + 2
+    assert scenario.world == original.world  # nothing else changed
