@@ -60,9 +60,12 @@ from components.world import quaternion_matrix
 PERIOD_NS = 50_000_000
 #: what the controller steers by (``nearness_source``)
 NEARNESS_SOURCES = ("emd", "true_nearness", "true_flow")
-#: CAN_EMD / CAN_true on the single cylinder's head-on walk (README, "Swapping the front end")
-TRUE_NEARNESS_SCALE = 1.0
-TRUE_FLOW_SCALE = 1.0
+#: median CAN_EMD / CAN_true on the single cylinder's head-on walk, 3.5-1.5 m from its centre,
+#: with the default readings (``python experiments/true_source_scale.py``; README, "Swapping
+#: the front end"): 154.3 for 1/d (149-175 in every 0.5 m band), 2166 for the flow (4411 at
+#: 3.5-3 m down to 1531 at 2-1.5 m: the ideal flow's CAN grows faster on approach)
+TRUE_NEARNESS_SCALE = 154.0
+TRUE_FLOW_SCALE = 2170.0
 
 #: (name, dtype, default, unit, description) of every parameter.
 PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
@@ -86,7 +89,7 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
     (
         "comanv_azimuth",
         "str",
-        "camera",
+        "stretched",
         "1",
         "eq. 2's angle of each receptor column: 'camera' (its azimuth) or 'stretched' "
         "(azimuth x 2pi/theta, the field of view spread over a full circle)",

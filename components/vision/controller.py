@@ -159,7 +159,7 @@ class ControllerConfig:
     fov: float = math.radians(174.0)
     reduction: str = "mean"
     cad_reading: str = "opposite_scaled"
-    comanv_azimuth: str = "camera"
+    comanv_azimuth: str = "stretched"
     normalisation: str = "none"
 
     def __post_init__(self) -> None:

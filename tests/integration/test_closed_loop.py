@@ -133,3 +133,24 @@ def test_head_on_approach_turns_away_before_the_collision_circle(tmp_path, read_
     poses = values["/dynamics/body_pose"]
     start_yaw, end_yaw = (yaw_from_pose(poses[i][1]) for i in (0, -1))
     assert abs(np.degrees(end_yaw - start_yaw)) > 20.0  # it walked on in a new direction
+
+
+def test_the_default_walks_around_the_cylinder_from_the_papers_start(tmp_path, read_recording):
+    """scenarios/single_cylinder.yaml as shipped (S = (-5, 0) facing G = (5, 0) behind the
+    cylinder, g = 1, n0 = 12, the default readings), its first 30 s: the robot turns off the
+    line S -> G before the 1.5 m circle and walks around the cylinder, close to it (the paper's
+    Fig. 3D: "almost directly approached the goal"), not away into the room."""
+    scenario = load_scenario(SINGLE_CYLINDER, ["stop_time=30", "record.images=false"])
+    summary = run_scenario(check(scenario), tmp_path, execution="in_process")
+    assert summary["outcome"] == "time_limit"  # no collision in 30 s (the run stops on one)
+    values = read_recording(tmp_path / "recording.mcap")
+    camera = np.array([v[:2] for _, v in values["/dynamics/camera_pose"]])
+    from_centre = np.hypot(camera[:, 0], camera[:, 1])
+    assert from_centre.min() > 1.5  # outside the collision circle
+    assert from_centre.min() < 2.5  # ... yet passing close: a short path
+    _, body = values["/dynamics/body_pose"][-1]
+    assert abs(body[1]) > 1.0  # off the line S -> G, beside the cylinder
+    assert -1.5 < body[0] < 0.5  # and level with it after 30 s at 0.2 m/s (~5 m walked)
+    # most of the walk went towards the goal (10 m away at the start): 4.1 m here, where the
+    # camera-azimuth reading's zig-zag gets 2.9 m closer in the same 30 s
+    assert 10.0 - np.hypot(5.0 - body[0], body[1]) > 3.6

@@ -36,15 +36,17 @@ def caster(lens):
 
 @pytest.fixture
 def run_pipeline(lens, caster):
-    """run(scene, xs, ys, yaw=0, z=0.4, average=10) -> (mean mu map, mean COMANV, headings).
+    """run(scene, xs, ys, yaw=0, z=0.4, average=10, comanv_azimuth="stretched") -> (mean mu
+    map, mean COMANV, headings).
 
-    Renders one frame per (x, y) position, runs retina + EMDs + controller ('mean' reading),
-    and averages mu and COMANV over the last ``average`` frames.
+    Renders one frame per (x, y) position, runs retina + EMDs + controller ('mean' reading,
+    eq. 2 on ``comanv_azimuth``), and averages mu and COMANV over the last ``average`` frames.
     """
     retina = Retina(lens)
-    controller = DirectionController(retina.azimuth, ControllerConfig(reduction="mean"))
 
-    def run(scene, xs, ys, yaw=0.0, z=0.4, average=10):
+    def run(scene, xs, ys, yaw=0.0, z=0.4, average=10, comanv_azimuth="stretched"):
+        config = ControllerConfig(reduction="mean", comanv_azimuth=comanv_azimuth)
+        controller = DirectionController(retina.azimuth, config)
         emd = EMDArray((retina.config.n_receptors,) * 2)
         maps, headings = [], []
         for x, y in zip(xs, ys, strict=True):

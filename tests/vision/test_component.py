@@ -34,6 +34,9 @@ def test_description():
     assert p["tau_hp"] == 0.02 and p["tau_lp"] == 0.035 and p["comanv_reduction"] == "mean"
     # the defaults chosen by the reproduction study (docs/reproduction.md)
     assert (p["cad_reading"], p["averaging"], p["filters"]) == ("opposite_scaled", "comanv", "zoh")
+    assert p["comanv_azimuth"] == "stretched"
+    assert (p["nearness_transform"], p["nearness_normalisation"]) == ("sqrt", "none")
+    assert p["nearness_source"] == "emd"
     custom = Vision.describe({"lens_width": 640, "lens_height": 480, "n_receptors": 60})
     assert custom.inputs["image"].shape == (480, 640)
     assert custom.outputs["nearness"].shape == (60, 60)

@@ -52,7 +52,8 @@ def test_weight_limits_without_nan():
 @pytest.mark.parametrize("col", [10, 40, 58, 80, 110])
 def test_comanv_and_cad_of_a_single_azimuth(col):
     controller = DirectionController(
-        AZIMUTH, ControllerConfig(reduction="mean", cad_reading="negated_scaled")
+        AZIMUTH,
+        ControllerConfig(reduction="mean", cad_reading="negated_scaled", comanv_azimuth="camera"),
     )
     phi = AZIMUTH[col]
     result = controller(column_map(col), 0.0)
@@ -134,7 +135,9 @@ LEFT, RIGHT = 38, 115 - 38
     ],
 )
 def test_each_eq3_reading_on_left_right_and_symmetric_maps(reading, left_deg, ahead_deg):
-    controller = DirectionController(AZIMUTH, ControllerConfig(cad_reading=reading))
+    controller = DirectionController(
+        AZIMUTH, ControllerConfig(cad_reading=reading, comanv_azimuth="camera")
+    )
     phi = math.degrees(AZIMUTH[LEFT])
     assert phi == pytest.approx(30.0, abs=0.76)
     left = controller(column_map(LEFT), 0.0)

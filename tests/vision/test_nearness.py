@@ -47,13 +47,17 @@ def test_cad_points_away_from_an_obstacle(run_pipeline, side):
     assert np.sign(cad) == -side and abs(cad) > np.radians(10)
 
 
-def test_can_grows_as_the_obstacle_comes_closer(run_pipeline):
+@pytest.mark.parametrize("comanv_azimuth", ["camera", "stretched"])
+def test_can_grows_as_the_obstacle_comes_closer(run_pipeline, comanv_azimuth):
     scene = Scene.room(cylinders=[(0.0, 0.0, 1.0, 10.0)], texture=TEXTURE, floor_textured=False)
     can = []
     for distance in (5.0, 3.0, 2.0, 1.5):
-        _, comanv, _ = run_pipeline(scene, *straight(-distance))
+        _, comanv, _ = run_pipeline(scene, *straight(-distance), comanv_azimuth=comanv_azimuth)
         can.append(float(np.hypot(*comanv)))
-    assert np.all(np.diff(can) > 0), can
+    if comanv_azimuth == "camera":
+        assert np.all(np.diff(can) > 0), can
+    else:  # the walls behind the stretched view cancel part of the cylinder far away
+        assert can[2] > 2 * max(can[:2]) and can[3] > can[2], can
     # the absolute scale (README): with the 'mean' reading of eq. 2 the paper's n0 = 12 lies
     # between 5 m and 2 m from the cylinder's centre; the 'sum' reading (x 116) would exceed
     # n0 = 12 everywhere in the arena, i.e. W ~ 1 long before avoidance is needed
