@@ -129,7 +129,10 @@ def scenario_for(candidate: str, scenario: Path, folder: Path) -> Path:
 class Study:
     """Runs jobs in parallel and appends each finished run to ``results.csv`` at once."""
 
-    def __init__(self, out: Path, name: str):
+    def __init__(self, out: Path, name: str, extra_overrides: list[str] | None = None):
+        """``extra_overrides``: ``--set`` items added to every run of the study (a variant of
+        the candidates, e.g. ``vision.translation_frames=40``; name the study after it)."""
+        self.extra_overrides = list(extra_overrides or [])
         self.folder = out / name
         self.folder.mkdir(parents=True, exist_ok=True)
         self.results = self.folder / "results.csv"
@@ -162,7 +165,8 @@ class Study:
                 )
 
     def _one(self, job: dict) -> dict:
-        row = run_one(job["scenario"], Path(job["run_dir"]), job["seed"], job["overrides"])
+        overrides = job["overrides"] + self.extra_overrides
+        row = run_one(job["scenario"], Path(job["run_dir"]), job["seed"], overrides)
         row = {**{k: job.get(k, "") for k in COLUMNS}, **row}
         row["scenario"] = Path(job["scenario"]).stem
         with self.lock:
@@ -282,7 +286,7 @@ def cmd_screen(args) -> None:
     if args.stop_time is not None:  # a longer limit than the scenario's 240 s (claim B)
         for job in jobs:
             job["overrides"] = job["overrides"] + [f"stop_time={args.stop_time:g}"]
-    study = Study(args.out, args.study)
+    study = Study(args.out, args.study, args.set)
     study.run(jobs, args.workers)
     print_table(read_rows(study.results))
 
@@ -313,7 +317,7 @@ def cmd_grid(args) -> None:
     # coarse to fine, trial by trial, so that a study cut short has the whole grid's shape;
     # n0 = 0 (W = 1 whatever the gain: the same run at every g) last
     jobs.sort(key=lambda j: grid_priority(j["gain"], j["threshold"], j["seed"] - args.seed))
-    study = Study(args.out, args.study)
+    study = Study(args.out, args.study, args.set)
     study.run(jobs, args.workers)
 
 
@@ -482,7 +486,7 @@ def cmd_cluttered(args) -> None:
                         + [f"world.start.position={position}", "world.collision_margin=0.0"],
                     }
                 )
-    study = Study(args.out, args.study)
+    study = Study(args.out, args.study, args.set)
     study.run(jobs, args.workers)
     print_cluttered(read_rows(study.results))
 
@@ -507,7 +511,7 @@ def cmd_forest(args) -> None:
                     "overrides": overrides_of(candidate) + ["world.collision_margin=0.0"],
                 }
             )
-    study = Study(args.out, args.study)
+    study = Study(args.out, args.study, args.set)
     study.run(jobs, args.workers)
     print_cluttered(read_rows(study.results))
 
@@ -538,7 +542,7 @@ def cmd_worlds(args) -> None:
             )
     # interleave the candidates so that a study cut short has both
     jobs.sort(key=lambda j: (j["point"], j["candidate"]))
-    study = Study(args.out, args.study)
+    study = Study(args.out, args.study, args.set)
     study.run(jobs, args.workers)
     print_worlds(read_rows(study.results))
 
@@ -593,6 +597,64 @@ def cmd_table(args) -> None:
         print_table(rows)
 
 
+def collision_anatomy(run_dir: Path) -> dict:
+    """What a collision run hit and how: the obstacle and its radius, the vision phase at the
+    end (translation or rotation on the spot), the camera's clearance from that obstacle's
+    surface then, the simulated time and path. From the run's summary and recording alone."""
+    import json
+
+    from components.world import world_from_dict
+    from orchestrator.recording import read_metadata, read_signals
+
+    summary = json.loads((run_dir / "summary.json").read_text())
+    recording = run_dir / "recording.mcap"
+    resolved = json.loads(read_metadata(recording)["scenario"]["resolved"])
+    world = world_from_dict(resolved["world"])
+    signals = read_signals(recording, ["/vision/phase", "/dynamics/camera_pose"])
+    name = summary.get("nearest_obstacle")
+    cylinder = next((c for c in world.cylinders if c.name == name), None)
+    _, camera = signals["/dynamics/camera_pose"][-1]
+    clearance = (
+        math.hypot(camera[0] - cylinder.center[0], camera[1] - cylinder.center[1]) - cylinder.radius
+        if cylinder is not None
+        else float("nan")
+    )
+    phase = [int(value) for _, value in signals["/vision/phase"]]
+    return {
+        "obstacle": name,
+        "radius_m": cylinder.radius if cylinder is not None else float("nan"),
+        "phase": "rotation" if phase and phase[-1] == 1 else "translation",
+        "camera_clearance_m": clearance,
+        "t_s": summary["simulated_time_s"],
+        "path_m": summary["path_length_m"],
+    }
+
+
+def cmd_anatomy(args) -> None:
+    """Per collision run of a study: obstacle, radius, phase, camera clearance (markdown), and
+    the counts: collisions while turning on the spot, and with a thin cylinder (r < 0.5 m)."""
+    study = Study(args.out, args.study)
+    rows = [r for r in read_rows(study.results) if r["outcome"] == "collision"]
+    print("| candidate | point | seed | obstacle (r) | phase | camera clearance | t | path |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    anatomies = []
+    for row in rows:
+        run_dir = study.folder.joinpath(*study.run_key(row["run_dir"]))
+        a = collision_anatomy(run_dir)
+        anatomies.append(a)
+        print(
+            f"| {row['candidate']} | {row['point']} | {row['seed']} | {a['obstacle']} "
+            f"({a['radius_m']:.2f} m) | {a['phase']} | {a['camera_clearance_m']:.2f} m | "
+            f"{a['t_s']:.1f} s | {a['path_m']:.1f} m |"
+        )
+    rotating = sum(a["phase"] == "rotation" for a in anatomies)
+    thin = sum(a["radius_m"] < 0.5 for a in anatomies)
+    print(
+        f"\n{len(anatomies)} collisions: {rotating} while turning on the spot, "
+        f"{thin} with a cylinder of r < 0.5 m"
+    )
+
+
 def cmd_posture(args) -> None:
     """Spread of the body yaw after the seeded initial posture settles, and after the first
     translation phase, over seeds (dynamics + walknet only, scripted straight walk)."""
@@ -619,6 +681,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "reproduction")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an override added to every run of the study (repeatable; name the study after it)",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     for name in ("screen", "claims"):
         p = sub.add_parser(name)
@@ -656,6 +725,9 @@ def main() -> None:
     p.add_argument("--first", type=int, default=0, help="first layout seed")
     p.add_argument("--study", default="worlds")
     p.set_defaults(func=cmd_worlds)
+    p = sub.add_parser("anatomy")
+    p.add_argument("--study", required=True)
+    p.set_defaults(func=cmd_anatomy)
     p = sub.add_parser("posture")
     p.add_argument("--seeds", type=int, default=20)
     p.set_defaults(func=cmd_posture)
