@@ -66,11 +66,11 @@ sys.path.insert(0, str(ROOT))
 from components import wire  # noqa: E402
 from components.lens import EquisolidLens  # noqa: E402
 from components.protocol import resolve_parameters  # noqa: E402
+from components.vision.controller import ControllerConfig, DirectionController  # noqa: E402
 from components.vision.retina import RetinaConfig  # noqa: E402
 from components.vision.true_nearness import (  # noqa: E402
     TrueNearness,
     azimuth_profile,
-    comanv,
     comanv_direction,
     pearson,
 )
@@ -154,11 +154,20 @@ def analyse(recording: Path, skip: int, method: str) -> dict:
         acceptance_deg=p["acceptance_deg"],
         oversample=p["remap_oversample"],
     )
-    reduction = p["comanv_reduction"]
     true = TrueNearness(lens, config, method=method)
+    # eq. 2 as the recorded run computed it (recordings from before these options: camera
+    # azimuths, no normalisation)
+    controller = DirectionController(
+        true.azimuth,
+        ControllerConfig(
+            fov=math.radians(config.fov_deg),
+            reduction=p["comanv_reduction"],
+            comanv_azimuth=p.get("comanv_azimuth", "camera"),
+            normalisation=p.get("nearness_normalisation", "none"),
+        ),
+    )
     point = true if method == "nearest" else TrueNearness(lens, config, method="nearest")
     sine = true.off_axis_sine()
-    azimuth = true.azimuth
 
     small = read_signals(
         recording, ["/vision/nearness", "/vision/phase", "/vision/comanv", "/dynamics/camera_pose"]
@@ -194,6 +203,8 @@ def analyse(recording: Path, skip: int, method: str) -> dict:
     can_flow_ratio: list[float] = []
     can_emd: list[float] = []
     can_true: list[float] = []
+    rotational_share: list[float] = []  # mean |rotational flow| / mean |translational flow|
+    yaw_rates: list[float] = []
     comanv_error = 0.0
     descriptions = descriptions_from_recording(recording)
     distance_variable = descriptions["renderer"].outputs["distance"]
@@ -221,6 +232,11 @@ def analyse(recording: Path, skip: int, method: str) -> dict:
             "sin_d_tex": textured * sine,
             "flow": true.flow_magnitude(textured, velocity, yaw_rate),
         }
+        translational = true.flow_magnitude(textured, velocity, 0.0)
+        rotational = true.flow_magnitude(textured, np.zeros(3), yaw_rate)
+        if translational.mean() > 0:
+            rotational_share.append(float(rotational.mean() / translational.mean()))
+        yaw_rates.append(yaw_rate)
         m_emd = azimuth_profile(emd[t])
         profiles = {key: azimuth_profile(value) for key, value in maps.items()}
         for key, profile in profiles.items():
@@ -229,9 +245,9 @@ def analyse(recording: Path, skip: int, method: str) -> dict:
             profiles["inv_d"] if point is true else azimuth_profile(point.nearness(distance))
         )
         correlations["inv_d_nearest"].append(pearson(m_emd, nearest_profile))
-        vector_emd = comanv(m_emd, azimuth, reduction)
-        vector_true = comanv(profiles["inv_d"], azimuth, reduction)
-        vector_flow = comanv(profiles["flow"], azimuth, reduction)
+        vector_emd = controller.comanv(emd[t])
+        vector_true = controller.comanv(maps["inv_d"].astype(np.float32))
+        vector_flow = controller.comanv(maps["flow"].astype(np.float32))
         if t in recorded_comanv:
             comanv_error = max(
                 comanv_error,
@@ -266,6 +282,11 @@ def analyse(recording: Path, skip: int, method: str) -> dict:
         "can_ratio_flow_counts2_s_per_rad": _quartiles(can_flow_ratio),
         "can_emd": _quartiles(can_emd),
         "can_true_per_m": _quartiles(can_true),
+        "comanv_azimuth": controller.config.comanv_azimuth,
+        "rotational_over_translational_flow": _quartiles(rotational_share),
+        "yaw_rate_rms_deg_s": math.degrees(math.sqrt(float(np.mean(np.square(yaw_rates)))))
+        if yaw_rates
+        else math.nan,
     }
     for key in ("inv_d", "flow"):
         a, b = np.asarray(psi["emd"]), np.asarray(psi[key])
@@ -296,7 +317,8 @@ def table(results: list[dict]) -> list[str]:
     header = (
         ["f [cells/m]", "frames"]
         + [f"r(EMD, {label})" for _, label in VARIANTS]
-        + ["r_psi (1/d)", "r_psi (\\|flow\\|)", "CAN_EMD / CAN_1/d"]
+        + ["r_psi (1/d)", "r_psi (\\|flow\\|)", "CAN_EMD / CAN_1/d", "rot / trans flow"]
+        + ["yaw rate RMS"]
     )
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
     for r in results:
@@ -307,6 +329,8 @@ def table(results: list[dict]) -> list[str]:
                 f"{r[f'psi_correlation_{key}']:.2f} ({r[f'psi_abs_diff_deg_{key}']:.1f} deg)"
             )
         cells.append(_ratio_cell(tuple(r["can_ratio"])))
+        cells.append(_cell(tuple(r["rotational_over_translational_flow"])))
+        cells.append(f"{r['yaw_rate_rms_deg_s']:.2f} deg/s")
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -322,7 +346,11 @@ textured surfaces (the untextured floor set to 0). `|flow| tex`: ideal optic-flo
 textured surfaces only. `r_psi`: correlation over frames of the COMANV direction (eq. 2) from the
 EMD map vs from `1/d` / from `|flow| tex`, in brackets the median absolute difference.
 `CAN_EMD / CAN_1/d`: per-frame ratio of |COMANV| from the EMD map ((10-bit counts)^2) to
-|COMANV| from `1/d` (1/m), median [IQR]. Frames: translation phase (`vision.phase == 0`) and at
+|COMANV| from `1/d` (1/m), median [IQR]. `rot / trans flow`: per frame, the mean ideal
+rotational flow magnitude (the camera's yaw rate between frames, |omega x r|) over the mean
+translational one (|T - (T.r) r| / d) on the textured surfaces, median [IQR]: how much of the
+image motion an ideal detector sees in translation is the gait's yaw. `yaw rate RMS`: of the
+camera over those frames. Eq. 2 is evaluated with the recorded run's readings. Frames: translation phase (`vision.phase == 0`) and at
 least `skip` frames after each phase switch and after the run start."""
 
 

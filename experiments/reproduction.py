@@ -655,6 +655,29 @@ def cmd_anatomy(args) -> None:
     )
 
 
+def cmd_trajectories(args) -> None:
+    """One figure per (candidate, point) of a study: its trials' body paths (as Fig. 3B-F),
+    ``<figures>/<point>_<candidate>.png``."""
+    import shutil
+    import tempfile
+
+    from orchestrator.sweep import plot_point_trajectories
+
+    study = Study(args.out, args.study)
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for row in read_rows(study.results):
+        row = {**row, "run_dir": str(study.folder.joinpath(*study.run_key(row["run_dir"])))}
+        groups.setdefault((row["candidate"], row["point"]), []).append(row)
+    args.figures.mkdir(parents=True, exist_ok=True)
+    for (candidate, point), rows in sorted(groups.items()):
+        rows.sort(key=lambda r: int(r["seed"]))
+        with tempfile.TemporaryDirectory() as tmp:
+            plot_point_trajectories(Path(tmp), rows, {"candidate": candidate, "point": point})
+            target = args.figures / f"{point}_{candidate}.png"
+            shutil.copyfile(Path(tmp) / "trajectories.png", target)
+        print(f"wrote {target} ({len(rows)} runs)")
+
+
 def cmd_posture(args) -> None:
     """Spread of the body yaw after the seeded initial posture settles, and after the first
     translation phase, over seeds (dynamics + walknet only, scripted straight walk)."""
@@ -725,6 +748,10 @@ def main() -> None:
     p.add_argument("--first", type=int, default=0, help="first layout seed")
     p.add_argument("--study", default="worlds")
     p.set_defaults(func=cmd_worlds)
+    p = sub.add_parser("trajectories")
+    p.add_argument("--study", required=True)
+    p.add_argument("--figures", type=Path, default=ROOT / "docs" / "reproduction")
+    p.set_defaults(func=cmd_trajectories)
     p = sub.add_parser("anatomy")
     p.add_argument("--study", required=True)
     p.set_defaults(func=cmd_anatomy)
