@@ -393,6 +393,9 @@ class _Configs:
 
 def _configs(p: Mapping[str, Any]) -> _Configs:
     """The stages' configurations from the (resolved) parameters; each checks its ranges."""
+    for name in ("true_nearness_scale", "true_flow_scale"):
+        if not (math.isfinite(p[name]) and p[name] > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {p[name]!r}")
     retina = RetinaConfig(
         n_receptors=p["n_receptors"],
         spacing_deg=p["receptor_spacing_deg"],

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from components.lens import EquisolidLens
+from components.protocol import resolve_parameters
 from components.vision.component import Vision
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder_true_nearness.yaml"
@@ -56,6 +57,15 @@ def test_the_true_sources_add_their_inputs_only_when_chosen():
             "camera_pose",
         }
     assert Vision.check_parameters({"nearness_source": "lidar"})
+
+    def problems(given):
+        return Vision.check_parameters(resolve_parameters(Vision.describe(given), given))
+
+    assert problems({"true_nearness_scale": 0.0}) == [
+        "true_nearness_scale must be a finite number > 0, got 0.0"
+    ]
+    assert problems({"true_flow_scale": -3.0})
+    assert problems({"nearness_source": "true_flow"}) == []
 
 
 def test_true_nearness_is_the_scaled_inverse_distance_and_turns_away():
