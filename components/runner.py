@@ -98,13 +98,28 @@ class ComponentHost:
             self.component = None
 
 
-def _die_with_parent() -> None:
-    """Ask Linux to SIGTERM this process when its parent exits (no orphans)."""
+#: a parent that starts a process which must not outlive it puts its own pid here
+PARENT_PID_ENV = "HECTOR_PARENT_PID"
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(sig: int = signal.SIGTERM) -> None:
+    """Ask Linux to send ``sig`` to this process when its parent exits, however it exits
+    (``PR_SET_PDEATHSIG``; SIGKILL of the parent included): no orphans.
+
+    The parent may name itself in the environment (:data:`PARENT_PID_ENV`, removed from
+    ``os.environ`` here so that our own children do not inherit it): if our parent is no longer
+    that process, it died before this call (we were re-parented), and we end at once with
+    ``sig``. Off Linux (no ``prctl``) nothing happens.
+    """
+    expected = os.environ.pop(PARENT_PID_ENV, None)
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
+        libc.prctl(_PR_SET_PDEATHSIG, int(sig))
+    except (OSError, AttributeError):
+        return
+    if expected is not None and str(os.getppid()) != expected.strip():
+        os.kill(os.getpid(), sig)
 
 
 def serve(
@@ -241,7 +256,7 @@ def parse_args(argv: list[str] | None = None, extra=None) -> argparse.Namespace:
 def serve_main(component_class: type[Component], argv: list[str] | None = None) -> None:
     """Entry point of ``python -m components.<name>``."""
     args = parse_args(argv)
-    _die_with_parent()
+    die_with_parent()
     sys.exit(
         serve(
             component_class,
@@ -270,7 +285,7 @@ def load_class(spec: str) -> type[Component]:
 def main(argv: list[str] | None = None) -> None:
     """``python -m components.runner --class pkg.mod:Class ...`` serves any component class."""
     args = parse_args(argv, lambda p: p.add_argument("--class", dest="class_spec", required=True))
-    _die_with_parent()
+    die_with_parent()
     sys.exit(
         serve(
             load_class(args.class_spec),

@@ -1,7 +1,8 @@
 """The ``hector`` command line: validate, graph and run scenarios; serve a component; export an FMU.
 
 Exit codes: 0 run finished (whatever its outcome: goal, collision, time limit), 1 a component
-fault, 2 invalid input (scenario problems are printed one per line), 130 interrupted.
+fault, 2 invalid input (scenario problems are printed one per line), 130 interrupted. A sweep:
+0 every run finished, 1 any run ended in ``fault`` or ``error`` (all rows written), 2, 130.
 """
 
 from __future__ import annotations
@@ -131,6 +132,10 @@ def _stop_at_the_next_tick(signum, frame):
 
 
 def cmd_run(args) -> int:
+    from components.runner import PARENT_PID_ENV, die_with_parent
+
+    if PARENT_PID_ENV in os.environ:  # started by a sweep task: end with the worker, at once
+        die_with_parent(signal.SIGKILL)  # (a bus run's components then end with this process)
     from orchestrator.runs import run_scenario
 
     # Ctrl-C / SIGTERM end the run at the next tick boundary (a second one at once)
@@ -269,7 +274,10 @@ def cmd_run(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from orchestrator.sweep import Axis, run_sweep
+    """Exit 0 when every run finished (goal, collision, time limit, a stop condition), 1 when
+    any ended in ``fault`` or ``error`` (its row is written all the same), 2 invalid input
+    (before anything runs), 130 Ctrl-C."""
+    from orchestrator.sweep import FAILED, Axis, check_sweep, run_sweep
 
     # Ctrl-C cancels the queued runs, also where the shell started us with SIGINT ignored
     # (a background job of a non-interactive shell), as `hector run` does
@@ -304,6 +312,7 @@ def cmd_sweep(args) -> int:
         )
     if problems:
         raise ProblemsError(problems)
+    check_sweep(Path(args.scenario), axes, args.set or [], scenario.seed, args.trials)
     _check_out(args.out)
     try:
         rows = run_sweep(
@@ -320,6 +329,7 @@ def cmd_sweep(args) -> int:
             progress=True,
             retry_failed=args.retry_failed,
             timeout=args.run_timeout,
+            check=False,  # done above, before --out was created
         )
     except KeyboardInterrupt:
         print(
@@ -333,6 +343,14 @@ def cmd_sweep(args) -> int:
         outcomes[row["outcome"]] = outcomes.get(row["outcome"], 0) + 1
     print(f"{len(rows)} runs: " + ", ".join(f"{n} {o}" for o, n in sorted(outcomes.items())))
     print(f"wrote {args.out}/results.csv" + (", heatmap.png" if len(axes) == 2 else ""))
+    failed = sum(n for o, n in outcomes.items() if o in FAILED)
+    if failed:
+        print(
+            f"error: {failed} of {len(rows)} runs failed (error, fault): see the error column "
+            f"of {args.out}/results.csv; --retry-failed runs them again",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

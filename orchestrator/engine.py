@@ -33,6 +33,7 @@ import numpy as np
 import zenoh
 
 from components import auth, bus, wire
+from components.runner import PARENT_PID_ENV
 from orchestrator.environment import software_environment
 from orchestrator.graph import Plan
 from orchestrator.recording import Recorder
@@ -277,6 +278,7 @@ class Orchestrator:
             f"hector/{self.run_id}/*/_alive", self._on_liveliness
         )
         env = dict(os.environ) | self.run_key.environment()
+        env[PARENT_PID_ENV] = str(os.getpid())  # a component that finds us gone ends at once
         root = str(Path(__file__).resolve().parent.parent)
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         for name in self.external:

@@ -23,14 +23,19 @@ Recordings of sweep runs leave out image outputs unless asked (``record_images``
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import errno
+import fcntl
 import hashlib
 import itertools
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +44,7 @@ import numpy as np
 import yaml
 
 from components.problems import Problem, ProblemsError
+from components.runner import PARENT_PID_ENV
 
 FIELDS = (
     "outcome",
@@ -142,6 +148,111 @@ def grid(axes: list[Axis]) -> list[dict]:
     ]
 
 
+def point_overrides(point: dict, overrides: list[str] | None = None) -> list[str]:
+    """A grid point's ``--set`` list: ``overrides`` first, then the point's values."""
+    return list(overrides or []) + [f"{k}={_yaml(v)}" for k, v in point.items()]
+
+
+def check_sweep(
+    scenario: Path,
+    axes: list[Axis],
+    overrides: list[str] | None = None,
+    seed: int | None = None,
+    trials: int = 1,
+) -> None:
+    """Validate a sweep before anything runs; raise :class:`ProblemsError` (exit 2 in the
+    CLI, one line per problem) where it is wrong.
+
+    The scenario with ``overrides`` (``--set``), then with each value of each axis on top of
+    them (the axis alone), goes through ``hector validate``'s checks
+    (:func:`orchestrator.scenario.load_scenario` and :func:`orchestrator.graph.check`); a
+    problem that every value of an axis has (an unknown key) is one line for the axis, one
+    that some values have names them. Also: no key varied twice or also given with ``--set``,
+    no two grid points that would write the same folder, at least one run. Combinations of
+    values of different axes are not checked together (a pair that is only wrong together is
+    an ``error`` row)."""
+    from orchestrator.graph import check
+    from orchestrator.scenario import load_scenario
+
+    def problems_of(items: list[str]) -> list[Problem]:
+        try:
+            check(load_scenario(scenario, items, seed))
+        except ProblemsError as error:
+            return error.problems
+        return []
+
+    base = list(overrides or [])
+    problems = problems_of(base)
+    if problems:  # every run has them: report them as `hector validate` does
+        raise ProblemsError(problems)
+    problems = _key_problems(axes, base)
+    first: dict[str, Axis] = {}  # a key varied twice: its first axis
+    for axis in axes:
+        first.setdefault(axis.key, axis)
+    for axis in first.values():
+        problems += _value_problems(
+            axis, [problems_of(point_overrides({axis.key: v}, base)) for v in axis.values]
+        )
+    problems += _grid_problems(axes, trials)
+    if problems:
+        raise ProblemsError(problems)
+
+
+def _key_problems(axes: list[Axis], overrides: list[str]) -> list[Problem]:
+    """A key varied twice, or varied and also given in ``overrides``."""
+    problems, seen = [], set()
+    set_keys = {item.partition("=")[0].strip() for item in overrides}
+    for axis in axes:
+        if axis.key in seen:
+            fix = "give all its values in one --vary"
+            problems.append(Problem(f"--vary {axis.key}", "is given twice", fix))
+        elif axis.key in set_keys:
+            message = "is also given with --set (the swept values would replace it)"
+            problems.append(Problem(f"--vary {axis.key}", message, "drop one of them"))
+        seen.add(axis.key)
+    return problems
+
+
+def _value_problems(axis: Axis, found: list[list[Problem]]) -> list[Problem]:
+    """One line per distinct problem of ``axis``'s values (``found[i]``: those of value
+    ``i``), naming the axis where every value has it (an unknown key), else those values."""
+    values_of: dict[str, tuple[Problem, list]] = {}  # line -> (the problem, values with it)
+    for value, problems in zip(axis.values, found, strict=True):
+        for problem in problems:
+            values_of.setdefault(problem.line(), (problem, []))[1].append(value)
+    lines = []
+    for problem, values in values_of.values():
+        label = axis.key
+        if len(values) < len(axis.values):
+            label += "=" + ",".join(_yaml(v) for v in values)
+        message = problem.message
+        if problem.field not in (axis.key, f"--set {axis.key}"):
+            message = f"{problem.field}: {message}"
+        lines.append(Problem(f"--vary {label}", message, problem.fix, problem.file))
+    return lines
+
+
+def _grid_problems(axes: list[Axis], trials: int) -> list[Problem]:
+    """Grid points that would share a folder; a sweep without runs."""
+    points = grid(axes)
+    problems = []
+    if len({a.key for a in axes}) == len(axes):  # (a key varied twice collapses the points)
+        names: dict[str, int] = {}
+        for point in points:
+            names[point_name(point)] = names.get(point_name(point), 0) + 1
+        for name, count in names.items():
+            if count > 1:
+                message = (
+                    f"{count} grid points would write the same folder {name}/ (a value "
+                    "given twice, or values that differ only in '/' or spaces)"
+                )
+                problems.append(Problem("--vary", message, "give each value once"))
+    if not points or trials < 1:
+        fix = "give values and --trials >= 1"
+        problems.append(Problem("--vary/--trials", "the sweep has no runs", fix))
+    return problems
+
+
 def run_key(scenario: Path, overrides: list[str], seed: int, record_images: bool) -> str:
     """sha256 of what decides a run's outputs: the scenario file's content, the overrides
     (in order), the seed and whether images are recorded."""
@@ -170,29 +281,141 @@ def completed_row(run_dir: Path, key: str) -> dict | None:
 
 
 def sweep_task(job: dict) -> dict:
-    """One Dask task: run one job (:func:`run_one`), store its marker, return its row.
+    """One Dask task: run one job (:func:`run_one`) in a fresh attempt folder, store its
+    marker there, move the attempt into place as ``run_dir``; return its row.
+
+    Dask runs a task again when its worker dies (see the README, "Failures"); each attempt
+    writes its own folder (:class:`Attempt`), so two attempts never share one, and only a
+    finished attempt becomes ``run_dir``; the folders of attempts whose worker died are
+    removed then. The paths the run wrote into its summary and row name ``run_dir``, where
+    the files end up.
 
     ``job``: scenario, run_dir, seed, overrides, record_images, bus, key, timeout."""
     run_dir = Path(job["run_dir"])
-    (run_dir / MARKER).unlink(missing_ok=True)
-    try:
-        row = run_one(
-            Path(job["scenario"]),
-            run_dir,
-            job["seed"],
-            job["overrides"],
-            record_images=job["record_images"],
-            bus=job["bus"],
-            timeout=job.get("timeout"),
+    with Attempt(run_dir) as attempt:
+        try:
+            row = run_one(
+                Path(job["scenario"]),
+                attempt.folder,
+                job["seed"],
+                job["overrides"],
+                record_images=job["record_images"],
+                bus=job["bus"],
+                timeout=job.get("timeout"),
+            )
+        except Exception as error:  # noqa: BLE001 - a run's failure is its row, never the sweep's
+            row = {"seed": job["seed"], "outcome": "error"}
+            row["error"] = f"{type(error).__name__}: {error}"
+        row = _relocated(row, str(attempt.folder), str(run_dir))
+        row.update(run_dir=str(run_dir), key=job["key"], host=os.uname().nodename)
+        summary_path = attempt.folder / "summary.json"
+        if summary_path.is_file():
+            from orchestrator.metrics import write_summary
+
+            summary = json.loads(summary_path.read_text())
+            write_summary(summary_path, _relocated(summary, str(attempt.folder), str(run_dir)))
+        (attempt.folder / MARKER).write_text(
+            json.dumps({"key": job["key"], "row": row}, default=str)
         )
-    except Exception as error:  # noqa: BLE001 - a run's failure is its row, never the sweep's
-        row = {"seed": job["seed"], "run_dir": str(run_dir), "outcome": "error"}
-        row["error"] = f"{type(error).__name__}: {error}"
-    row["key"] = job["key"]
-    row["host"] = os.uname().nodename
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / MARKER).write_text(json.dumps({"key": job["key"], "row": row}, default=str))
+        attempt.move_into_place()
     return row
+
+
+class Attempt:
+    """One attempt at a run's folder ``run_dir``: a fresh hidden folder beside it,
+    ``.<name>.attempt-<12 hex>``, that only this attempt writes, moved into place once done.
+
+    While the attempt is under way its process holds an exclusive ``flock`` on the folder's
+    lock file (:data:`Attempt.LOCK`): the kernel lets go of it when the process ends, however
+    it ends, so an attempt folder whose lock can be taken is one whose worker died (its run
+    died with it, see :func:`run_one`), and only those are removed."""
+
+    LOCK = ".attempt.lock"
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = Path(run_dir)
+        self.prefix = f".{self.run_dir.name}.attempt-"
+        self.folder = self.run_dir.with_name(f"{self.prefix}{uuid.uuid4().hex[:12]}")
+        self._lock: int | None = None
+
+    def __enter__(self) -> Attempt:
+        self.folder.mkdir(parents=True)
+        fresh = self.folder / f"{self.LOCK}.new"  # named LOCK only once locked
+        self._lock = os.open(fresh, os.O_CREAT | os.O_EXCL | os.O_RDWR)
+        fcntl.flock(self._lock, fcntl.LOCK_EX)
+        fresh.rename(self.folder / self.LOCK)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._release()
+
+    def _release(self) -> None:
+        """Remove the lock file, then let go of the lock (in this order: whoever gets the
+        lock afterwards sees the file gone, so never takes this folder for a dead one)."""
+        if self._lock is not None:
+            with contextlib.suppress(FileNotFoundError):
+                (self.folder / self.LOCK).unlink()
+            os.close(self._lock)
+            self._lock = None
+
+    def move_into_place(self) -> None:
+        """Rename the finished attempt's folder to ``run_dir`` (one rename: the folder appears
+        complete, marker included, or not at all); a folder already there (an older run of the
+        same point: another key, ``--retry-failed``, an attempt that finished too) is renamed
+        aside first and removed after. Then remove the folders of dead attempts."""
+        self._release()
+        replaced: list[Path] = []
+        try:
+            for _ in range(3):  # a concurrent finisher can put a folder back in between (rare)
+                try:
+                    os.rename(self.folder, self.run_dir)
+                    break
+                except OSError as error:
+                    if error.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                        raise
+                aside = f".{self.run_dir.name}.replaced-{uuid.uuid4().hex[:12]}"
+                replaced.append(self.run_dir.with_name(aside))
+                with contextlib.suppress(FileNotFoundError):
+                    os.rename(self.run_dir, replaced[-1])
+            else:
+                raise OSError(
+                    errno.EEXIST, f"cannot move {self.folder} into place", str(self.run_dir)
+                )
+        finally:
+            for folder in replaced:
+                shutil.rmtree(folder, ignore_errors=True)
+        for other in self.run_dir.parent.iterdir():
+            if other.name.startswith(self.prefix) and _is_dead_attempt(other):
+                shutil.rmtree(other, ignore_errors=True)
+
+
+def _is_dead_attempt(folder: Path) -> bool:
+    """Whether ``folder``'s attempt ended without finishing: its lock file is there and its
+    lock free (a folder without one is starting, or finished and being moved: not dead)."""
+    try:
+        descriptor = os.open(folder / Attempt.LOCK, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False  # held: the attempt is under way
+    else:
+        return os.fstat(descriptor).st_nlink > 0  # 0: removed by an attempt that finished
+    finally:
+        os.close(descriptor)
+
+
+def _relocated(value, old: str, new: str):
+    """``value`` (JSON-like: dicts, lists, strings) with ``old`` replaced by ``new`` in every
+    string (the attempt folder's path by the run folder's)."""
+    if isinstance(value, str):
+        return value.replace(old, new)
+    if isinstance(value, dict):
+        return {k: _relocated(v, old, new) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_relocated(v, old, new) for v in value]
+    return value
 
 
 def run_sweep(
@@ -210,6 +433,7 @@ def run_sweep(
     progress: bool = False,
     retry_failed: bool = False,
     timeout: float | None = None,
+    check: bool = True,
 ) -> list[dict]:
     """Run the grid on Dask; return one row per run (axis values, trial, seed, key and the
     summary fields), in grid order.
@@ -224,16 +448,21 @@ def run_sweep(
     Image outputs are left out of the runs' recordings unless ``record_images`` (a 3-minute
     single-cylinder run records ~1.6 GB of fisheye frames, distance images and nearness maps).
 
+    Before anything runs (no folder is written) the sweep is validated (:func:`check_sweep`,
+    a :class:`ProblemsError`) unless ``check`` is False (the caller did it).
+
     On KeyboardInterrupt the queued tasks are cancelled, the finished rows stay in
     ``results.csv`` and the interrupt propagates.
     """
     scenario = Path(scenario).resolve()
+    if check:
+        check_sweep(scenario, axes, overrides, seed, trials)
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
     for point in grid(axes):
         for trial in range(trials):
-            run_overrides = list(overrides or []) + [f"{k}={_yaml(v)}" for k, v in point.items()]
+            run_overrides = point_overrides(point, overrides)
             run_dir = out_dir / point_name(point) / f"trial{trial}"
             job = {
                 "scenario": str(scenario),
@@ -396,6 +625,11 @@ def run_one(
     Image outputs stay out of the recording unless ``record_images``; the components run
     in-process unless ``bus``; ``timeout`` (seconds) ends a run that takes longer (an error
     row). The run imports this checkout's packages (``PYTHONPATH``), whatever the cwd.
+
+    The run dies with this process, however it ends (SIGKILL included): the run asks Linux for
+    a SIGKILL when its parent exits (:func:`components.runner.die_with_parent`, told our pid
+    in ``HECTOR_PARENT_PID``), and a bus run's components die with the run the same way. A
+    worker that dies thus leaves no run behind to write into a folder Dask gives to the retry.
     """
     command = [
         sys.executable, "-m", "orchestrator.cli", "run", str(scenario),
@@ -409,6 +643,7 @@ def run_one(
     root = str(Path(__file__).resolve().parent.parent)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    env[PARENT_PID_ENV] = str(os.getpid())  # the run ends with this process (its worker)
     row = {"seed": seed, "run_dir": str(run_dir)}
     try:
         done = subprocess.run(

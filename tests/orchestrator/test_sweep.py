@@ -77,15 +77,16 @@ def test_sweep_over_the_bus_gives_the_same_rows(write_scenario, tmp_path):
     assert [r.get(k) for r in bus for k in keys] == [r.get(k) for r in local for k in keys]
 
 
-def test_a_failing_point_is_reported_not_fatal(write_scenario, tmp_path):
+def test_an_invalid_point_is_refused_before_anything_runs(write_scenario, tmp_path):
     path = write_scenario(COUNTING)
-    rows = run_sweep(
-        path, [Axis("c.initial", ("oops", 1.0))], tmp_path / "s", trials=1, log=lambda line: None
-    )
-    by_value = {r["c.initial"]: r for r in rows}
-    assert by_value["oops"]["outcome"] == "error"
-    assert "parameter 'initial'" in by_value["oops"]["error"]
-    assert by_value[1.0]["outcome"] == "stop_condition"
+    with pytest.raises(ProblemsError) as caught:
+        run_sweep(
+            path, [Axis("c.initial", ("oops", 1.0))], tmp_path / "s", trials=1,
+            log=lambda line: None,
+        )  # fmt: skip
+    (line,) = str(caught.value).splitlines()
+    assert "--vary c.initial=oops:" in line and "parameter 'initial'" in line
+    assert not (tmp_path / "s").exists()
 
 
 def test_heatmap_table_blanks_points_with_any_failed_trial():
@@ -253,7 +254,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130(write_scenario, tmp_path):
     out = tmp_path / "sweep"
     sweep = subprocess.Popen(
         [sys.executable, "-m", "orchestrator.cli", "sweep", str(path), "--out", str(out),
-         "--vary", "stop_time=0.05,3000,3000", "--trials", "1", "--workers", "2"],
+         "--vary", "stop_time=0.05,3000,3001", "--trials", "1", "--workers", "2"],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
     )  # fmt: skip
