@@ -19,6 +19,11 @@ Resuming: every run has a key, the sha256 of the scenario file's content, the ov
 seed and the recording setting; a finished task writes ``sweep_run.json`` (key and row) into
 its folder, and a rerun of the same sweep skips the runs whose folder holds their key.
 Recordings of sweep runs leave out image outputs unless asked (``record_images``).
+
+Faults: the sweep is validated before anything runs (:func:`check_sweep`); a run dies with the
+worker that started it (:func:`run_one`); each attempt at a run, Dask's own after a worker
+died included, writes its own folder and only a finished one is moved into place
+(:class:`Attempt`).
 """
 
 from __future__ import annotations
