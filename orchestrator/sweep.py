@@ -635,6 +635,8 @@ def run_one(
     a SIGKILL when its parent exits (:func:`components.runner.die_with_parent`, told our pid
     in ``HECTOR_PARENT_PID``), and a bus run's components die with the run the same way. A
     worker that dies thus leaves no run behind to write into a folder Dask gives to the retry.
+    To Linux the parent is the thread that started the run; this call waits for the run on
+    that thread, so the run ends with the thread too (as with a Dask task's or a pool's).
     """
     command = [
         sys.executable, "-m", "orchestrator.cli", "run", str(scenario),
