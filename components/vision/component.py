@@ -43,6 +43,7 @@ from components.vision.controller import (
     AVERAGINGS,
     CAD_READINGS,
     COMANV_AZIMUTHS,
+    GOAL_OUTSIDE_VIEW,
     NORMALISATIONS,
     REDUCTIONS,
     ActiveGaze,
@@ -108,6 +109,14 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
         "1",
         "per-frame normalisation of the elevation-mean nearness before eq. 2: 'none' or "
         "'minmax' (onto [0, 1]; CAN then in [0, 1])",
+    ),
+    (
+        "goal_outside_view",
+        "str",
+        "can_zero",
+        "1",
+        "goal outside the array's view: 'can_zero' (CAN = 0, gamma = alpha; paper) or "
+        "'keep_can' (CAN as measured)",
     ),
     (
         "nearness_source",
@@ -194,6 +203,7 @@ class Vision(Component):
         "nearness_transform": NEARNESS_TRANSFORMS,
         "nearness_normalisation": NORMALISATIONS,
         "nearness_source": NEARNESS_SOURCES,
+        "goal_outside_view": GOAL_OUTSIDE_VIEW,
     }
 
     @classmethod
@@ -414,6 +424,7 @@ def _configs(p: Mapping[str, Any]) -> _Configs:
             cad_reading=p["cad_reading"],
             comanv_azimuth=p["comanv_azimuth"],
             normalisation=p["nearness_normalisation"],
+            goal_outside_view=p["goal_outside_view"],
         ),
         gaze=GazeConfig(
             forward_speed=p["forward_speed"],

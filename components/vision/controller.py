@@ -58,7 +58,9 @@ like yaw), 0 straight ahead along the optical axis / body heading.
   W = 1 (the limits of eq. 6), computed as a logistic in ``g ln(CAN / n0)`` (no overflow).
 * ``gamma = W CAD_fov + (1 - W) alpha`` (eq. 5), alpha = goal direction relative to the body
   heading, wrapped to (-pi, pi]. If |alpha| > theta / 2 (goal outside the array's view), CAN
-  is set to 0, so gamma = alpha (paper).
+  is set to 0, so gamma = alpha (paper; ``goal_outside_view: "can_zero"``, the default).
+  ``"keep_can"`` leaves CAN as measured there (a control-loop candidate of the reproduction
+  study: turning towards a goal behind the robot ignores what is in the way).
 
 (d) Active gaze (:class:`ActiveGaze`): translation phase of ``translation_frames`` frames at
 ``forward_speed`` with no turning, while collecting gamma; the heading target is the body yaw
@@ -98,6 +100,8 @@ AVERAGINGS = ("gamma_circular", "gamma_arithmetic", "comanv")
 COMANV_AZIMUTHS = ("camera", "stretched")
 #: per-frame normalisation of the elevation-mean nearness before eq. 2 (module docstring)
 NORMALISATIONS = ("none", "minmax")
+#: what happens to CAN while the goal lies outside the array's view (module docstring)
+GOAL_OUTSIDE_VIEW = ("can_zero", "keep_can")
 
 
 def wrap_angle(angle: float) -> float:
@@ -161,6 +165,7 @@ class ControllerConfig:
     cad_reading: str = "opposite_scaled"
     comanv_azimuth: str = "stretched"
     normalisation: str = "none"
+    goal_outside_view: str = "can_zero"
 
     def __post_init__(self) -> None:
         if self.gain < 0:
@@ -176,6 +181,11 @@ class ControllerConfig:
         if self.comanv_azimuth not in COMANV_AZIMUTHS:
             raise ValueError(
                 f"comanv_azimuth must be one of {COMANV_AZIMUTHS}, got {self.comanv_azimuth!r}"
+            )
+        if self.goal_outside_view not in GOAL_OUTSIDE_VIEW:
+            raise ValueError(
+                f"goal_outside_view must be one of {GOAL_OUTSIDE_VIEW}, "
+                f"got {self.goal_outside_view!r}"
             )
         if self.normalisation not in NORMALISATIONS:
             raise ValueError(
@@ -232,7 +242,8 @@ class DirectionController:
         cfg = self.config
         can_measured = math.hypot(cx, cy)
         cad = collision_avoidance_direction(cx, cy, cfg.fov, cfg.cad_reading)
-        can = can_measured if abs(alpha) <= cfg.fov / 2.0 else 0.0
+        outside = abs(alpha) > cfg.fov / 2.0 and cfg.goal_outside_view == "can_zero"
+        can = 0.0 if outside else can_measured
         w = weight(can, cfg.threshold, cfg.gain)
         gamma = wrap_angle(w * cad + (1.0 - w) * alpha)
         return Heading((cx, cy), can_measured, can, cad, w, alpha, gamma)

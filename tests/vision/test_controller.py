@@ -102,6 +102,19 @@ def test_goal_outside_the_field_of_view_sets_can_to_zero():
         assert outside.gamma == pytest.approx(math.radians(alpha_deg))
 
 
+def test_keep_can_leaves_the_avoidance_on_while_the_goal_is_behind():
+    config = ControllerConfig(gain=1.0, threshold=1.0, goal_outside_view="keep_can")
+    controller = DirectionController(AZIMUTH, config)
+    mu = column_map(30, value=1000.0)
+    inside = controller(mu, math.radians(80.0))
+    outside = controller(mu, math.radians(150.0))
+    assert outside.can == pytest.approx(inside.can) and outside.w == pytest.approx(inside.w)
+    expected = outside.w * outside.cad + (1 - outside.w) * math.radians(150.0)
+    assert outside.gamma == pytest.approx(expected)
+    with pytest.raises(ValueError, match="goal_outside_view must be one of"):
+        ControllerConfig(goal_outside_view="ignore")
+
+
 def test_goal_direction_and_yaw():
     assert yaw_from_pose(pose(yaw=1.0)) == pytest.approx(1.0)
     assert goal_direction(pose(yaw=math.pi / 2), (0.0, 10.0)) == pytest.approx(0.0)
