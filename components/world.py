@@ -16,7 +16,8 @@ Scenario YAML (every field optional except where noted)::
       meshes:
         - {path: forest.obj, position: [0, 0, 0], yaw: 0, scale: 1.0,
            texture: {seed: 11, vertical_stretch: 4}}   # optional: this mesh's own texture
-      texture: {frequency: 2.0, octaves: 4, seed: 0, contrast: 1.0}
+      texture: {frequency: 2.0, octaves: 4, seed: 0, contrast: 1.0,
+                mapping: world, cells_per_object: 20}   # or mapping: per_object (Panda3D-like)
       ground: {friction: 1.0, texture: true}
       start: {position: [-5, 0], yaw: 0}          # robot body, yaw in degrees in YAML
       goal: {position: [5, 0], radius: 0.5}
@@ -27,6 +28,15 @@ seeds are integers 0 .. 2**63 - 1. Mesh paths are resolved relative to the scena
 each mesh file must read as a triangle mesh (checked when the world is parsed). A mesh's
 ``texture`` (see :class:`MeshTexture`) replaces the world texture on that mesh; the fields it
 leaves out are the world texture's.
+
+``texture.mapping`` says how the noise is laid onto surfaces. ``world`` (the default): one solid
+noise field with ``frequency`` lattice cells per metre on every surface, whatever its size.
+``per_object``: as the paper's Panda3D textures (``scale = 0.05``: a lattice period of 5 % of a
+texture mapped 0..1 over each surface), every room wall, the floor, the ceiling and each
+cylinder get their own noise with ``cells_per_object`` lattice cells across each side of the
+surface (a cylinder: around its circumference and along its height; its top cap continues the
+side's cells), whatever the surface's size; ``frequency`` is then unused there. The ground
+without a room and meshes keep the world mapping. See ``components/renderer/README.md``.
 """
 
 from __future__ import annotations
@@ -112,12 +122,24 @@ class Texture:
     adds finer octaves at doubling frequency and halving amplitude; ``contrast`` scales the
     deviation of the texture from mid-grey (1.0 = full range). The paper's Panda3D ``scale = 0.05``
     has no exact metric equivalent; see docs in the renderer README for the chosen value.
+
+    ``mapping`` (one of :data:`TEXTURE_MAPPINGS`): ``"world"`` = ``frequency`` cells per metre
+    on every surface; ``"per_object"`` = ``cells_per_object`` lattice cells across each room
+    wall, the floor, the ceiling and around / along each cylinder, whatever their size (the
+    paper's ``scale = 0.05`` is 1 / 0.05 = 20 cells), each surface with its own seed derived
+    from ``seed``. Meshes and the ground without a room keep the world mapping.
     """
 
     frequency: float = 2.0
     octaves: int = 4
     seed: int = 0
     contrast: float = 1.0
+    mapping: str = "world"
+    cells_per_object: float = 20.0
+
+
+#: how the world texture is laid onto surfaces (see :class:`Texture`)
+TEXTURE_MAPPINGS = ("world", "per_object")
 
 
 @dataclass(frozen=True)
@@ -216,6 +238,7 @@ class World:
                 "octaves": self.texture.octaves,
                 "seed": self.texture.seed,
                 "contrast": self.texture.contrast,
+                **_mapping_dict(self.texture),
             },
             "ground": {"friction": self.ground_friction, "texture": self.ground_textured},
             "start": {"position": list(self.start.position), "yaw": math.degrees(self.start.yaw)},
@@ -229,6 +252,17 @@ class World:
 
 
 WALL_NAMES = ("wall_+x", "wall_-x", "wall_+y", "wall_-y")
+
+
+def _mapping_dict(texture: Texture) -> dict[str, Any]:
+    """The texture mapping fields that differ from their defaults (a world that leaves them
+    out keeps the dict it had before they existed)."""
+    defaults = Texture()
+    return {
+        name: getattr(texture, name)
+        for name in ("mapping", "cells_per_object")
+        if getattr(texture, name) != getattr(defaults, name)
+    }
 
 
 def _mesh_dict(mesh: Mesh) -> dict[str, Any]:
@@ -386,7 +420,24 @@ TEXTURE_FIELDS: dict[str, Field] = {
         Texture.contrast,
         exclusive_minimum=0.0,
     ),
+    "mapping": Field(
+        "choice",
+        "world: frequency cells per metre on every surface; per_object: cells_per_object cells"
+        " across each wall, floor, ceiling and around / along each cylinder (Panda3D-like)",
+        Texture.mapping,
+        choices=TEXTURE_MAPPINGS,
+    ),
+    "cells_per_object": Field(
+        "number",
+        "with mapping per_object: noise lattice cells across each side of a surface"
+        " (Panda3D scale = 0.05: 20)",
+        Texture.cells_per_object,
+        "cells",
+        exclusive_minimum=0.0,
+    ),
 }
+#: the fields that only the world texture has: meshes are always mapped in world units
+_WORLD_ONLY_TEXTURE_FIELDS = ("mapping", "cells_per_object")
 #: a mesh's own texture: the world texture's fields (defaults: world.texture's) plus the grain
 MESH_TEXTURE_FIELDS: dict[str, Field] = {
     **{
@@ -394,6 +445,7 @@ MESH_TEXTURE_FIELDS: dict[str, Field] = {
             f, default=None, description=f"{f.description} (default: world.texture.{name})"
         )
         for name, f in TEXTURE_FIELDS.items()
+        if name not in _WORLD_ONLY_TEXTURE_FIELDS
     },
     "vertical_stretch": Field(
         "number",
@@ -762,7 +814,8 @@ def _read_texture(
     reader: _Reader, raw: Any, path: str, defaults: Texture, grain: bool = False
 ) -> dict[str, Any]:
     """The fields of a ``texture`` mapping at ``path`` (``texture`` or ``meshes[i].texture``),
-    those left out taken from ``defaults``; ``grain`` also reads ``vertical_stretch``."""
+    those left out taken from ``defaults``; ``grain`` (a mesh's texture) also reads
+    ``vertical_stretch``, else (the world texture) ``mapping`` and ``cells_per_object``."""
     t = reader.mapping(raw, path)
     reader.unknown(t, MESH_TEXTURE_FIELDS if grain else TEXTURE_FIELDS, f"{path}.")
     octaves = t.get("octaves", defaults.octaves)
@@ -777,7 +830,9 @@ def _read_texture(
         "seed": seed,
         "contrast": reader.number(t, "contrast", f"{path}.", defaults.contrast, positive=True),
     }
-    if grain:
+    if not grain:
+        fields.update(_read_mapping(reader, t, path, defaults))
+    else:
         spec = MESH_TEXTURE_FIELDS["vertical_stretch"]
         stretch = reader.number(t, "vertical_stretch", f"{path}.", spec.default, positive=True)
         if stretch > 0 and not spec.minimum <= stretch <= spec.maximum:
@@ -789,6 +844,25 @@ def _read_texture(
             stretch = 1.0
         fields["vertical_stretch"] = stretch
     return fields
+
+
+def _read_mapping(reader: _Reader, t: Mapping, path: str, defaults: Texture) -> dict[str, Any]:
+    """``mapping`` and ``cells_per_object`` of the world texture mapping ``t`` at ``path``."""
+    mapping = t.get("mapping", defaults.mapping)
+    if not isinstance(mapping, str) or mapping not in TEXTURE_MAPPINGS:
+        reader.problem(
+            f"{path}.mapping",
+            f"must be one of {', '.join(TEXTURE_MAPPINGS)}, got {mapping!r}",
+            "world: frequency cells per metre everywhere; per_object: cells_per_object cells"
+            " across each surface",
+        )
+        mapping = defaults.mapping
+    cells = reader.number(
+        t, "cells_per_object", f"{path}.", defaults.cells_per_object, positive=True
+    )
+    if cells <= 0:
+        cells = defaults.cells_per_object
+    return {"mapping": mapping, "cells_per_object": cells}
 
 
 def place_random_cylinders(

@@ -21,6 +21,9 @@ world:
     clear_radius: 1.5
     keep_clear: [[-10, 7.5], [-10, 0], [-10, -7.5], [10, 0]]
   texture: {frequency: 2.0, octaves: 4, seed: 7}
+  # the paper's Panda3D mapping (scale = 0.05: ~20 noise cells across each wall and around and
+  # along each cylinder, whatever its size) instead of 2 cells/m everywhere; default: world
+  # texture: {frequency: 2.0, octaves: 4, seed: 7, mapping: per_object, cells_per_object: 20}
   ground: {texture: false}
   start: {position: [-10, 0], yaw: 0}
   goal: {position: [10, 0], radius: 0.5}

@@ -23,6 +23,25 @@ Surfaces and their texture (see :mod:`components.renderer.textures`):
   keeps one tile period per shader program, so every mesh tile shares the world tile's period
   ``P`` (16 m at the default 2 cells/m): a mesh texture's frequencies are rounded to whole
   lattice cells per ``P`` (within 1 / (2 P) cells/m of the asked values).
+
+With ``world.texture.mapping: per_object`` (``cells`` = ``world.texture.cells_per_object``) the
+room and the cylinders are textured per object instead, as Panda3D maps a texture 0..1 over each
+surface (:func:`~components.renderer.textures.object_noise`, one seed per object):
+
+* each wall is its own layer (u 0..1 along its width, v 0..1 up): ``cells`` lattice cells along
+  the width and ``cells`` up the height; floor and ceiling ``cells`` along x and along y;
+* each cylinder's side ``cells`` cells around the circumference and ``cells`` along the height
+  (anisotropic where 2 pi r != h: ``cells / (2 pi r)`` cells/m around, ``cells / h`` up). The
+  noise is sampled on a virtual cylinder of circumference ``cells`` lattice units, so it closes
+  on itself for any ``cells`` (no rounding to whole cells). The top cap is that virtual
+  cylinder's top disc: isotropic, the side's cell size around the rim (``cells / (2 pi r)``
+  cells/m, ``cells / (2 pi)`` cells from rim to centre), joined to the side without a seam;
+* texel density: at least ``texels_per_cell(octaves)`` texels per cell (32 for 4 octaves: the
+  finest octave gets 4 texels per cycle) and at least ``texels_per_m`` per metre, each layer side
+  at most ``max_texture_px`` (cylinders 4096) and the cylinder stack within ``max_layer_bytes``;
+  where that cannot hold every octave, the finest are dropped (per cylinder side and cap);
+* the ground without a room and meshes keep the world mapping (an unbounded plane has no size
+  to spread cells over; the triplanar mapping has one tile period per shader program).
 """
 
 from __future__ import annotations
@@ -36,9 +55,12 @@ from components.renderer.textures import (
     NoiseSpec,
     TextureCache,
     _intensity,
+    object_noise,
+    object_seed,
     periodic_tile,
     resolved_octaves,
     solid_noise,
+    texels_per_cell,
     texture_size,
     tile_cells,
 )
@@ -95,11 +117,17 @@ def build_scene(
     if world is None:
         world = World()
     spec = spec or NoiseSpec.from_world_texture(world.texture)
+    # per_object: lattice cells per object side; None: the world mapping (cells per metre)
+    cells = world.texture.cells_per_object if world.texture.mapping == "per_object" else None
     batches: list[Batch] = []
     room_height = world.room.size[2] if world.room is not None else math.inf
     if world.cylinders:
-        batches.append(_cylinders(world.cylinders, room_height, spec, options, cache))
-    if world.room is not None:
+        batches.append(_cylinders(world.cylinders, room_height, spec, options, cache, cells))
+    if world.room is not None and cells is not None:
+        batches.extend(
+            _room_per_object(world.room, spec, cells, world.ground_textured, options, cache)
+        )
+    elif world.room is not None:
         batches.extend(_room(world.room, spec, world.ground_textured, options, cache))
     else:
         batches.append(_ground(spec, world.ground_textured, options, cache))
@@ -146,20 +174,87 @@ def _surface_layer(
     return cache.get(("solid", spec, octaves, size) + recipe, make)
 
 
+def _lattice_octaves(spec: NoiseSpec, texels_per_cell: float) -> int:
+    """How many of ``spec.octaves`` a texture of ``texels_per_cell`` texels per base lattice
+    cell holds (:func:`~components.renderer.textures.resolved_octaves` in lattice units)."""
+    return resolved_octaves(NoiseSpec(1.0, spec.octaves, spec.seed, spec.contrast), texels_per_cell)
+
+
+def _object_layer(
+    cache: TextureCache,
+    spec: NoiseSpec,
+    surface: tuple[str, int],
+    recipe: tuple,
+    size: tuple[int, int],
+    local: callable,
+    octaves: tuple[int, int],
+    split: int,
+) -> np.ndarray:
+    """A (height, width) texture of object ``surface`` = (kind, index)'s own noise at the
+    lattice points ``local(u_grid, v_grid)`` (..., 3) [cells]; rows ``< split`` with
+    ``octaves[0]`` octaves, the rest (a cylinder's cap) with ``octaves[1]``."""
+    width, height = size
+    seed = object_seed(spec.seed, *surface)
+
+    def make() -> np.ndarray:
+        u = (np.arange(width) + 0.5) / width
+        v = (np.arange(height) + 0.5) / height
+        parts = []
+        for rows, count in ((v[:split], octaves[0]), (v[split:], octaves[1])):
+            if rows.size:
+                uu, vv = np.meshgrid(u, rows)
+                parts.append(object_noise(local(uu, vv), spec, count, seed))
+        return np.concatenate(parts)
+
+    key = ("object", spec, surface, size, tuple(octaves), split) + recipe
+    return cache.get(key, make)
+
+
+def _plane_layers(
+    cache: TextureCache,
+    spec: NoiseSpec,
+    cells: float,
+    surfaces: list[tuple[str, int] | None],
+    extents_m: tuple[float, float],
+    options: SceneOptions,
+) -> np.ndarray:
+    """Per-object layers (len(surfaces), height, width) of flat surfaces (kind, index) whose
+    largest sides are ``extents_m`` (u, v) [m]: ``cells`` lattice cells along u and along v of
+    each; a surface None is plain grey (an untextured floor)."""
+    max_px = options.max_texture_px
+    per_cell = cells * texels_per_cell(spec.octaves)
+    width = texture_size(1.0, max(per_cell, options.texels_per_m * extents_m[0]), max_px)
+    height = texture_size(1.0, max(per_cell, options.texels_per_m * extents_m[1]), max_px)
+    octaves = _lattice_octaves(spec, min(width, height) / cells)
+
+    def plane(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.stack([u * cells, v * cells, np.zeros_like(u)], axis=-1)
+
+    recipe, size = ("plane", cells), (width, height)
+    plain = np.full((height, width), round(PLAIN_GREY * 65535), np.uint16)
+    return np.stack(
+        [
+            plain
+            if surface is None
+            else _object_layer(cache, spec, surface, recipe, size, plane, (octaves,) * 2, height)
+            for surface in surfaces
+        ]
+    )
+
+
 # ------------------------------------------------------------------------------ room
 def _room(
     room: Room, spec: NoiseSpec, ground_textured: bool, options: SceneOptions, cache: TextureCache
 ) -> list[Batch]:
     lx, ly, lz = room.size
     x0, y0 = room.center[0] - lx / 2, room.center[1] - ly / 2
-    x1, y1 = x0 + lx, y0 + ly
     perimeter = 2 * (lx + ly)
     max_px = options.max_texture_px
 
     # walls: one strip along the perimeter, anticlockwise from (x0, y0): -y, +x, +y, -x walls
     density = min(options.texels_per_m, max_px / perimeter, max_px / lz)
     size = (texture_size(perimeter, density, max_px), texture_size(lz, density, max_px))
-    corners_xy = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+    corners_xy = _wall_corners(room)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(corners_xy, axis=0), axis=1))])
 
     def wall_points(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -193,13 +288,57 @@ def _room(
 
         recipe = (name, tuple(room.size), tuple(room.center))
         layers.append(_surface_layer(cache, spec, recipe, size, density, plane_points))
-    square_uv = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], float)
-    floor = _quads(np.array([[[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]]]), square_uv, 0)
+    return [walls, _floor_ceiling(room, np.stack(layers))]
+
+
+#: (u, v) of a quad's corners (00, 10, 11, 01) covering its texture once
+_SQUARE_UV = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], float)
+
+
+def _floor_ceiling(room: Room, layers: np.ndarray) -> Batch:
+    """Floor (layer 0) and ceiling (layer 1) of ``room``, u along x, v along y."""
+    lx, ly, lz = room.size
+    x0, y0 = room.center[0] - lx / 2, room.center[1] - ly / 2
+    x1, y1 = x0 + lx, y0 + ly
+    floor = _quads(np.array([[[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]]]), _SQUARE_UV, 0)
     ceiling = _quads(
-        np.array([[[x0, y0, lz], [x1, y0, lz], [x1, y1, lz], [x0, y1, lz]]]), square_uv, 1
+        np.array([[[x0, y0, lz], [x1, y0, lz], [x1, y1, lz], [x0, y1, lz]]]), _SQUARE_UV, 1
     )
-    planes = Batch("floor_ceiling", "uv", np.concatenate([floor, ceiling]), np.stack(layers))
-    return [walls, planes]
+    return Batch("floor_ceiling", "uv", np.concatenate([floor, ceiling]), layers)
+
+
+def _wall_corners(room: Room) -> np.ndarray:
+    """Floor corners (5, 2) [m] of the walls, anticlockwise from (x0, y0) and closed: wall i
+    runs from corner i to i + 1 (the -y, +x, +y, -x walls)."""
+    lx, ly, _ = room.size
+    x0, y0 = room.center[0] - lx / 2, room.center[1] - ly / 2
+    x1, y1 = x0 + lx, y0 + ly
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+
+
+def _room_per_object(
+    room: Room,
+    spec: NoiseSpec,
+    cells: float,
+    ground_textured: bool,
+    options: SceneOptions,
+    cache: TextureCache,
+) -> list[Batch]:
+    """The room with per-object textures: one layer per wall (u 0..1 along it, v 0..1 up),
+    floor and ceiling, each with ``cells`` lattice cells along both of its sides."""
+    lx, ly, lz = room.size
+    corners_xy = _wall_corners(room)
+    quads = []
+    for i in range(4):
+        (ax, ay), (bx, by) = corners_xy[i], corners_xy[i + 1]
+        corners = np.array([[[ax, ay, 0], [bx, by, 0], [bx, by, lz], [ax, ay, lz]]], float)
+        quads.append(_quads(corners, _SQUARE_UV, float(i)))
+    surfaces = [("wall", i) for i in range(4)]
+    walls_layers = _plane_layers(cache, spec, cells, surfaces, (max(lx, ly), lz), options)
+    walls = Batch("walls", "uv", np.concatenate(quads), walls_layers)
+    floor = ("floor", 0) if ground_textured else None
+    planes = _plane_layers(cache, spec, cells, [floor, ("ceiling", 0)], (lx, ly), options)
+    return [walls, _floor_ceiling(room, planes)]
 
 
 # ------------------------------------------------------------------------------ cylinders
@@ -209,15 +348,38 @@ def _cylinders(
     spec: NoiseSpec,
     options: SceneOptions,
     cache: TextureCache,
+    cells: float | None = None,
 ) -> Batch:
     """All cylinders in one batch: a bounding box per cylinder that the shader ray-casts against
-    the exact cylinder; one texture layer per cylinder (side, then the cap as a band above it)."""
+    the exact cylinder; one texture layer per cylinder (side, then the cap as a band above it).
+    ``cells`` None: the world mapping; a number: per-object textures with that many lattice
+    cells around and along each side (:func:`_cylinder_object_layers`)."""
     heights = [min(c.height, room_height) for c in cylinders]
     # a cap at (or above) the ceiling is hidden and would z-fight with it: leave it out
     extents = [
         h + (c.radius if c.height < room_height else 0.0)
         for c, h in zip(cylinders, heights, strict=True)
     ]
+    if cells is None:
+        layers = _cylinder_world_layers(cylinders, heights, extents, spec, options, cache)
+    else:
+        layers = _cylinder_object_layers(cylinders, heights, extents, spec, cells, options, cache)
+    parts = [
+        _cylinder_box(c.center[0], c.center[1], c.radius, h, float(index), extent)
+        for index, (c, h, extent) in enumerate(zip(cylinders, heights, extents, strict=True))
+    ]
+    return Batch("cylinders", "cylinder", np.concatenate(parts), np.stack(layers), repeat_u=True)
+
+
+def _cylinder_world_layers(
+    cylinders: tuple[Cylinder, ...],
+    heights: list[float],
+    extents: list[float],
+    spec: NoiseSpec,
+    options: SceneOptions,
+    cache: TextureCache,
+) -> list[np.ndarray]:
+    """World-mapped cylinder layers: the solid noise at each texel's surface point [m]."""
     max_px = min(options.max_texture_px, 4096)
     max_u = max(2 * math.pi * c.radius for c in cylinders)
     max_v = max(extents)
@@ -226,8 +388,8 @@ def _cylinders(
     density = min(density, math.sqrt(budget / (max_u * max_v)))
     size = (texture_size(max_u, density, max_px), texture_size(max_v, density, max_px))
 
-    layers, parts = [], []
-    for index, (c, h, extent) in enumerate(zip(cylinders, heights, extents, strict=True)):
+    layers = []
+    for c, h, extent in zip(cylinders, heights, extents, strict=True):
         cx, cy, r = c.center[0], c.center[1], c.radius
 
         def points(u, v, cx=cx, cy=cy, r=r, h=h, extent=extent):
@@ -240,8 +402,57 @@ def _cylinders(
         recipe = ("cylinder", (cx, cy, r, h, extent))
         # every cylinder's texel density is >= density in both directions
         layers.append(_surface_layer(cache, spec, recipe, size, density, points))
-        parts.append(_cylinder_box(cx, cy, r, h, float(index), extent))
-    return Batch("cylinders", "cylinder", np.concatenate(parts), np.stack(layers), repeat_u=True)
+    return layers
+
+
+def _cylinder_object_layers(
+    cylinders: tuple[Cylinder, ...],
+    heights: list[float],
+    extents: list[float],
+    spec: NoiseSpec,
+    cells: float,
+    options: SceneOptions,
+    cache: TextureCache,
+) -> list[np.ndarray]:
+    """Per-object cylinder layers (u = angle / 2 pi, v = metres up the side then in from the
+    rim over the cap, over ``extent``, as for the world mapping): ``cells`` lattice cells around
+    and along each side, laid out on a virtual cylinder of circumference ``cells`` (seamless
+    around for any ``cells``); the cap is its top disc (isotropic, ``cells / (2 pi)`` cells from
+    rim to centre). One size for all layers: ``texels_per_cell(octaves)`` per cell around and up
+    the side of every cylinder, at least ``texels_per_m`` per metre, within the size limit and
+    the memory budget; octaves that the side's or the cap's texels cannot hold are dropped."""
+    max_px = min(options.max_texture_px, 4096)
+    per_cell = cells * texels_per_cell(spec.octaves)
+    circumference = max(2 * math.pi * c.radius for c in cylinders)
+    stretch = max(e / h for e, h in zip(extents, heights, strict=True))  # rows per side row
+    width = max(per_cell, options.texels_per_m * circumference)
+    height = max(per_cell * stretch, options.texels_per_m * max(extents))
+    budget = options.max_layer_bytes / (2 * len(cylinders))  # texels per layer
+    shrink = min(1.0, math.sqrt(budget / (width * height)))
+    size = (texture_size(1.0, width * shrink, max_px), texture_size(1.0, height * shrink, max_px))
+    v = (np.arange(size[1]) + 0.5) / size[1]
+    radius_cells = cells / (2 * math.pi)  # of the virtual cylinder
+    around = size[0] / cells  # texels per cell around, every cylinder
+    layers = []
+    for index, (c, h, extent) in enumerate(zip(cylinders, heights, extents, strict=True)):
+        r = c.radius
+        split = int(np.count_nonzero(v * extent <= h))  # side rows, then the cap's
+        side = _lattice_octaves(spec, min(around, split / cells))
+        cap = _lattice_octaves(spec, min(around, (size[1] - split) / radius_cells))
+
+        def local(u, v, r=r, h=h, extent=extent):
+            angle = u * 2 * math.pi
+            s = v * extent
+            on_side = s <= h
+            rho = np.where(on_side, radius_cells, radius_cells * (r - (s - h)) / r)
+            z = np.where(on_side, s / h, 1.0) * cells
+            return np.stack([rho * np.cos(angle), rho * np.sin(angle), z], axis=-1)
+
+        recipe = ("cylinder", cells, r, h, extent)
+        layers.append(
+            _object_layer(cache, spec, ("cylinder", index), recipe, size, local, (side, cap), split)
+        )
+    return layers
 
 
 #: sides of the prism that bounds each cylinder for the ray-cast (8: 8 % wider than the circle)

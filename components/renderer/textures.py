@@ -12,6 +12,12 @@ gain 0.5):
   whose noise repeats with a whole number of lattice cells. Used where a surface is unbounded (the
   ground when there is no room) or has no parameterisation (triangle meshes, mapped triplanarly).
 
+With ``world.texture.mapping: per_object`` each room surface and cylinder has its own noise instead
+(:func:`object_noise`): the same 3-D fBm, seeded per object (:func:`object_seed`), sampled at the
+surface's texels laid out in *lattice units* (1 = one lattice cell) rather than metres, so a
+surface carries a given number of cells whatever its size, as a Panda3D texture mapped 0..1 over
+it does.
+
 The base lattice frequency ``frequency`` [cycles/m] is the number of noise lattice cells per metre
 of surface. Octave ``k`` has frequency ``frequency * 2**k``. Octaves finer than a quarter of the
 texel density [texels/m] cannot be represented in the texture and are dropped (see
@@ -75,6 +81,12 @@ def resolved_octaves(spec: NoiseSpec, texels_per_m: float) -> int:
     return count
 
 
+def texels_per_cell(octaves: int) -> float:
+    """Texels per base lattice cell that hold ``octaves`` octaves (:data:`TEXELS_PER_CYCLE` per
+    cycle of the finest): 32 for 4 octaves."""
+    return TEXELS_PER_CYCLE * 2.0 ** (int(octaves) - 1)
+
+
 def _intensity(noise: np.ndarray, std: float, contrast: float) -> np.ndarray:
     """Noise values -> uint16 intensities (0.5 mean, INTENSITY_STD * contrast deviation)."""
     value = 0.5 + INTENSITY_STD * contrast * (noise / std)
@@ -109,6 +121,37 @@ def solid_noise(points: np.ndarray, spec: NoiseSpec, octaves: int) -> np.ndarray
     noise = _fnl(spec.seed, spec.frequency, octaves).gen_from_coords(flat)
     intensity = _intensity(np.asarray(noise), _solid_reference_std(octaves), spec.contrast)
     return intensity.reshape(np.asarray(points).shape[:-1])
+
+
+#: what kind of surface an object is, for :func:`object_seed` (codes are part of the seeds)
+OBJECT_KINDS = {"cylinder": 0, "wall": 1, "floor": 2, "ceiling": 3}
+
+
+def object_seed(seed: int, kind: str, index: int) -> int:
+    """The noise seed (0 .. 2**31 - 1) of object ``index`` of ``kind`` (a key of
+    :data:`OBJECT_KINDS`) under the world texture's ``seed``: deterministic, and different
+    objects get unrelated seeds (numpy ``SeedSequence`` of the three numbers)."""
+    entropy = [int(seed), OBJECT_KINDS[kind], int(index)]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0]) & 0x7FFFFFFF
+
+
+def object_noise(local: np.ndarray, spec: NoiseSpec, octaves: int, seed: int) -> np.ndarray:
+    """Intensities (uint16, shape ``local.shape[:-1]``) of one object's own noise at points
+    ``local`` (..., 3) given in lattice units of the object (1 = one base lattice cell).
+
+    The points are moved by a rigid motion drawn from ``seed`` (a random rotation and an offset
+    of up to 64 cells, as Panda3D's PerlinNoise2 rotates and shifts its lattice) and sampled in
+    the solid fBm field of 1 cell per unit seeded with ``seed``: so a plane or a cylinder laid out
+    in lattice units cuts the lattice at no special angle or height, and distances (hence cell
+    counts) are kept. ``spec.frequency`` is not used; ``spec.contrast`` is."""
+    rng = np.random.default_rng(seed)
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    rotation = q * np.sign(np.diag(r))
+    if np.linalg.det(rotation) < 0:
+        rotation[:, 0] *= -1.0
+    points = np.asarray(local, dtype=np.float64) @ rotation.T + rng.uniform(0.0, 64.0, size=3)
+    lattice = NoiseSpec(frequency=1.0, octaves=spec.octaves, seed=seed, contrast=spec.contrast)
+    return solid_noise(points, lattice, octaves)
 
 
 def tile_cells(spec: NoiseSpec, target_period_m: float = 16.0) -> int:
