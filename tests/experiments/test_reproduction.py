@@ -119,3 +119,24 @@ def test_a_true_source_candidate_runs_a_copy_with_the_true_inputs_wired(tmp_path
     original = load_scenario(cluttered)
     assert len(scenario.connections) == len(original.connections) + 2
     assert scenario.world == original.world  # nothing else changed
+
+
+def test_collision_anatomy_names_the_obstacle_the_phase_and_the_clearance(tmp_path):
+    """A run that starts 2.3 m before the cylinder's centre and walks at it (W ~ 0): it
+    collides within the first translation phase, with the cylinder (r = 1 m), the camera
+    inside the 0.5 m margin."""
+    from orchestrator.graph import check
+    from orchestrator.runs import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    overrides = ["world.start.position=[-2.3, 0]", "vision.threshold=1.0e+9", "stop_time=5"]
+    overrides.append("record.images=false")
+    summary = run_scenario(
+        check(load_scenario(reproduction.SINGLE, overrides)), tmp_path, execution="in_process"
+    )
+    assert summary["outcome"] == "collision"
+    anatomy = reproduction.collision_anatomy(tmp_path)
+    assert anatomy["obstacle"] == "cylinder" and anatomy["radius_m"] == 1.0
+    assert anatomy["phase"] == "translation"
+    assert 0.0 < anatomy["camera_clearance_m"] < 0.5
+    assert anatomy["t_s"] == summary["simulated_time_s"] < 4.0
