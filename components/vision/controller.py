@@ -174,23 +174,16 @@ class ControllerConfig:
             raise ValueError("threshold must be >= 0")
         if not 0 < self.fov <= 2 * math.pi:
             raise ValueError("fov must be in (0, 2 pi] rad")
-        if self.reduction not in REDUCTIONS:
-            raise ValueError(f"reduction must be one of {REDUCTIONS}, got {self.reduction!r}")
-        if self.cad_reading not in CAD_READINGS:
-            raise ValueError(f"cad_reading must be one of {CAD_READINGS}, got {self.cad_reading!r}")
-        if self.comanv_azimuth not in COMANV_AZIMUTHS:
-            raise ValueError(
-                f"comanv_azimuth must be one of {COMANV_AZIMUTHS}, got {self.comanv_azimuth!r}"
-            )
-        if self.goal_outside_view not in GOAL_OUTSIDE_VIEW:
-            raise ValueError(
-                f"goal_outside_view must be one of {GOAL_OUTSIDE_VIEW}, "
-                f"got {self.goal_outside_view!r}"
-            )
-        if self.normalisation not in NORMALISATIONS:
-            raise ValueError(
-                f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}"
-            )
+        for name, choices in (
+            ("reduction", REDUCTIONS),
+            ("cad_reading", CAD_READINGS),
+            ("comanv_azimuth", COMANV_AZIMUTHS),
+            ("normalisation", NORMALISATIONS),
+            ("goal_outside_view", GOAL_OUTSIDE_VIEW),
+        ):
+            value = getattr(self, name)
+            if value not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {value!r}")
 
 
 @dataclass(frozen=True)
