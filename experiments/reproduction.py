@@ -575,6 +575,56 @@ def print_worlds(rows: list[dict]) -> None:
         print(f"| {candidate} | {n} | " + " | ".join(cells) + " |")
 
 
+def exact_mcnemar(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value of the discordant pairs (binomial, p = 1/2)."""
+    n = only_a + only_b
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, k) for k in range(min(only_a, only_b) + 1)) / 2.0**n
+    return min(1.0, 2.0 * tail)
+
+
+def paired_worlds(rows_a: list[dict], rows_b: list[dict], camera_rule: bool = False) -> dict:
+    """Goal outcomes of two random-world studies on their common layouts (``point``):
+    counts of layouts where both, only the first, only the second or neither reached the goal
+    (contact rule, or also keeping the 0.5 m camera margin), and the exact McNemar p."""
+
+    def goals(rows):
+        return {
+            r["point"]: r["outcome"] == "goal_reached"
+            and (not camera_rule or float(r["min_camera_clearance_m"]) >= 0.5)
+            for r in rows
+        }
+
+    a, b = goals(rows_a), goals(rows_b)
+    common = sorted(set(a) & set(b))
+    both = sum(a[p] and b[p] for p in common)
+    only_a = sum(a[p] and not b[p] for p in common)
+    only_b = sum(b[p] and not a[p] for p in common)
+    return {
+        "layouts": len(common),
+        "both": both,
+        "only_first": only_a,
+        "only_second": only_b,
+        "neither": len(common) - both - only_a - only_b,
+        "p": exact_mcnemar(only_a, only_b),
+    }
+
+
+def cmd_paired(args) -> None:
+    """Pair a random-world study's runs (``--study``, one candidate) with another's
+    (``--against`` csv, its ``--against-candidate``) layout by layout."""
+    mine = read_rows(args.out / args.study / "results.csv")
+    other = [r for r in read_rows(args.against) if r["candidate"] == args.against_candidate]
+    for rule, camera in (("contact rule", False), ("camera rule", True)):
+        r = paired_worlds(mine, other, camera)
+        print(
+            f"{rule}: {r['layouts']} layouts: both {r['both']}, only {args.study} "
+            f"{r['only_first']}, only {args.against_candidate} {r['only_second']}, neither "
+            f"{r['neither']}; exact McNemar p = {r['p']:.3g}"
+        )
+
+
 def print_cluttered(rows: list[dict]) -> None:
     print("| candidate | start | seed | outcome (contact rule) | camera rule (0.5 m) | path [m] |")
     print("| --- | --- | --- | --- | --- | --- |")
@@ -748,6 +798,11 @@ def main() -> None:
     p.add_argument("--first", type=int, default=0, help="first layout seed")
     p.add_argument("--study", default="worlds")
     p.set_defaults(func=cmd_worlds)
+    p = sub.add_parser("paired")
+    p.add_argument("--study", required=True)
+    p.add_argument("--against", type=Path, required=True, help="another study's results.csv")
+    p.add_argument("--against-candidate", required=True)
+    p.set_defaults(func=cmd_paired)
     p = sub.add_parser("trajectories")
     p.add_argument("--study", required=True)
     p.add_argument("--figures", type=Path, default=ROOT / "docs" / "reproduction")

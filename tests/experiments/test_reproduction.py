@@ -140,3 +140,31 @@ def test_collision_anatomy_names_the_obstacle_the_phase_and_the_clearance(tmp_pa
     assert anatomy["phase"] == "translation"
     assert 0.0 < anatomy["camera_clearance_m"] < 0.5
     assert anatomy["t_s"] == summary["simulated_time_s"] < 4.0
+
+
+def test_paired_worlds_counts_the_discordant_layouts_and_mcnemar():
+    def rows(goals, clearance=1.0):
+        return [
+            {
+                "point": f"world{i}",
+                "outcome": "goal_reached" if g else "collision",
+                "min_camera_clearance_m": str(clearance),
+            }
+            for i, g in enumerate(goals)
+        ]
+
+    first = rows([1, 1, 1, 0, 0, 1])
+    second = rows([1, 0, 0, 0, 1], clearance=0.3)  # world5 only in the first study
+    r = reproduction.paired_worlds(first, second)
+    assert (r["layouts"], r["both"], r["only_first"], r["only_second"], r["neither"]) == (
+        5,
+        1,
+        2,
+        1,
+        1,
+    )
+    assert r["p"] == 1.0  # 2 vs 1 discordant: p = 2 * (1 + 3) / 8 > 1, clipped
+    camera = reproduction.paired_worlds(first, second, camera_rule=True)
+    assert (camera["both"], camera["only_first"], camera["only_second"]) == (0, 3, 0)
+    assert camera["p"] == 0.25  # 3 vs 0: 2 / 8
+    assert reproduction.exact_mcnemar(0, 10) == 2 / 1024
