@@ -34,7 +34,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from components.vision.component import Vision  # noqa: E402
-from components.vision.controller import ControllerConfig, DirectionController  # noqa: E402
 from components.vision.true_nearness import TrueNearness  # noqa: E402
 from components.world import quaternion_matrix  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
@@ -69,26 +68,18 @@ def measure(out: Path, seed: int) -> dict[str, dict]:
     phase = dict(signals["/vision/phase"])
     vision = Vision()
     vision.setup({}, seed, 0)  # the defaults: lens, receptor grid, eq. 2-3 readings
-    p = vision.params
+    controller = vision.controller  # eq. 2 exactly as the vision block computes it
     true = TrueNearness(vision.lens, vision.retina.config)
-    controller = DirectionController(
-        vision.retina.azimuth,
-        ControllerConfig(
-            fov=vision.controller.config.fov,
-            reduction=p["comanv_reduction"],
-            comanv_azimuth=p["comanv_azimuth"],
-            normalisation=p["nearness_normalisation"],
-        ),
-    )
     ratios: dict[str, list[tuple[float, float]]] = {"true_nearness": [], "true_flow": []}
-    previous = None
+    previous = None  # (t [ns], camera pose) of the previous frame
     for t, distance in signals["/renderer/distance"]:
         pose = np.asarray(camera[t], dtype=np.float64)
         nearness = true.nearness(distance, camera_z=float(pose[2]), exclude_floor=True)
-        last, previous = previous, pose
+        last, previous = previous, (t, pose)
         if last is None or phase.get(t, 1) != 0 or can_emd.get(t, 0.0) <= 0.0:
             continue
-        velocity = quaternion_matrix(pose[3:]).T @ ((pose[:3] - last[:3]) / 0.05)
+        dt = (t - last[0]) / 1e9
+        velocity = quaternion_matrix(pose[3:]).T @ ((pose[:3] - last[1][:3]) / dt)
         flow = true.flow_magnitude(nearness, velocity, 0.0)
         d = math.hypot(pose[0], pose[1])  # camera to the cylinder's centre (0, 0)
         for name, receptor_map in (("true_nearness", nearness), ("true_flow", flow)):
