@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import math
 import statistics
 import sys
@@ -104,10 +105,12 @@ def overrides_of(candidate: str) -> list[str]:
     return [f"vision.{key}={value}" for key, value in CANDIDATES[candidate].items()]
 
 
+@functools.cache
 def scenario_for(candidate: str, scenario: Path, folder: Path) -> Path:
     """The scenario file a candidate runs: ``scenario`` itself, or, for a true front end, a copy
     in ``folder`` with :data:`TRUE_SOURCE_CONNECTIONS` added (nothing else changed). Scenarios
-    with mesh files (relative paths) are refused: the copy lives elsewhere."""
+    with mesh files (relative paths) are refused: the copy lives elsewhere. Written once per
+    (candidate, scenario, folder), however many jobs of a study use it."""
     if CANDIDATES[candidate].get("nearness_source", "emd") == "emd":
         return scenario
     import yaml
