@@ -26,10 +26,12 @@ import traceback
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
 import zenoh
 
 from components import auth, bus, wire
 from components.protocol import Component, ComponentDescription, coerce, resolve_parameters
+from components.samples import Sample
 from components.world import world_from_dict
 
 
@@ -46,7 +48,8 @@ class ComponentHost:
     def describe(self, parameters: Mapping[str, Any]) -> ComponentDescription:
         return self.component_class.describe(parameters)
 
-    def setup(self, request: wire.SetupRequest) -> list[wire.Port]:
+    def setup_samples(self, request: wire.SetupRequest) -> list[Sample]:
+        """Set the component up; its initial outputs (those it gives), stamped ``start_ns``."""
         given = json.loads(request.parameters_json or "{}")
         self.description = self.component_class.describe(given)
         self.parameters = resolve_parameters(self.description, given)
@@ -55,42 +58,64 @@ class ComponentHost:
         initial = self.component.setup(
             self.parameters, int(request.seed), int(request.start_ns), world
         )
-        return self.encode_outputs(initial or {}, int(request.start_ns), partial=True)
+        return self.output_samples(initial or {}, int(request.start_ns), partial=True)
+
+    def step_samples(self, t_ns: int, dt_ns: int, inputs: Mapping[str, Any]) -> list[Sample]:
+        """One step on input values (arrays, by input name); its outputs, stamped ``t_ns``
+        (feedthrough) or ``t_ns + dt_ns``. No encoding: a sample is encoded where it is
+        recorded or published."""
+        assert self.component is not None and self.description is not None, "setup first"
+        outputs = self.component.step(int(t_ns), int(dt_ns), inputs)
+        stamp = t_ns if self.description.feedthrough else t_ns + dt_ns
+        return self.output_samples(outputs, int(stamp), partial=False)
+
+    def setup(self, request: wire.SetupRequest) -> list[wire.Port]:
+        return [sample.port() for sample in self.setup_samples(request)]
 
     def step(self, request: wire.StepRequest) -> list[wire.Port]:
-        assert self.component is not None and self.description is not None, "setup first"
+        """One step on a wire request (inputs as encoded ports); outputs as encoded ports."""
+        assert self.description is not None, "setup first"
         inputs_desc = self.description.inputs
         inputs = {}
         for port in request.inputs:
-            inputs[port.name] = wire.decode(inputs_desc[port.name], port.payload)
-        outputs = self.component.step(int(request.t_ns), int(request.dt_ns), inputs)
-        stamp = request.t_ns if self.description.feedthrough else request.t_ns + request.dt_ns
-        return self.encode_outputs(outputs, int(stamp), partial=False)
+            inputs[port.name] = Sample(inputs_desc[port.name], 0, payload=port.payload).array()
+        samples = self.step_samples(int(request.t_ns), int(request.dt_ns), inputs)
+        return [sample.port() for sample in samples]
 
-    def encode_outputs(
-        self, values: Mapping[str, Any], t_ns: int, partial: bool
-    ) -> list[wire.Port]:
+    def output_samples(self, values: Mapping[str, Any], t_ns: int, partial: bool) -> list[Sample]:
+        """The declared outputs among ``values``, coerced to their dtype and shape, in the
+        description's order; an undeclared one (or, unless ``partial``, a missing one) is an
+        error. The arrays become read-only samples: the protocol's rule that a component does
+        not write into an array after returning it is then enforced by numpy."""
         assert self.description is not None
-        declared = self.description.outputs
-        unknown = set(values) - set(declared)
-        if unknown:
-            raise ValueError(f"{self.name} returned undeclared outputs {sorted(unknown)}")
-        missing = set(declared) - set(values)
-        if missing and not partial:
-            raise ValueError(f"{self.name} did not return outputs {sorted(missing)}")
-        ports = []
+        declared = self._declared_outputs()
+        if values.keys() != declared.keys():
+            unknown = set(values) - set(declared)
+            if unknown:
+                raise ValueError(f"{self.name} returned undeclared outputs {sorted(unknown)}")
+            missing = set(declared) - set(values)
+            if missing and not partial:
+                raise ValueError(f"{self.name} did not return outputs {sorted(missing)}")
+        samples = []
         for name, variable in declared.items():
             if name not in values:
                 continue
-            value = coerce(values[name], variable.dtype, variable.shape, f"output {name!r}")
-            ports.append(
-                wire.Port(
-                    name=name,
-                    schema=wire.schema_name(variable),
-                    payload=wire.encode(variable, value, t_ns),
-                )
-            )
-        return ports
+            value = values[name]
+            if not (
+                isinstance(value, np.ndarray)
+                and value.dtype == variable.dtype
+                and value.shape == variable.shape
+            ):  # an array of the right dtype and shape needs no checks
+                value = coerce(value, variable.dtype, variable.shape, f"output {name!r}")
+            samples.append(Sample(variable, t_ns, array=value))
+        return samples
+
+    def _declared_outputs(self) -> dict[str, Any]:
+        """The description's outputs (name -> Variable), built once per setup."""
+        cached = getattr(self, "_outputs_of", None)
+        if cached is None or cached[0] is not self.description:
+            cached = self._outputs_of = (self.description, self.description.outputs)
+        return cached[1]
 
     def terminate(self) -> None:
         if self.component is not None:

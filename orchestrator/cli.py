@@ -200,6 +200,10 @@ def cmd_run(args) -> int:
             f"{', '.join(outputs)}",
             flush=True,
         )
+    if args.parallel and execution != "in_process":
+        problems.append(
+            Problem("--parallel", "only means something in-process", "add --in-process")
+        )
     if execution == "in_process" and (args.listen or args.connect or args.zenoh_config):
         raise ProblemsError(
             [
@@ -256,6 +260,7 @@ def cmd_run(args) -> int:
             external=external,
             run_id=run_id,
             live=live,
+            parallel=args.parallel,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -528,6 +533,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--in-process",
         action="store_true",
         help="run every component in this process with direct calls (no bus; same recording)",
+    )
+    p.add_argument(
+        "--parallel",
+        action="store_true",
+        help="with --in-process: step a wave's components at once, each on its own thread "
+        "(same recording; slower where the models hold the GIL, as on a CPU-only machine)",
     )
     p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock")
     p.add_argument("--speed", type=float, help="with --realtime: simulated s per wall s (1)")

@@ -34,6 +34,7 @@ import zenoh
 
 from components import auth, bus, wire
 from components.runner import PARENT_PID_ENV
+from components.samples import Sample
 from orchestrator.environment import software_environment
 from orchestrator.graph import Plan
 from orchestrator.recording import Recorder
@@ -139,11 +140,11 @@ def setup_request(plan: Plan, name: str, run_id: str, world_json: str) -> wire.S
     )
 
 
-def start_payloads(plan: Plan, consumer: str) -> dict[str, bytes]:
-    """Encoded start values of ``consumer``'s inputs, used until their producer's first sample:
-    the input's own start value, else its producer's output start value."""
+def start_samples(plan: Plan, consumer: str) -> dict[str, Sample]:
+    """Start values of ``consumer``'s inputs (stamp 0), used until their producer's first
+    sample: the input's own start value, else its producer's output start value."""
     connected = {c.target.variable: c for c in plan.inputs_by_consumer[consumer]}
-    payloads = {}
+    samples = {}
     for name, variable in plan.descriptions[consumer].inputs.items():
         start = variable.start_array()
         connection = connected.get(name)
@@ -151,8 +152,13 @@ def start_payloads(plan: Plan, consumer: str) -> dict[str, bytes]:
             source = connection.source
             start = plan.variable(source.component, source.variable).start_array()
         if start is not None:
-            payloads[name] = wire.encode(variable, start, 0)
-    return payloads
+            samples[name] = Sample(variable, 0, array=start)
+    return samples
+
+
+def start_payloads(plan: Plan, consumer: str) -> dict[str, bytes]:
+    """:func:`start_samples` encoded."""
+    return {name: sample.payload() for name, sample in start_samples(plan, consumer).items()}
 
 
 class Orchestrator:
@@ -372,9 +378,7 @@ class Orchestrator:
             for name in self.plan.descriptions
             if name not in self.external
         }
-        replies = self._call(
-            "setup", requests, max(1.0, deadline - time.monotonic()), t_ns=0, retry_until=deadline
-        )
+        replies = self._setup_components(requests, deadline)
         self.history: dict[tuple[str, str], History] = {}
         keep = {}
         for connections in self.plan.inputs_by_consumer.values():
@@ -385,16 +389,27 @@ class Orchestrator:
             for output in description.outputs:
                 self.history[(name, output)] = History(keep.get((name, output), 0))
         for name in self.plan.descriptions:  # fixed order: deterministic recording
-            self._store(name, replies.get(name, []), 0, 0)
-        self._fallbacks = self._start_payloads()
+            self._store(name, replies.get(name, []), 0)
+        self._fallbacks = {
+            (consumer, name): sample
+            for consumer in self._input_plan
+            for name, sample in start_samples(self.plan, consumer).items()
+        }
 
-    def _start_payloads(self) -> dict[tuple[str, str], bytes]:
-        """Encoded start values for inputs, used until their producer's first sample."""
-        fallbacks = {}
-        for consumer in self._input_plan:
-            for name, payload in start_payloads(self.plan, consumer).items():
-                fallbacks[(consumer, name)] = payload
-        return fallbacks
+    def _setup_components(
+        self, requests: dict[str, wire.SetupRequest], deadline: float
+    ) -> dict[str, list[Sample]]:
+        """Set every component up (one signed query each, retried until ``deadline`` while
+        nothing answers); their initial outputs."""
+        replies = self._call(
+            "setup", requests, max(1.0, deadline - time.monotonic()), t_ns=0, retry_until=deadline
+        )
+        return {name: self._samples_of(name, ports, 0) for name, ports in replies.items()}
+
+    def _samples_of(self, name: str, ports: list[wire.Port], stamp: int) -> list[Sample]:
+        """A reply's output ports as samples stamped ``stamp`` (their bytes, not decoded)."""
+        outputs = self.plan.descriptions[name].outputs
+        return [Sample(outputs[port.name], stamp, payload=port.payload) for port in ports]
 
     # ------------------------------------------------------------------ stepping
     def _watch_processes(self) -> None:
@@ -580,27 +595,29 @@ class Orchestrator:
             self._queriers[key] = querier
         return querier
 
-    def _store(self, name: str, ports: list[wire.Port], step_t_ns: int, stamp: int) -> None:
-        """Keep, record and watch the outputs of one step; ``stamp`` is their sample time."""
-        description = self.plan.descriptions[name]
-        for port in ports:
-            key = (name, port.name)
-            self.history[key].add(stamp, port.payload)
+    def _store(self, name: str, samples: list[Sample], step_t_ns: int) -> None:
+        """Keep, record and watch the output samples of one step of ``name`` made at
+        ``step_t_ns``. Nothing is encoded or decoded here unless needed: the recorder and the
+        live view take bytes, the watched signals arrays."""
+        for sample in samples:
+            port, stamp = sample.name, sample.stamp
+            key = (name, port)
+            self.history[key].add(stamp, sample)
             if self.live is not None:
-                self.live.publish(name, port.name, port.payload, stamp)
+                self.live.publish(name, port, sample.payload(), stamp)
             if self.recorder is not None and key in self._recorded:
                 if self._samples[key] % self._recorded[key] == 0:
-                    record = (name, port.name, port.payload, stamp, step_t_ns)
+                    record = (name, port, sample, stamp, step_t_ns)
                     if self._tick_records is None:
                         self.recorder.write(*record)
                     else:
                         self._tick_records.append(record)
                 self._samples[key] += 1
-            if (name, port.name) in self._watched:
-                array = wire.decode(description.outputs[port.name], port.payload)
-                self.latest[(name, port.name)] = array
+            if key in self._watched:
+                array = sample.array()
+                self.latest[key] = array
                 for observer in self.observers:
-                    observer(name, port.name, stamp, array)
+                    observer(name, port, stamp, array)
 
     def _recorded_signals(self) -> dict[tuple[str, str], int]:
         """Outputs the recording holds -> write every n-th sample (scenario ``record``)."""
@@ -625,27 +642,28 @@ class Orchestrator:
         ]
         return {(r.component, r.variable) for r in refs if r is not None}
 
-    def _inputs_for(self, consumer: str, t_ns: int) -> list[wire.Port]:
-        """Every input of ``consumer`` at time t: connected ones from their producer's history
-        (at t - delay), the others from their start value."""
-        ports = []
+    def _inputs_for(self, consumer: str, t_ns: int) -> list[tuple[str, str, Sample]]:
+        """Every input of ``consumer`` at time t as (input name, wire schema, sample):
+        connected ones from their producer's history (at t - delay), the others from their
+        start value."""
+        inputs = []
         for name, schema, connection in self._input_plan[consumer]:
-            payload = None
+            sample = None
             if connection is not None:
                 source = connection.source
                 history = self.history[(source.component, source.variable)]
-                payload = history.at(t_ns - connection.delay_ns)
-            if payload is None:
-                payload = self._fallbacks.get((consumer, name))
-            if payload is None:
+                sample = history.at(t_ns - connection.delay_ns)
+            if sample is None:
+                sample = self._fallbacks.get((consumer, name))
+            if sample is None:
                 raise ComponentFault(
                     consumer,
                     f"input {consumer}.{name} has no value at t = {t_ns / 1e9:.3f} s (its producer "
                     f"{connection.source if connection else '-'} has not produced one yet): "
                     "give the input a start value",
                 )
-            ports.append(wire.Port(name=name, schema=schema, payload=payload))
-        return ports
+            inputs.append((name, schema, sample))
+        return inputs
 
     def _take_external_arrivals(self, t_ns: int) -> None:
         """Store what the external components published since the last tick (their own stamps;
@@ -660,7 +678,7 @@ class Orchestrator:
                 _, stamp = wire.decode_checked(variable, payload)
             except Exception:
                 continue
-            self._store(name, [wire.Port(name=output, payload=payload)], t_ns, stamp)
+            self._store(name, [Sample(variable, stamp, payload=payload)], t_ns)
 
     def step_tick(self, t_ns: int) -> None:
         """Step every component due at ``t_ns``, wave by wave. The tick is atomic in the
@@ -669,9 +687,8 @@ class Orchestrator:
         self._tick_records = []
         try:
             self._step_waves(t_ns)
-            if self.recorder is not None:
-                for record in self._tick_records:
-                    self.recorder.write(*record)
+            if self.recorder is not None and self._tick_records:
+                self.recorder.write_many(self._tick_records)
         finally:
             self._tick_records = None
 
@@ -684,17 +701,29 @@ class Orchestrator:
         if waves is None:  # the due sets repeat with the periods' least common multiple
             waves = self._waves[due] = self.plan.waves(list(due))
         for wave in waves:
-            requests = {}
-            for name in wave:
-                request = wire.StepRequest(t_ns=t_ns, dt_ns=self.plan.periods_ns[name])
-                request.inputs.extend(self._inputs_for(name, t_ns))
-                requests[name] = request
-            replies = self._call("step", requests, self.scenario.step_timeout_s, t_ns)
+            outputs = self._step_wave(wave, t_ns)
             for name in wave:  # fixed order: deterministic recording
-                period = self.plan.periods_ns[name]
-                feedthrough = self.plan.descriptions[name].feedthrough
-                self._store(name, replies[name], t_ns, t_ns if feedthrough else t_ns + period)
+                self._store(name, outputs[name], t_ns)
                 self.steps[name] += 1
+
+    def _step_wave(self, wave: list[str], t_ns: int) -> dict[str, list[Sample]]:
+        """Step the components of one wave (independent of each other) at ``t_ns``: one signed
+        query each, sent at once, then every reply; their output samples."""
+        requests = {}
+        for name in wave:
+            request = wire.StepRequest(t_ns=t_ns, dt_ns=self.plan.periods_ns[name])
+            for input_name, schema, sample in self._inputs_for(name, t_ns):
+                request.inputs.append(
+                    wire.Port(name=input_name, schema=schema, payload=sample.payload())
+                )
+            requests[name] = request
+        replies = self._call("step", requests, self.scenario.step_timeout_s, t_ns)
+        outputs = {}
+        for name in wave:
+            period = self.plan.periods_ns[name]
+            stamp = t_ns if self.plan.descriptions[name].feedthrough else t_ns + period
+            outputs[name] = self._samples_of(name, replies[name], stamp)
+        return outputs
 
     def run_loop(self, stop_check: Callable[[int], tuple[str, str] | None]) -> tuple[str, str, int]:
         tick = self.plan.tick_ns

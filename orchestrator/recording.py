@@ -7,8 +7,9 @@ One channel per component output, topic ``/<component>/<variable>``, message enc
 scenario text, the run settings and every component description, so a recording explains itself.
 Foxglove opens the file as it is.
 
-Writing (and zstd compression) happens on a background thread fed in call order, so the file
-is the same as if written inline while the lockstep loop does not wait for the compressor.
+Writing (encoding a sample that came as an array, and zstd compression) happens on a background
+thread fed in call order, so the file is the same as if written inline while the lockstep loop
+does not wait for the compressor.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from mcap.writer import CompressionType, Writer
 
 from components import wire
 from components.protocol import ComponentDescription
+from components.samples import Sample
 
 
 def topic(component: str, variable: str) -> str:
@@ -75,7 +77,7 @@ class Recorder:
                 )
         self._closed = False
         self._error: BaseException | None = None
-        self._pending: queue.Queue = queue.Queue(maxsize=4096)
+        self._pending: queue.Queue = queue.Queue(maxsize=512)  # ticks
         self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
         self._thread.start()
 
@@ -90,14 +92,16 @@ class Recorder:
                 if item[0] == "metadata":
                     self._writer.add_metadata(item[1], item[2])
                 else:
-                    _, channel, log_time, data, publish_time, sequence = item
-                    self._writer.add_message(
-                        channel,
-                        log_time=log_time,
-                        data=data,
-                        publish_time=publish_time,
-                        sequence=sequence,
-                    )
+                    for channel, log_time, data, publish_time, sequence in item[1]:
+                        if isinstance(data, Sample):  # encoded here, off the lockstep loop
+                            data = data.payload()
+                        self._writer.add_message(
+                            channel,
+                            log_time=log_time,
+                            data=data,
+                            publish_time=publish_time,
+                            sequence=sequence,
+                        )
             except BaseException as error:  # raised in the caller's thread, see _check
                 self._error = error
 
@@ -110,21 +114,35 @@ class Recorder:
         self._pending.put(("metadata", name, dict(data)))
 
     def write(
-        self, component: str, variable: str, payload: bytes, log_time_ns: int, publish_time_ns: int
+        self,
+        component: str,
+        variable: str,
+        payload: bytes | Sample,
+        log_time_ns: int,
+        publish_time_ns: int,
     ) -> None:
+        """Queue one message: its bytes, or a :class:`~components.samples.Sample` that the
+        writer thread encodes."""
+        self.write_many([(component, variable, payload, log_time_ns, publish_time_ns)])
+
+    def write_many(self, records: list[tuple[str, str, bytes | Sample, int, int]]) -> None:
+        """Queue messages (component, variable, payload, log time, publish time) in this
+        order, as one item (a tick's samples)."""
         self._check()
-        self._sequence += 1
-        self.message_count += 1
-        self._pending.put(
-            (
-                "message",
-                self._channels[(component, variable)],
-                int(log_time_ns),
-                payload,
-                int(publish_time_ns),
-                self._sequence,
+        batch = []
+        for component, variable, payload, log_time_ns, publish_time_ns in records:
+            self._sequence += 1
+            batch.append(
+                (
+                    self._channels[(component, variable)],
+                    int(log_time_ns),
+                    payload,
+                    int(publish_time_ns),
+                    self._sequence,
+                )
             )
-        )
+        self.message_count += len(batch)
+        self._pending.put(("messages", batch))
 
     def close(self) -> None:
         """Write everything still queued, finish the file (index, summary) and close it."""

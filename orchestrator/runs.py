@@ -23,6 +23,7 @@ def run_scenario(
     realtime_speed: float | None = None,
     external: list[str] | None = None,
     live=None,
+    parallel: bool = False,
 ) -> dict:
     """Run ``plan``; always writes the summary (also after a fault, then re-raises).
 
@@ -33,7 +34,9 @@ def run_scenario(
 
     ``execution``: ``"bus"`` (a process per component, Zenoh) or ``"in_process"`` (direct
     calls, :mod:`orchestrator.in_process`); None = the scenario's ``execution``. Both write
-    the same recording bytes for the same scenario and seed.
+    the same recording bytes for the same scenario and seed. ``parallel`` (in-process): step
+    a wave's components at once, each on its own thread, instead of one after the other on
+    this thread (same recording).
     """
     out_dir = Path(out_dir)
     metrics = RunMetrics(plan.scenario)
@@ -53,6 +56,8 @@ def run_scenario(
         options.update(listen=listen, connect=connect, external=external, zenoh_config=zenoh_config)
     elif external or zenoh_config:
         raise ValueError("external components and a zenoh config need the bus (not --in-process)")
+    else:
+        options["parallel"] = parallel
     orchestrator = engines[execution](plan, out_dir, **options)
     fault = None
     try:

@@ -19,9 +19,9 @@ SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cy
 MS = 1_000_000
 
 
-def run(out, stop_time, seed=None, execution=None):
+def run(out, stop_time, seed=None, execution=None, parallel=False):
     scenario = load_scenario(SINGLE_CYLINDER, [f"stop_time={stop_time}"], seed)
-    return run_scenario(check(scenario), out, execution=execution)
+    return run_scenario(check(scenario), out, execution=execution, parallel=parallel)
 
 
 #: MCAP records that hold file offsets (they move with the metadata's length) or a CRC
@@ -95,11 +95,15 @@ def test_same_seed_same_bytes_through_the_whole_loop(tmp_path):
 
 
 def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path):
+    """Bus, in-process serial (the default) and in-process with a wave's components on their
+    own threads at once: one recording."""
     bus_summary = run(tmp_path / "bus", 1.0, seed=3)
     local_summary = run(tmp_path / "local", 1.0, seed=3, execution="in_process")
-    assert local_summary["steps"] == bus_summary["steps"]
+    threads_summary = run(tmp_path / "threads", 1.0, seed=3, execution="in_process", parallel=True)
+    assert local_summary["steps"] == bus_summary["steps"] == threads_summary["steps"]
     bus_records = mcap_records(tmp_path / "bus" / "recording.mcap")
     local_records = mcap_records(tmp_path / "local" / "recording.mcap")
+    assert mcap_records(tmp_path / "threads" / "recording.mcap") == local_records
     kinds = [r[0] for r in bus_records]
     assert kinds.count("Message") > 1000
     metadata_names = [r[1] if r[1] == "run" else dict(r[1])["name"] for r in bus_records
