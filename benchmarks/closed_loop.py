@@ -6,10 +6,12 @@ process over Zenoh and once with every component in this process (``--in-process
 real-time factor is simulated time / wall time of the stepping loop (start-up and the summary
 are left out and printed separately). Bus: each process's CPU seconds during the loop (from
 /proc). In-process: the wall seconds inside each component's calls. Both runs must record the
-same messages (checked).
+same messages (checked). In-process, each component's in-loop cost per simulated second is
+split into its model's own ``step`` and the adapter around it (outputs checked and made samples).
 
     python benchmarks/closed_loop.py     # last lines: RESULT closed_loop_real_time_factor=...
                                          #             RESULT in_process_real_time_factor=...
+                                         #             RESULT bus_over_in_process=...
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchmarks import dynamics as dynamics_benchmark  # noqa: E402
 from orchestrator.engine import Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
 from orchestrator.in_process import InProcessOrchestrator  # noqa: E402
@@ -56,6 +59,7 @@ def run(execution: str, out: Path) -> dict:
     try:
         orchestrator.start()
         ready = time.perf_counter()
+        calls_before = dict(getattr(orchestrator, "call_seconds", {}))  # less the set-up calls
         cpu_before = {n: process_cpu_seconds(p.pid) for n, p in orchestrator.processes.items()}
         own_before = own_cpu_seconds()
         outcome, _, end_ns = orchestrator.run_loop(lambda t: metrics.verdict(orchestrator.latest))
@@ -74,7 +78,11 @@ def run(execution: str, out: Path) -> dict:
         "startup_s": ready - started,
         "loop_s": loop_s,
         "cpu": cpu,
-        "calls": getattr(orchestrator, "call_seconds", {}),
+        "calls": {
+            n: s - calls_before.get(n, 0.0)
+            for n, s in getattr(orchestrator, "call_seconds", {}).items()
+        },
+        "models": getattr(orchestrator, "model_seconds", {}),
     }
 
 
@@ -96,6 +104,13 @@ def report(name: str, result: dict) -> float:
         )
         rest = result["loop_s"] - sum(result["calls"].values())
         print(f"  wall seconds inside component calls: {calls}; engine + recording {rest:.2f} s")
+        print("  in-loop cost per simulated second: call (model + adapter) / model's own step:")
+        for name, seconds in sorted(result["calls"].items(), key=lambda i: -i[1]):
+            model = result["models"].get(name, 0.0)
+            print(
+                f"    {name:10s} {seconds / result['sim_s'] * 1e3:7.1f} ms / "
+                f"{model / result['sim_s'] * 1e3:7.1f} ms  (x {seconds / max(model, 1e-9):.2f})"
+            )
     return factor
 
 
@@ -113,8 +128,15 @@ def main() -> None:
     print(f"in-process / bus speed: {local_factor / bus_factor:.2f}; same messages: {same}")
     if not same:
         raise SystemExit("the two runs recorded different messages")
+    walking, _ = dynamics_benchmark.real_time_factor("walking")
+    print(
+        f"standalone (benchmarks/dynamics.py, walking-like pattern, physics only): dynamics "
+        f"{1e3 / walking:.1f} ms per simulated second; walknet, vision and the renderer: "
+        "benchmarks/walknet.py, vision.py, renderer.py (other inputs than the loop's)"
+    )
     print(f"RESULT closed_loop_real_time_factor={bus_factor:.2f}")
     print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
+    print(f"RESULT bus_over_in_process={bus_factor / local_factor:.2f}")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import os
 import signal
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Mapping
 from typing import Any
@@ -44,6 +45,8 @@ class ComponentHost:
         self.component: Component | None = None
         self.description: ComponentDescription | None = None
         self.parameters: dict[str, Any] = {}
+        #: wall seconds inside the model's own ``step`` (the rest of a call is this adapter)
+        self.model_seconds = 0.0
 
     def describe(self, parameters: Mapping[str, Any]) -> ComponentDescription:
         return self.component_class.describe(parameters)
@@ -65,7 +68,9 @@ class ComponentHost:
         (feedthrough) or ``t_ns + dt_ns``. No encoding: a sample is encoded where it is
         recorded or published."""
         assert self.component is not None and self.description is not None, "setup first"
+        started = time.perf_counter()
         outputs = self.component.step(int(t_ns), int(dt_ns), inputs)
+        self.model_seconds += time.perf_counter() - started
         stamp = t_ns if self.description.feedthrough else t_ns + dt_ns
         return self.output_samples(outputs, int(stamp), partial=False)
 

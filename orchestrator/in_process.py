@@ -55,6 +55,8 @@ class InProcessOrchestrator(Orchestrator):
         self._threads: dict[str, ThreadPoolExecutor] = {}
         #: wall seconds spent in each component's life-cycle calls (model + adapter)
         self.call_seconds: dict[str, float] = dict.fromkeys(plan.descriptions, 0.0)
+        #: of those, the seconds inside each model's own step (filled in at shutdown)
+        self.model_seconds: dict[str, float] = {}
 
     def start(self) -> None:
         self._open_outputs()
@@ -143,6 +145,7 @@ class InProcessOrchestrator(Orchestrator):
                 except Exception as error:  # one failing terminate must not leak the others
                     print(f"warning: {name}.terminate failed: {_one_line(error)}")
         finally:
+            self.model_seconds = {name: host.model_seconds for name, host in self.hosts.items()}
             for thread in self._threads.values():
                 thread.shutdown(wait=True)
             self._threads.clear()

@@ -6,7 +6,7 @@ import pytest
 
 from components import wire
 from components.examples.component import Signals
-from components.protocol import Causality, ComponentDescription, Component, Variable
+from components.protocol import Causality, Component, ComponentDescription, Variable
 from components.runner import ComponentHost
 from components.samples import Sample
 
