@@ -656,13 +656,18 @@ def collision_anatomy(run_dir: Path) -> dict:
     surface then, the simulated time and path. From the run's summary and recording alone."""
     import json
 
-    from components.world import world_from_dict
+    from components.problems import ProblemsError
+    from components.world import parse_world
     from orchestrator.recording import read_metadata, read_signals
 
     summary = json.loads((run_dir / "summary.json").read_text())
     recording = run_dir / "recording.mcap"
-    resolved = json.loads(read_metadata(recording)["scenario"]["resolved"])
-    world = world_from_dict(resolved["world"])
+    scenario = read_metadata(recording)["scenario"]
+    resolved = json.loads(scenario["resolved"])
+    # meshes (the forest's trunks) are named relative to the scenario's folder
+    world, problems = parse_world(resolved["world"], base_dir=Path(scenario["file"]).parent)
+    if problems:
+        raise ProblemsError(problems)
     signals = read_signals(recording, ["/vision/phase", "/dynamics/camera_pose"])
     name = summary.get("nearest_obstacle")
     cylinder = next((c for c in world.cylinders if c.name == name), None)
