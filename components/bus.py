@@ -68,6 +68,11 @@ def session_config(
         "listen": {"endpoints": list(listen)},
         "connect": {"endpoints": list(connect)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": True}},
+        # large puts, queries and replies (> 3 kB) between processes on one host go through
+        # a shared-memory pool instead of the socket: 0.57 x the round trip of a 320 kB
+        # camera frame, 0.33 x at 640 kB (benchmarks/shared_memory.py); Zenoh's default,
+        # made explicit; across hosts the link carries the bytes as before
+        "transport/shared_memory/enabled": True,
     }
     config = read_zenoh_config(config_file) if config_file else zenoh.Config()
     for key, value in settings.items():

@@ -245,6 +245,17 @@ class Component(abc.ABC):
             if name in parameters and parameters[name] not in allowed
         ]
 
+    @classmethod
+    def checked_parameters(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
+        """The set-up steps every component shares: ``parameters`` with the defaults filled in
+        and the types coerced (:func:`resolve_parameters`), checked as ``hector validate``
+        checks them (:meth:`check_parameters`); one ValueError naming every problem."""
+        values = resolve_parameters(cls.describe(parameters), parameters)
+        problems = cls.check_parameters(values)
+        if problems:
+            raise ValueError(f"{cls.describe(values).name}: " + "; ".join(problems))
+        return values
+
     #: String parameters that take one of a few values: name -> the values. ``hector validate``
     #: checks them (``orchestrator.graph.check``) and the scenario schema lists them as an enum.
     PARAMETER_CHOICES: ClassVar[Mapping[str, tuple[str, ...]]] = {}

@@ -3,8 +3,9 @@
 ``python -m components.<name> --run-id R --name N --connect tcp/127.0.0.1:PORT`` (what the
 orchestrator starts) opens a peer session, declares a liveliness token, and answers the
 orchestrator's life-cycle queries (describe, setup, step, terminate) in order on its main thread.
-Each output of each step is also published on ``hector/<run_id>/<name>/<variable>`` for live
-observers (a viewer, a real robot's bridge). The process exits after ``terminate``, when the
+Each output of each step is published on ``hector/<run_id>/<name>/<variable>`` (before the
+reply, stamped in the attachment): consumers take large samples from there (the data plane,
+:class:`DataPlane`), and live observers (a viewer, a real robot's bridge) may subscribe. The process exits after ``terminate``, when the
 orchestrator's liveliness token disappears, or when its parent dies.
 
 Only the run's own orchestrator steers it: a query must carry a tag made with the run's key
@@ -32,7 +33,7 @@ import zenoh
 
 from components import auth, bus, wire
 from components.protocol import Component, ComponentDescription, coerce, resolve_parameters
-from components.samples import Sample
+from components.samples import Sample, SampleStore, attachment_stamp, stamp_attachment
 from components.world import world_from_dict
 
 
@@ -152,6 +153,146 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
         os.kill(os.getpid(), sig)
 
 
+#: how long a component waits for an input sample to arrive by its subscription before it
+#: asks the producer's cache for it, and how long in all before the step fails
+INPUT_WAIT_S = 1.0
+INPUT_DEADLINE_S = 30.0
+#: samples of each output a producer keeps to answer a consumer that missed a publication
+CACHE_SAMPLES = 8
+
+
+class DataPlane:
+    """A served component's side of the data plane: its outputs go on its output keys (before
+    the reply, stamped in the attachment), its inputs come from its producers' keys; the
+    orchestrator's step query only names the stamps. Without ``data_plane`` in the set-up
+    request (an older orchestrator, the replay), every value travels in the control messages
+    as before."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, name: str):
+        self.session = session
+        self.run_id = run_id
+        self.name = name
+        self.enabled = False
+        self.store = SampleStore()
+        self.publishers: dict[str, zenoh.Publisher] = {}
+        self.reply_outputs: set[str] = set()
+        self._declared: list = []  # subscribers and queryables, undeclared at close
+        #: output -> its last published samples {stamp: bytes}, for :meth:`_answer_cache`
+        self._cache: dict[str, dict[int, bytes]] = {}
+        self._cache_lock = threading.Lock()
+
+    def setup(self, request: wire.SetupRequest, outputs) -> None:
+        """Declare a publisher per output (and its cache's queryable) and, with the data
+        plane, a subscriber per input source."""
+        self.enabled = bool(request.data_plane)
+        for variable in outputs:
+            key = bus.output_key(self.run_id, self.name, variable)
+            # consumers and the recorder need every sample: block rather than drop when the
+            # link is congested (zenoh's default for a put is to drop)
+            congestion = zenoh.CongestionControl.BLOCK if self.enabled else None
+            self.publishers[variable] = (
+                self.session.declare_publisher(key, congestion_control=congestion)
+                if congestion is not None
+                else self.session.declare_publisher(key)
+            )
+        if not self.enabled:
+            return
+        self.reply_outputs = set(request.reply_outputs)
+        for variable in outputs:
+            self._cache[variable] = {}
+            self._declared.append(
+                self.session.declare_queryable(
+                    bus.output_key(self.run_id, self.name, variable) + "/_cache",
+                    lambda query, v=variable: self._answer_cache(v, query),
+                )
+            )
+        for key in sorted({source.key for source in request.input_sources}):
+            self._declared.append(
+                self.session.declare_subscriber(key, lambda sample, k=key: self._arrived(k, sample))
+            )
+
+    def _arrived(self, key: str, sample: zenoh.Sample) -> None:
+        attachment = sample.attachment
+        stamp = attachment_stamp(attachment.to_bytes() if attachment is not None else None)
+        if stamp is not None:  # a sample without our stamp is not one of the run's outputs
+            self.store.put(key, stamp, sample.payload.to_bytes())
+
+    def _answer_cache(self, variable: str, query: zenoh.Query) -> None:
+        try:
+            stamp = int(dict(query.parameters).get("stamp", ""))
+        except ValueError:
+            return
+        with self._cache_lock:
+            payload = self._cache.get(variable, {}).get(stamp)
+        if payload is not None:
+            query.reply(query.key_expr, payload, attachment=stamp_attachment(stamp))
+
+    def inputs(self, request: wire.StepRequest, description: ComponentDescription) -> dict:
+        """The step's input arrays: carried in the request, or taken by key and stamp from
+        the subscription (then, if it missed the publication, from the producer's cache)."""
+        declared = description.inputs
+        inputs = {}
+        oldest: dict[str, int] = {}
+        for port in request.inputs:
+            variable = declared[port.name]
+            if port.source:
+                payload = self._take(port.source, port.stamp_ns)
+                oldest[port.source] = min(oldest.get(port.source, port.stamp_ns), port.stamp_ns)
+            else:
+                payload = port.payload
+            inputs[port.name] = Sample(variable, port.stamp_ns, payload=payload).array()
+        for key, stamp in oldest.items():  # stamps only grow: the older ones are not needed
+            self.store.forget_before(key, stamp)
+        return inputs
+
+    def _take(self, key: str, stamp: int) -> bytes:
+        try:
+            return self.store.take(key, stamp, INPUT_WAIT_S, forget_older=False)
+        except TimeoutError:
+            pass
+        for reply in self.session.get(f"{key}/_cache?stamp={stamp}", timeout=INPUT_WAIT_S):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+        return self.store.take(key, stamp, INPUT_DEADLINE_S - 2 * INPUT_WAIT_S, False)
+
+    def publish(self, samples: list[Sample]) -> None:
+        """Put every output sample on its key, stamped (data plane: kept in the cache too)."""
+        for sample in samples:
+            publisher = self.publishers.get(sample.name)
+            if publisher is None:
+                continue
+            payload = sample.payload()
+            if self.enabled:
+                with self._cache_lock:
+                    cache = self._cache[sample.name]
+                    cache[sample.stamp] = payload
+                    while len(cache) > CACHE_SAMPLES:
+                        del cache[min(cache)]
+            publisher.put(payload, attachment=stamp_attachment(sample.stamp))
+
+    def reply_ports(self, samples: list[Sample]) -> list[wire.Port]:
+        """The reply's ports: every output's bytes without the data plane; with it, the bytes
+        of the outputs the orchestrator asked for, the others by stamp only."""
+        ports = []
+        for sample in samples:
+            if not self.enabled or sample.name in self.reply_outputs:
+                port = sample.port()
+            else:
+                port = wire.Port(name=sample.name, schema=wire.schema_name(sample.variable))
+            port.stamp_ns = sample.stamp
+            ports.append(port)
+        return ports
+
+    def close(self) -> None:
+        for declared in self._declared + list(self.publishers.values()):
+            try:
+                declared.undeclare()
+            except Exception:  # the session may be closing already
+                pass
+        self._declared.clear()
+        self.publishers.clear()
+
+
 def serve(
     component_class: type[Component],
     run_id: str,
@@ -183,7 +324,7 @@ def serve(
 
     watcher = session.liveliness().declare_subscriber(bus.orchestrator_key(run_id), on_orchestrator)
     token = session.liveliness().declare_token(bus.alive_key(run_id, name))
-    publishers: dict[str, zenoh.Publisher] = {}
+    data = DataPlane(session, run_id, name)
     last_sequence = 0
     ignored: dict[str, int] = {}  # operation -> queries without the run's key
     try:
@@ -209,14 +350,18 @@ def serve(
             reply = wire.Reply(ok=True)
             try:
                 if op == "step":
-                    ports = host.step(wire.StepRequest.FromString(payload))
-                    reply.outputs.extend(ports)
+                    request = wire.StepRequest.FromString(payload)
+                    assert host.description is not None, "setup first"
+                    inputs = data.inputs(request, host.description)
+                    samples = host.step_samples(request.t_ns, request.dt_ns, inputs)
+                    data.publish(samples)  # before the reply: the consumers are asked next
+                    reply.outputs.extend(data.reply_ports(samples))
                 elif op == "setup":
-                    reply.outputs.extend(host.setup(wire.SetupRequest.FromString(payload)))
-                    for variable in host.description.outputs:
-                        publishers[variable] = session.declare_publisher(
-                            bus.output_key(run_id, name, variable)
-                        )
+                    request = wire.SetupRequest.FromString(payload)
+                    samples = host.setup_samples(request)
+                    data.setup(request, host.description.outputs)
+                    data.publish(samples)
+                    reply.outputs.extend(sample.port() for sample in samples)  # all bytes
                 elif op == "describe":
                     given = json.loads(payload.decode() or "{}")
                     reply.description_json = json.dumps(host.describe(given).to_dict())
@@ -235,11 +380,6 @@ def serve(
                 attachment=key.sign_reply(run_id, name, op, sequence, answer),
             )
             query.drop()
-            if reply.ok:
-                for port in reply.outputs:
-                    publisher = publishers.get(port.name)
-                    if publisher is not None:
-                        publisher.put(port.payload)
             if op == "terminate":
                 return 0
     finally:
@@ -247,6 +387,7 @@ def serve(
             counts = ", ".join(f"{op} {count}" for op, count in sorted(ignored.items()))
             print(f"{name}: ignored queries from outside the run: {counts}", file=sys.stderr)
         host.terminate()
+        data.close()
         token.undeclare()
         watcher.undeclare()
         control.undeclare()

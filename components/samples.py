@@ -15,6 +15,9 @@ writes into its input would change what the others (and the recording) see; it g
 
 from __future__ import annotations
 
+import threading
+import time
+
 import numpy as np
 
 from components import wire
@@ -72,3 +75,64 @@ class Sample:
         return wire.Port(
             name=self.variable.name, schema=wire.schema_name(self.variable), payload=self.payload()
         )
+
+
+def stamp_attachment(stamp: int) -> bytes:
+    """A published sample's attachment: its simulated time [ns], int64 little-endian."""
+    return int(stamp).to_bytes(8, "little", signed=True)
+
+
+def attachment_stamp(attachment: bytes | None) -> int | None:
+    """The sample time in a published sample's attachment (None if it carries none)."""
+    if attachment is None or len(attachment) != 8:
+        return None
+    return int.from_bytes(attachment, "little", signed=True)
+
+
+class SampleStore:
+    """Bytes of published samples by (key, stamp), filled by subscriber callbacks (any thread)
+    and taken by whoever needs a named sample: a component its inputs, the recorder what it
+    records. :meth:`take` waits (bounded) for a sample that has not arrived yet."""
+
+    def __init__(self) -> None:
+        self._samples: dict[str, dict[int, bytes]] = {}
+        self._arrived = threading.Condition()
+
+    def put(self, key: str, stamp: int, payload: bytes) -> None:
+        with self._arrived:
+            self._samples.setdefault(key, {})[int(stamp)] = payload
+            self._arrived.notify_all()
+
+    def take(self, key: str, stamp: int, timeout_s: float, forget_older: bool = True) -> bytes:
+        """The bytes of ``key``'s sample at ``stamp``, waiting up to ``timeout_s`` for it;
+        ``forget_older`` drops the key's earlier samples (a consumer asks for its inputs' stamps
+        in time order). TimeoutError names the sample if it does not come."""
+        deadline = time.monotonic() + timeout_s
+        with self._arrived:
+            while True:
+                samples = self._samples.get(key)
+                if samples is not None and stamp in samples:
+                    payload = samples[stamp]
+                    if forget_older:
+                        for older in [s for s in samples if s < stamp]:
+                            del samples[older]
+                    return payload
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(
+                        f"the sample of {key} at t = {stamp / 1e9:.3f} s did not arrive within "
+                        f"{timeout_s:g} s"
+                    )
+                self._arrived.wait(left)
+
+    def forget_before(self, key: str, stamp: int) -> None:
+        """Drop ``key``'s samples older than ``stamp`` (no one will ask for them)."""
+        with self._arrived:
+            samples = self._samples.get(key)
+            if samples:
+                for older in [s for s in samples if s < stamp]:
+                    del samples[older]
+
+    def __len__(self) -> int:
+        with self._arrived:
+            return sum(len(samples) for samples in self._samples.values())

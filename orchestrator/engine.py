@@ -34,7 +34,7 @@ import zenoh
 
 from components import auth, bus, wire
 from components.runner import PARENT_PID_ENV
-from components.samples import Sample
+from components.samples import Sample, SampleStore, attachment_stamp
 from orchestrator.environment import software_environment
 from orchestrator.graph import Plan
 from orchestrator.recording import Recorder
@@ -121,6 +121,40 @@ class History:
         if index > 0:
             del self.stamps[:index]
             del self.payloads[:index]
+
+
+#: an output at least this big [bytes] (and every image) goes from producer to consumer on
+#: its key only (the data plane); smaller ones travel in the replies and step queries
+LARGE_BYTES = 16384
+
+
+def is_large(variable) -> bool:
+    """Whether samples of ``variable`` take the data plane (see :data:`LARGE_BYTES`)."""
+    size = int(np.prod(variable.shape, dtype=np.int64)) * np.dtype(variable.dtype).itemsize
+    return variable.kind == "image" or size >= LARGE_BYTES
+
+
+#: how long the recorder waits for a published sample of a completed tick to arrive
+RECORD_WAIT_S = 10.0
+
+
+class Published:
+    """An output sample that went from its producer onto the bus, not through the
+    orchestrator (the data plane): its variable, stamp and key. Its bytes, where the
+    orchestrator needs them (the recorder), come from its own subscription to the key."""
+
+    __slots__ = ("variable", "stamp", "key", "store")
+
+    def __init__(self, variable, stamp: int, key: str, store: SampleStore):
+        self.variable, self.stamp, self.key, self.store = variable, int(stamp), key, store
+
+    @property
+    def name(self) -> str:
+        return self.variable.name
+
+    def payload(self) -> bytes:
+        """The sample's bytes, as published (waits up to :data:`RECORD_WAIT_S` for them)."""
+        return self.store.take(self.key, self.stamp, RECORD_WAIT_S)
 
 
 def world_to_json(scenario) -> str:
@@ -250,6 +284,11 @@ class Orchestrator:
         self._tick_records: list[tuple] | None = None
         self._waves: dict[tuple[str, ...], list[list[str]]] = {}  # due set -> waves
         self._recorded = self._recorded_signals()
+        #: data plane: outputs whose bytes the replies carry; the published samples the
+        #: recorder takes (fed by its subscriptions to the other recorded outputs)
+        self._replied: set[tuple[str, str]] = set()
+        self.published = SampleStore()
+        self._record_subscribers: list = []
         self._samples: dict[tuple[str, str], int] = dict.fromkeys(self._recorded, 0)
 
     # ------------------------------------------------------------------ start-up
@@ -378,6 +417,7 @@ class Orchestrator:
             for name in self.plan.descriptions
             if name not in self.external
         }
+        self._add_data_plane(requests)
         replies = self._setup_components(requests, deadline)
         self.history: dict[tuple[str, str], History] = {}
         keep = {}
@@ -396,6 +436,57 @@ class Orchestrator:
             for name, sample in start_samples(self.plan, consumer).items()
         }
 
+    #: the bus path moves samples producer -> consumer on the output keys (False: through the
+    #: control messages, as the in-process path's direct calls do with arrays)
+    data_plane = True
+
+    def _add_data_plane(self, requests: dict[str, wire.SetupRequest]) -> None:
+        """Tell every component where its inputs are published and which outputs' bytes its
+        replies carry: every small output (a message of its own per sample would cost more
+        than its bytes in the reply), the watched signals (stop conditions, the robot's poses
+        and contact), and every output while the live view shows them. The large ones
+        (images, arrays over :data:`LARGE_BYTES`) go from producer to consumer on their keys
+        only; the recorder subscribes to those it records."""
+        if not self.data_plane:
+            return
+        wanted = set(self._watched)
+        for name, description in self.plan.descriptions.items():
+            for output, variable in description.outputs.items():
+                if self.live is not None or not is_large(variable):
+                    wanted.add((name, output))
+        self._replied = wanted
+        for name, request in requests.items():
+            request.data_plane = True
+            request.reply_outputs.extend(sorted(o for n, o in wanted if n == name))
+            for connection in self.plan.inputs_by_consumer[name]:
+                source = connection.source
+                if source.component in self.external:
+                    continue  # the orchestrator hands those on (their stamps are their own)
+                request.input_sources.add(
+                    input=connection.target.variable,
+                    key=bus.output_key(self.run_id, source.component, source.variable),
+                )
+        subscribed = (
+            sorted(
+                key for key in self._recorded if key not in wanted and key[0] not in self.external
+            )
+            if self.recorder is not None
+            else []
+        )
+        for component, output in subscribed:
+            key = bus.output_key(self.run_id, component, output)
+            self._record_subscribers.append(
+                self.session.declare_subscriber(
+                    key, lambda sample, k=key: self._published_arrived(k, sample)
+                )
+            )
+
+    def _published_arrived(self, key: str, sample: zenoh.Sample) -> None:
+        attachment = sample.attachment
+        stamp = attachment_stamp(attachment.to_bytes() if attachment is not None else None)
+        if stamp is not None:
+            self.published.put(key, stamp, sample.payload.to_bytes())
+
     def _setup_components(
         self, requests: dict[str, wire.SetupRequest], deadline: float
     ) -> dict[str, list[Sample]]:
@@ -406,10 +497,19 @@ class Orchestrator:
         )
         return {name: self._samples_of(name, ports, 0) for name, ports in replies.items()}
 
-    def _samples_of(self, name: str, ports: list[wire.Port], stamp: int) -> list[Sample]:
-        """A reply's output ports as samples stamped ``stamp`` (their bytes, not decoded)."""
+    def _samples_of(self, name: str, ports: list[wire.Port], stamp: int) -> list:
+        """A reply's output ports as samples stamped ``stamp``: their bytes (not decoded), or,
+        for a port without bytes, where the component published them (:class:`Published`)."""
         outputs = self.plan.descriptions[name].outputs
-        return [Sample(outputs[port.name], stamp, payload=port.payload) for port in ports]
+        samples = []
+        for port in ports:
+            variable = outputs[port.name]
+            if port.payload or (name, port.name) in self._replied:
+                samples.append(Sample(variable, stamp, payload=port.payload))
+            else:
+                key = bus.output_key(self.run_id, name, port.name)
+                samples.append(Published(variable, stamp, key, self.published))
+        return samples
 
     # ------------------------------------------------------------------ stepping
     def _watch_processes(self) -> None:
@@ -713,9 +813,13 @@ class Orchestrator:
         for name in wave:
             request = wire.StepRequest(t_ns=t_ns, dt_ns=self.plan.periods_ns[name])
             for input_name, schema, sample in self._inputs_for(name, t_ns):
-                request.inputs.append(
-                    wire.Port(name=input_name, schema=schema, payload=sample.payload())
-                )
+                if isinstance(sample, Published):  # the consumer takes it from the bus
+                    port = wire.Port(
+                        name=input_name, schema=schema, source=sample.key, stamp_ns=sample.stamp
+                    )
+                else:
+                    port = wire.Port(name=input_name, schema=schema, payload=sample.payload())
+                request.inputs.append(port)
             requests[name] = request
         replies = self._call("step", requests, self.scenario.step_timeout_s, t_ns)
         outputs = {}
@@ -785,21 +889,27 @@ class Orchestrator:
                 except subprocess.TimeoutExpired:
                     _signal_group(process, signal.SIGKILL)
                     process.wait()
-            if self.recorder is not None:
-                self.recorder.close()
-            if self.session is not None:
-                try:
-                    for subscriber in self._external_subscribers:
-                        subscriber.undeclare()
-                    self._external_subscribers.clear()
-                    for querier in self._queriers.values():
-                        querier.undeclare()
-                    self._queriers.clear()
-                    self._liveliness.undeclare()
-                    self._token.undeclare()
-                finally:
-                    self.session.close()
-                    self.session = None
+            try:
+                if self.recorder is not None:
+                    self.recorder.close()  # takes the last published samples: session still open
+            finally:
+                self._close_session()
+
+    def _close_session(self) -> None:
+        if self.session is not None:
+            try:
+                for subscriber in self._external_subscribers + self._record_subscribers:
+                    subscriber.undeclare()
+                self._external_subscribers.clear()
+                self._record_subscribers.clear()
+                for querier in self._queriers.values():
+                    querier.undeclare()
+                self._queriers.clear()
+                self._liveliness.undeclare()
+                self._token.undeclare()
+            finally:
+                self.session.close()
+                self.session = None
 
     def run(self, stop_check: Callable[[int], tuple[str, str] | None] | None = None) -> RunResult:
         started = time.monotonic()

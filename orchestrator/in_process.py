@@ -39,6 +39,7 @@ class InProcessOrchestrator(Orchestrator):
     short Python calls that convoy on the GIL), hence serial by default."""
 
     execution = "in_process"
+    data_plane = False  # values go producer -> consumer as arrays, in this process
 
     #: engine options that only mean something on the bus
     BUS_ONLY = ("listen", "connect", "external", "zenoh_config")

@@ -93,8 +93,8 @@ class Recorder:
                     self._writer.add_metadata(item[1], item[2])
                 else:
                     for channel, log_time, data, publish_time, sequence in item[1]:
-                        if isinstance(data, Sample):  # encoded here, off the lockstep loop
-                            data = data.payload()
+                        if not isinstance(data, bytes):  # a Sample encoded here, off the
+                            data = data.payload()  # loop, or a published one's bytes
                         self._writer.add_message(
                             channel,
                             log_time=log_time,

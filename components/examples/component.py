@@ -215,3 +215,22 @@ class Schedule(Component):
     def step(self, t_ns, dt_ns, inputs):
         index = int(np.searchsorted(self.times_ns, t_ns, side="right")) - 1
         return {"value": self.values[index]}
+
+
+class ImageSum(Component):
+    """Sums the pixels of a 4 x 6 ``uint16`` image (an image port takes the data plane on the
+    bus: from its producer straight to this component, not through the orchestrator)."""
+
+    @classmethod
+    def describe(cls, parameters=None) -> ComponentDescription:
+        return ComponentDescription(
+            "image_sum",
+            (
+                Variable("image", I, "uint16", (4, 6), start=0, kind="image"),
+                Variable("total", O, start=0.0),
+            ),
+            10_000_000,
+        )
+
+    def step(self, t_ns, dt_ns, inputs):
+        return {"total": float(inputs["image"].sum(dtype=np.int64))}

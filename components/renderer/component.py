@@ -20,7 +20,6 @@ from components.protocol import (
     Component,
     ComponentDescription,
     Variable,
-    resolve_parameters,
 )
 from components.renderer.engine import FISHEYE_PASSES, EngineOptions, FisheyeEngine
 from components.renderer.scene import SceneOptions, build_scene
@@ -144,8 +143,7 @@ class Renderer(Component):
         start_ns: int,
         world: Any = None,
     ) -> Mapping[str, Any] | None:
-        values = resolve_parameters(self.describe(parameters), parameters)
-        _validate(values)
+        values = self.checked_parameters(parameters)
         self.lens = EquisolidLens(values["width"], values["height"], values["fov_deg"])
         cache_setting = values["texture_cache"]
         if cache_setting.lower() == "none":
@@ -192,13 +190,6 @@ class Renderer(Component):
         if self.engine is not None:
             self.engine.release()
             self.engine = None
-
-
-def _validate(values: Mapping[str, Any]) -> None:
-    """Raise one ValueError naming every parameter out of range."""
-    problems = parameter_problems(values)
-    if problems:
-        raise ValueError("renderer: " + "; ".join(problems))
 
 
 def parameter_problems(values: Mapping[str, Any]) -> list[str]:

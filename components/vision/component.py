@@ -37,7 +37,6 @@ from components.protocol import (
     Component,
     ComponentDescription,
     Variable,
-    resolve_parameters,
 )
 from components.vision.controller import (
     AVERAGINGS,
@@ -322,10 +321,7 @@ class Vision(Component):
         start_ns: int,
         world: Any = None,
     ) -> Mapping[str, Any] | None:
-        p = resolve_parameters(self.describe(parameters), parameters)
-        choices = super().check_parameters(p)  # the string choices; _configs the ranges
-        if choices:
-            raise ValueError("; ".join(choices))
+        p = self.checked_parameters(parameters)  # the choices and the ranges (_configs)
         self.params = p
         configs = _configs(p)
         self.lens = configs.lens

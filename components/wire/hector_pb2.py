@@ -24,7 +24,7 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x0chector.proto\x12\x06hector\"Z\n\x06Tensor\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\r\n\x05\x64type\x18\x02 \x01(\t\x12\r\n\x05shape\x18\x03 \x03(\r\x12\x0e\n\x06values\x18\x04 \x03(\x01\x12\x0c\n\x04\x64\x61ta\x18\x05 \x01(\x0c\"5\n\x04Port\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x0e\n\x06schema\x18\x02 \x01(\t\x12\x0f\n\x07payload\x18\x03 \x01(\x0c\"~\n\x0cSetupRequest\x12\x0e\n\x06run_id\x18\x01 \x01(\t\x12\x0c\n\x04seed\x18\x02 \x01(\x03\x12\x10\n\x08start_ns\x18\x03 \x01(\x03\x12\x17\n\x0fparameters_json\x18\x04 \x01(\t\x12\x12\n\nworld_json\x18\x05 \x01(\t\x12\x11\n\tperiod_ns\x18\x06 \x01(\x03\"H\n\x0bStepRequest\x12\x0c\n\x04t_ns\x18\x01 \x01(\x03\x12\r\n\x05\x64t_ns\x18\x02 \x01(\x03\x12\x1c\n\x06inputs\x18\x03 \x03(\x0b\x32\x0c.hector.Port\"[\n\x05Reply\x12\n\n\x02ok\x18\x01 \x01(\x08\x12\r\n\x05\x65rror\x18\x02 \x01(\t\x12\x1d\n\x07outputs\x18\x03 \x03(\x0b\x32\x0c.hector.Port\x12\x18\n\x10\x64\x65scription_json\x18\x04 \x01(\tb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x0chector.proto\x12\x06hector\"Z\n\x06Tensor\x12\x14\n\x0ctimestamp_ns\x18\x01 \x01(\x03\x12\r\n\x05\x64type\x18\x02 \x01(\t\x12\r\n\x05shape\x18\x03 \x03(\r\x12\x0e\n\x06values\x18\x04 \x03(\x01\x12\x0c\n\x04\x64\x61ta\x18\x05 \x01(\x0c\"W\n\x04Port\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x0e\n\x06schema\x18\x02 \x01(\t\x12\x0f\n\x07payload\x18\x03 \x01(\x0c\x12\x10\n\x08stamp_ns\x18\x04 \x01(\x03\x12\x0e\n\x06source\x18\x05 \x01(\t\")\n\x0bInputSource\x12\r\n\x05input\x18\x01 \x01(\t\x12\x0b\n\x03key\x18\x02 \x01(\t\"\xd5\x01\n\x0cSetupRequest\x12\x0e\n\x06run_id\x18\x01 \x01(\t\x12\x0c\n\x04seed\x18\x02 \x01(\x03\x12\x10\n\x08start_ns\x18\x03 \x01(\x03\x12\x17\n\x0fparameters_json\x18\x04 \x01(\t\x12\x12\n\nworld_json\x18\x05 \x01(\t\x12\x11\n\tperiod_ns\x18\x06 \x01(\x03\x12*\n\rinput_sources\x18\x07 \x03(\x0b\x32\x13.hector.InputSource\x12\x15\n\rreply_outputs\x18\x08 \x03(\t\x12\x12\n\ndata_plane\x18\t \x01(\x08\"H\n\x0bStepRequest\x12\x0c\n\x04t_ns\x18\x01 \x01(\x03\x12\r\n\x05\x64t_ns\x18\x02 \x01(\x03\x12\x1c\n\x06inputs\x18\x03 \x03(\x0b\x32\x0c.hector.Port\"[\n\x05Reply\x12\n\n\x02ok\x18\x01 \x01(\x08\x12\r\n\x05\x65rror\x18\x02 \x01(\t\x12\x1d\n\x07outputs\x18\x03 \x03(\x0b\x32\x0c.hector.Port\x12\x18\n\x10\x64\x65scription_json\x18\x04 \x01(\tb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -34,11 +34,13 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_TENSOR']._serialized_start=24
   _globals['_TENSOR']._serialized_end=114
   _globals['_PORT']._serialized_start=116
-  _globals['_PORT']._serialized_end=169
-  _globals['_SETUPREQUEST']._serialized_start=171
-  _globals['_SETUPREQUEST']._serialized_end=297
-  _globals['_STEPREQUEST']._serialized_start=299
-  _globals['_STEPREQUEST']._serialized_end=371
-  _globals['_REPLY']._serialized_start=373
-  _globals['_REPLY']._serialized_end=464
+  _globals['_PORT']._serialized_end=203
+  _globals['_INPUTSOURCE']._serialized_start=205
+  _globals['_INPUTSOURCE']._serialized_end=246
+  _globals['_SETUPREQUEST']._serialized_start=249
+  _globals['_SETUPREQUEST']._serialized_end=462
+  _globals['_STEPREQUEST']._serialized_start=464
+  _globals['_STEPREQUEST']._serialized_end=536
+  _globals['_REPLY']._serialized_start=538
+  _globals['_REPLY']._serialized_end=629
 # @@protoc_insertion_point(module_scope)

@@ -1,0 +1,115 @@
+"""The data plane: large samples go from producer to consumer on their output keys, the step
+queries name only their stamps; a consumer that missed a publication gets it from the
+producer's cache; the recording is the in-process run's, byte for byte."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from components import bus, wire
+from components.examples.component import ImageSum, Signals
+from components.runner import DataPlane
+from components.samples import Sample, SampleStore
+from orchestrator.engine import Orchestrator, Published
+from orchestrator.graph import check
+from orchestrator.in_process import InProcessOrchestrator
+from orchestrator.recording import read_messages
+from orchestrator.scenario import load_scenario
+
+
+def test_store_waits_for_a_sample_and_names_one_that_does_not_come():
+    store = SampleStore()
+    threading.Timer(0.05, store.put, ("k", 20, b"late")).start()
+    started = time.monotonic()
+    assert store.take("k", 20, timeout_s=2.0) == b"late"
+    assert time.monotonic() - started >= 0.04
+    store.put("k", 10, b"old")
+    store.put("k", 30, b"new")
+    assert store.take("k", 30, 0.1, forget_older=False) == b"new" and len(store) == 3
+    store.forget_before("k", 30)
+    assert len(store) == 1
+    with pytest.raises(TimeoutError, match=r"the sample of k at t = 0\.040 s did not arrive"):
+        store.take("k", 40_000_000, timeout_s=0.05)
+
+
+@pytest.fixture
+def two_sessions():
+    port = bus.free_loopback_port()
+    producer = bus.open_session(listen=[f"tcp/127.0.0.1:{port}"])
+    consumer = bus.open_session(connect=[f"tcp/127.0.0.1:{port}"])
+    yield producer, consumer
+    consumer.close()
+    producer.close()
+
+
+def test_a_missed_publication_comes_from_the_producers_cache(two_sessions):
+    producer_session, consumer_session = two_sessions
+    image = Signals.describe().outputs["image"]
+    producer = DataPlane(producer_session, "dp", "signals")
+    producer.setup(wire.SetupRequest(data_plane=True), ["image"])
+    frames = {
+        t: np.full((4, 6), t // 10_000_000, dtype=np.uint16) for t in (10_000_000, 20_000_000)
+    }
+    producer.publish([Sample(image, 10_000_000, array=frames[10_000_000])])  # nobody listens yet
+    key = bus.output_key("dp", "signals", "image")
+    consumer = DataPlane(consumer_session, "dp", "image_sum")
+    request = wire.SetupRequest(data_plane=True)
+    request.input_sources.add(input="image", key=key)
+    consumer.setup(request, ["total"])
+    description = ImageSum.describe()
+    step = wire.StepRequest(t_ns=20_000_000, dt_ns=10_000_000)
+    step.inputs.add(name="image", schema=wire.RAW_IMAGE, source=key, stamp_ns=10_000_000)
+    assert len(consumer.store) == 0  # it missed the publication ...
+    inputs = consumer.inputs(step, description)  # ... and asked the producer's cache
+    assert np.array_equal(inputs["image"], frames[10_000_000])
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:  # the subscription is known to the producer by now
+        producer.publish([Sample(image, 20_000_000, array=frames[20_000_000])])
+        if len(consumer.store):
+            break
+        time.sleep(0.05)
+    step.inputs[0].stamp_ns = 20_000_000
+    assert np.array_equal(consumer.inputs(step, description)["image"], frames[20_000_000])
+    replies = consumer.reply_ports(
+        [Sample(description.outputs["total"], 30_000_000, array=np.array(1.0))]
+    )
+    assert replies[0].payload == b"" and replies[0].stamp_ns == 30_000_000  # by stamp only
+    producer.close()
+    consumer.close()
+
+
+IMAGES = """
+base_step: 0.01
+stop_time: 0.3
+components:
+  signals: {component: signals}
+  summer: {class: "components.examples.component:ImageSum"}
+connections:
+  - {from: signals.image, to: summer.image}
+"""
+
+
+def test_images_go_producer_to_consumer_and_the_recording_is_the_in_process_one(
+    write_scenario, tmp_path
+):
+    plan = check(load_scenario(write_scenario(IMAGES)))
+    on_bus = Orchestrator(plan, tmp_path / "bus")
+    on_bus.run()
+    history = on_bus.history[("signals", "image")]
+    assert history.payloads and all(isinstance(s, Published) for s in history.payloads[-3:])
+    assert all(isinstance(s, Sample) for s in on_bus.history[("signals", "vector")].payloads)
+    local = InProcessOrchestrator(plan, tmp_path / "local")
+    local.run()
+    recorded = list(read_messages(tmp_path / "bus" / "recording.mcap"))
+    assert recorded == list(read_messages(tmp_path / "local" / "recording.mcap"))
+    totals = [m for m in recorded if m[0] == "/summer/total"]
+    images = [m for m in recorded if m[0] == "/signals/image"]
+    assert len(totals) == len(images) == 30  # stamped 10 ... 300 ms (no set-up outputs)
+    decoded = [float(wire.decode(ImageSum.describe().outputs["total"], m[3])) for m in totals]
+    # the step at t = 0 sees the image's start value; the one at t = j * 10 ms the image
+    # stamped j * 10 ms, made by the producer's step at (j - 1) * 10 ms from k = j - 1
+    k = np.arange(29)
+    expected = ((np.arange(24) * 40)[None, :] + k[:, None]) % 1024
+    assert decoded[0] == 0.0 and decoded[1:] == expected.sum(axis=1).astype(float).tolist()
