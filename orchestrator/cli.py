@@ -125,7 +125,7 @@ def _check_zenoh_config(path: str | None) -> None:
 
 
 def _stop_at_the_next_tick(signum, frame):
-    from orchestrator.engine import request_stop
+    from orchestrator.lockstep import request_stop
 
     if request_stop():  # the second Ctrl-C: at once
         raise KeyboardInterrupt
@@ -662,7 +662,7 @@ def _terminate_as_interrupt(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from orchestrator.engine import ComponentFault
+    from orchestrator.faults import ComponentFault
 
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)

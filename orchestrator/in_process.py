@@ -1,7 +1,7 @@
 """In-process execution: the same component classes and the same schedule, with direct calls.
 
-:class:`InProcessOrchestrator` is the lockstep engine of :mod:`orchestrator.engine` with the bus
-taken out: every component is a :class:`components.runner.ComponentHost` in this process (the
+:class:`InProcessOrchestrator` is the lockstep loop of :mod:`orchestrator.lockstep` (the one
+the bus execution, :mod:`orchestrator.engine`, runs too) with direct calls: every component is a :class:`components.runner.ComponentHost` in this process (the
 very adapter that serves it on the bus), and a life-cycle call is a method call instead of a
 Zenoh query. A port's value goes from producer to consumer as the array it is (a read-only
 :class:`components.samples.Sample`) and is encoded only where it is recorded or published, in
@@ -23,10 +23,11 @@ from concurrent.futures import ThreadPoolExecutor
 
 from components.runner import ComponentHost, _one_line, load_class
 from components.samples import Sample
-from orchestrator.engine import ComponentFault, Orchestrator
+from orchestrator.faults import ComponentFault
+from orchestrator.lockstep import LockstepEngine
 
 
-class InProcessOrchestrator(Orchestrator):
+class InProcessOrchestrator(LockstepEngine):
     """Runs a :class:`~orchestrator.graph.Plan` with every component in this process.
 
     By default every call is made on the calling thread, one after the other (the one to use
@@ -39,7 +40,6 @@ class InProcessOrchestrator(Orchestrator):
     short Python calls that convoy on the GIL), hence serial by default."""
 
     execution = "in_process"
-    data_plane = False  # values go producer -> consumer as arrays, in this process
 
     #: engine options that only mean something on the bus
     BUS_ONLY = ("listen", "connect", "external", "zenoh_config")
@@ -49,7 +49,11 @@ class InProcessOrchestrator(Orchestrator):
         given = sorted(k for k in self.BUS_ONLY if options.get(k))
         if given:
             raise ValueError(f"an in-process run has no bus: {', '.join(given)} need the bus")
+        for name in self.BUS_ONLY:
+            options.pop(name, None)
         super().__init__(plan, out_dir, **options)
+        #: no component processes (the same attribute as a bus run's)
+        self.processes: dict = {}
         self.parallel = bool(parallel)
         self.hosts: dict[str, ComponentHost] = {}
         #: one thread per component (parallel runs): every call of the component runs there
@@ -128,9 +132,6 @@ class InProcessOrchestrator(Orchestrator):
             return None, error
         finally:
             self.call_seconds[name] += time.perf_counter() - started
-
-    def _check_processes(self, suspect: str | None = None, grace_s: float = 0.0) -> None:
-        """Nothing to check: there are no component processes."""
 
     def shutdown(self) -> None:
         """Terminate every component that was set up (each once, on its own thread), then

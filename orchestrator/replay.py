@@ -26,8 +26,8 @@ import numpy as np
 from components import wire
 from components.problems import Problem, ProblemsError
 from components.runner import ComponentHost, load_class
-from orchestrator.engine import History, setup_request, start_payloads, world_to_json
 from orchestrator.graph import check
+from orchestrator.history import History, setup_request, start_payloads, world_to_json
 from orchestrator.recording import Recorder, read_messages, read_metadata, topic
 from orchestrator.scenario import apply_overrides, parse_scenario
 

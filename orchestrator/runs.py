@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.engine import ComponentFault, Orchestrator
+from orchestrator.engine import Orchestrator
+from orchestrator.faults import ComponentFault
 from orchestrator.graph import Plan
 from orchestrator.in_process import InProcessOrchestrator
 from orchestrator.metrics import RunMetrics, plot_trajectory, write_summary, write_trajectory

@@ -373,9 +373,9 @@ class SpoofedAtStartUp(Orchestrator):
                 for name in sorted(names)
             ]
             deadline = time.monotonic() + 30
-            while not names <= self._alive and time.monotonic() < deadline:
+            while not names <= self.supervisor.alive and time.monotonic() < deadline:
                 time.sleep(0.01)
-            assert names <= self._alive, "the orchestrator never saw the spoofed tokens"
+            assert names <= self.supervisor.alive, "the orchestrator never saw the spoofed tokens"
             assert not self.processes  # no component is running yet
         return super()._component_endpoints()
 
