@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import re
 import socket
+import time
 from collections.abc import Sequence
 
 import zenoh
@@ -110,3 +111,62 @@ def open_session(
     config_file: str | None = None,
 ):
     return zenoh.open(session_config(listen, connect, config_file))
+
+
+class EndpointError(ValueError):
+    """A ``--listen`` / ``--connect`` endpoint Zenoh refuses; ``flag`` names the option."""
+
+    def __init__(self, flag: str, message: str, fix: str):
+        self.flag, self.fix = flag, fix
+        super().__init__(message)
+
+
+def _protocol(endpoint: str) -> str:
+    return endpoint.split("/", 1)[0]
+
+
+def probe_listen(listen: Sequence[str], config_file: str | None = None) -> None:
+    """Open and close a session that listens on ``listen``: raise :class:`EndpointError`
+    naming the endpoint where Zenoh cannot listen (a busy port, an unknown protocol, an
+    address not on this machine), before anything of a run is started."""
+    if not listen:
+        return
+    try:
+        open_session(listen=listen, connect=(), config_file=config_file).close()
+    except zenoh.ZError as error:
+        text = _parser_message(error)
+        culprit = next((e for e in listen if e in text), None)
+        if culprit is None:
+            culprit = next((e for e in listen if f" {_protocol(e)} protocol" in text), listen[0])
+        if "Address already in use" in text:
+            message, fix = f"{culprit} is in use", "pick a free port, or stop what holds it"
+        elif "not supported" in text:
+            message = f"{culprit}: Zenoh has no protocol {_protocol(culprit)!r}"
+            fix = "use tcp/<host>:<port> (or tls/, udp/, quic/)"
+        elif "Cannot assign requested address" in text:
+            message, fix = f"{culprit}: not an address of this machine", "listen on one it has"
+        else:
+            message, fix = f"{culprit}: Zenoh cannot listen there ({text})", "check the endpoint"
+        raise EndpointError("--listen", message, fix) from None
+
+
+def unreachable(connect: Sequence[str], timeout_s: float, config_file: str | None = None):
+    """The ``connect`` endpoints behind which no Zenoh peer answered within ``timeout_s``
+    (each tried on its own probe session)."""
+    missing = []
+    for endpoint in connect:
+        try:
+            session = open_session(listen=(), connect=[endpoint], config_file=config_file)
+        except zenoh.ZError:
+            missing.append(endpoint)
+            continue
+        try:
+            deadline = time.monotonic() + timeout_s
+            while not list(session.info.peers_zid()) and not list(session.info.routers_zid()):
+                if time.monotonic() > deadline:
+                    missing.append(endpoint)
+                    break
+                time.sleep(0.05)
+        finally:
+            session.close()
+    return missing

@@ -108,6 +108,27 @@ def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> Non
         raise ProblemsError(problems)
 
 
+def _check_listen(listen: list[str] | None, zenoh_config: str | None) -> None:
+    """Every ``--listen`` endpoint must be one Zenoh can listen on now (a busy port, an unknown
+    protocol or an address this machine does not have is one line, exit 2)."""
+    from components.bus import EndpointError, probe_listen
+
+    try:
+        probe_listen(list(listen or []), zenoh_config)
+    except EndpointError as error:
+        raise ProblemsError([Problem(error.flag, str(error), error.fix)]) from None
+
+
+#: how long a ``--connect`` endpoint may take to answer before it counts as unreachable [s]
+CONNECT_PROBE_S = 3.0
+
+
+def _unreachable(connect: list[str] | None, zenoh_config: str | None) -> list[str]:
+    from components.bus import unreachable
+
+    return unreachable(list(connect or []), CONNECT_PROBE_S, zenoh_config) if connect else []
+
+
 def _check_zenoh_config(path: str | None) -> None:
     """A ``--zenoh-config`` file must exist and parse as a Zenoh config (one line if not)."""
     if path is None:
@@ -145,8 +166,19 @@ def cmd_run(args) -> int:
     scenario, plan = _load(args)
     _check_endpoints(args.listen, args.connect)
     _check_zenoh_config(args.zenoh_config)
-    _check_out(args.out)
     execution = "in_process" if args.in_process else scenario.execution
+    if execution == "bus":
+        _check_listen(args.listen, args.zenoh_config)
+    _check_out(args.out)
+    if execution == "bus":
+        for endpoint in _unreachable(args.connect, args.zenoh_config):
+            print(
+                f"warning: --connect {endpoint}: no Zenoh peer answered within "
+                f"{CONNECT_PROBE_S:g} s; the run goes on without it (start what should listen "
+                "there, or drop the flag)",
+                file=sys.stderr,
+                flush=True,
+            )
     problems = []
     speed = None
     if args.realtime or args.speed is not None:
@@ -380,7 +412,21 @@ def cmd_component(args) -> int:
     spec = BUILTIN_COMPONENTS.get(args.name, args.name)
     _check_endpoints(args.listen, args.connect)
     _check_zenoh_config(args.zenoh_config)
+    _check_listen(args.listen, args.zenoh_config)
     if args.free_running:
+        missing = _unreachable(args.connect, args.zenoh_config)
+        if missing:
+            raise ProblemsError(
+                [
+                    Problem(
+                        "--connect",
+                        f"{endpoint}: no Zenoh peer answered within {CONNECT_PROBE_S:g} s, and "
+                        "a free-running block has nothing else to talk to",
+                        "start the robot's side first, or check the endpoint",
+                    )
+                    for endpoint in missing
+                ]
+            )
         return _free_running(args, load_class(spec))
     if not args.run_id:
         raise ProblemsError(

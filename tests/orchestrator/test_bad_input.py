@@ -7,11 +7,13 @@ in-process tests below them cover every field of a class with every kind of bad 
 """
 
 import shutil
+import socket
 import zipfile
 from pathlib import Path
 
 import pytest
 
+from components import bus
 from components.problems import INT64_MAX, SEED_MAX, ProblemsError
 from orchestrator.graph import check
 from orchestrator.scenario import load_scenario
@@ -451,3 +453,58 @@ def test_every_packaged_components_defaults_pass_its_own_check(name):
     component_class = load_class(BUILTIN_COMPONENTS[name])
     defaults = resolve_parameters(component_class.describe({}), {})
     assert component_class.check_parameters(defaults) == []
+
+
+@pytest.fixture
+def busy_port():
+    """A loopback port something else listens on."""
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        yield holder.getsockname()[1]
+
+
+def one_line_error(done, flag: str) -> str:
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    assert done.stderr.startswith(f"{flag}: "), done.stderr
+    return done.stderr
+
+
+def test_a_busy_or_unknown_listen_endpoint_is_one_line_exit_2(hector, busy_port, tmp_path):
+    walk = ["scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet"]
+    busy = f"tcp/127.0.0.1:{busy_port}"
+    done = hector("run", *walk, "--out", tmp_path / "a", "--listen", busy)
+    assert f"{busy} is in use" in one_line_error(done, "--listen")
+    assert not (tmp_path / "a").exists()  # refused before anything was written
+    done = hector("run", *walk, "--out", tmp_path / "b", "--listen", "bogus/xyz")
+    assert "no protocol 'bogus'" in one_line_error(done, "--listen")
+    done = hector("component", "gain", "--run-id", "r", "--listen", busy)
+    assert f"{busy} is in use" in one_line_error(done, "--listen")
+
+
+def test_an_unreachable_connect_endpoint_is_named(hector, tmp_path):
+    nowhere = f"tcp/127.0.0.1:{bus.free_loopback_port()}"  # nothing listens there
+    done = hector(
+        "run", "scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet",
+        "--out", tmp_path / "run", "--connect", nowhere,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr  # the scenario needs nothing from it: it goes on
+    warnings = [line for line in done.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and f"--connect {nowhere}: no Zenoh peer answered" in warnings[0]
+    assert (tmp_path / "run" / "summary.json").is_file()
+    port = bus.free_loopback_port()
+    peer = bus.open_session(listen=[f"tcp/127.0.0.1:{port}"])  # something does listen here
+    try:
+        done = hector(
+            "run", "scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet",
+            "--out", tmp_path / "reached", "--connect", f"tcp/127.0.0.1:{port}",
+        )  # fmt: skip
+    finally:
+        peer.close()
+    assert done.returncode == 0 and "warning" not in done.stderr, done.stderr
+    done = hector(
+        "component", "vision", "--free-running", "--camera-key", "t/camera", "--pose-key",
+        "t/pose", "--command-key", "t/command", "--connect", nowhere,
+    )  # fmt: skip
+    assert f"{nowhere}: no Zenoh peer answered" in one_line_error(done, "--connect")
