@@ -170,3 +170,15 @@ def unreachable(connect: Sequence[str], timeout_s: float, config_file: str | Non
         finally:
             session.close()
     return missing
+
+
+def keep_published(store, key: str, sample: zenoh.Sample) -> None:
+    """Subscriber callback of the data plane: put a published sample's bytes into ``store``
+    (a :class:`components.samples.SampleStore`) under its stamp, read from the attachment; a
+    sample without one is not a run's output and is left out."""
+    from components.samples import attachment_stamp
+
+    attachment = sample.attachment
+    stamp = attachment_stamp(attachment.to_bytes() if attachment is not None else None)
+    if stamp is not None:
+        store.put(key, stamp, sample.payload.to_bytes())

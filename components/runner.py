@@ -33,7 +33,7 @@ import zenoh
 
 from components import auth, bus, wire
 from components.protocol import Component, ComponentDescription, coerce, resolve_parameters
-from components.samples import Sample, SampleStore, attachment_stamp, stamp_attachment
+from components.samples import Sample, SampleStore, stamp_attachment
 from components.world import world_from_dict
 
 
@@ -58,6 +58,7 @@ class ComponentHost:
         self.description = self.component_class.describe(given)
         self.parameters = resolve_parameters(self.description, given)
         world = world_from_dict(json.loads(request.world_json)) if request.world_json else None
+        self._outputs = self.description.outputs  # name -> Variable, for output_samples
         self.component = self.component_class()
         initial = self.component.setup(
             self.parameters, int(request.seed), int(request.start_ns), world
@@ -94,7 +95,7 @@ class ComponentHost:
         error. The arrays become read-only samples: the protocol's rule that a component does
         not write into an array after returning it is then enforced by numpy."""
         assert self.description is not None
-        declared = self._declared_outputs()
+        declared = self._outputs
         if values.keys() != declared.keys():
             unknown = set(values) - set(declared)
             if unknown:
@@ -115,13 +116,6 @@ class ComponentHost:
                 value = coerce(value, variable.dtype, variable.shape, f"output {name!r}")
             samples.append(Sample(variable, t_ns, array=value))
         return samples
-
-    def _declared_outputs(self) -> dict[str, Any]:
-        """The description's outputs (name -> Variable), built once per setup."""
-        cached = getattr(self, "_outputs_of", None)
-        if cached is None or cached[0] is not self.description:
-            cached = self._outputs_of = (self.description, self.description.outputs)
-        return cached[1]
 
     def terminate(self) -> None:
         if self.component is not None:
@@ -189,12 +183,8 @@ class DataPlane:
             key = bus.output_key(self.run_id, self.name, variable)
             # consumers and the recorder need every sample: block rather than drop when the
             # link is congested (zenoh's default for a put is to drop)
-            congestion = zenoh.CongestionControl.BLOCK if self.enabled else None
-            self.publishers[variable] = (
-                self.session.declare_publisher(key, congestion_control=congestion)
-                if congestion is not None
-                else self.session.declare_publisher(key)
-            )
+            options = {"congestion_control": zenoh.CongestionControl.BLOCK} if self.enabled else {}
+            self.publishers[variable] = self.session.declare_publisher(key, **options)
         if not self.enabled:
             return
         self.reply_outputs = set(request.reply_outputs)
@@ -208,14 +198,10 @@ class DataPlane:
             )
         for key in sorted({source.key for source in request.input_sources}):
             self._declared.append(
-                self.session.declare_subscriber(key, lambda sample, k=key: self._arrived(k, sample))
+                self.session.declare_subscriber(
+                    key, lambda sample, k=key: bus.keep_published(self.store, k, sample)
+                )
             )
-
-    def _arrived(self, key: str, sample: zenoh.Sample) -> None:
-        attachment = sample.attachment
-        stamp = attachment_stamp(attachment.to_bytes() if attachment is not None else None)
-        if stamp is not None:  # a sample without our stamp is not one of the run's outputs
-            self.store.put(key, stamp, sample.payload.to_bytes())
 
     def _answer_cache(self, variable: str, query: zenoh.Query) -> None:
         try:

@@ -36,7 +36,7 @@ import zenoh
 
 from components import auth, bus, wire
 from components.runner import PARENT_PID_ENV
-from components.samples import Sample, SampleStore, attachment_stamp
+from components.samples import Sample, SampleStore
 from orchestrator.control import ControlPlane
 from orchestrator.faults import ComponentFault, _Unanswered  # noqa: F401 - re-exported
 from orchestrator.graph import Plan
@@ -223,15 +223,9 @@ class Orchestrator(LockstepEngine):
             key = bus.output_key(self.run_id, component, output)
             self._record_subscribers.append(
                 self.session.declare_subscriber(
-                    key, lambda sample, k=key: self._published_arrived(k, sample)
+                    key, lambda sample, k=key: bus.keep_published(self.published, k, sample)
                 )
             )
-
-    def _published_arrived(self, key: str, sample: zenoh.Sample) -> None:
-        attachment = sample.attachment
-        stamp = attachment_stamp(attachment.to_bytes() if attachment is not None else None)
-        if stamp is not None:
-            self.published.put(key, stamp, sample.payload.to_bytes())
 
     def _setup_components(
         self, requests: dict[str, wire.SetupRequest], deadline: float

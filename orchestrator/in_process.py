@@ -96,17 +96,12 @@ class InProcessOrchestrator(LockstepEngine):
         """Make each component's call (function, arguments): at once on the components' own
         threads (parallel) or one after the other here; the results by component, or the
         first failure in the given order, as the bus path words it."""
-        if len(calls) > 1 and self._threads:
+        if self._threads:  # all submitted first, then waited for: they run at once
             futures = {
                 name: self._threads[name].submit(self._timed, name, function, arguments)
                 for name, (function, arguments) in calls.items()
             }
             outcomes = {name: future.result() for name, future in futures.items()}
-        elif self._threads:
-            outcomes = {
-                name: self._threads[name].submit(self._timed, name, function, arguments).result()
-                for name, (function, arguments) in calls.items()
-            }
         else:
             outcomes = {
                 name: self._timed(name, function, arguments)
