@@ -4,7 +4,10 @@ This is how the vision block runs against a real robot: ``hector component visio
 --free-running --camera-key KEY --pose-key KEY --command-key KEY [--connect ENDPOINT]``
 subscribes to the robot's camera frames (``foxglove.RawImage``) and body poses
 (``foxglove.PoseInFrame``) and publishes the walking command (``hector.Tensor``), all in the
-project's wire encoding (``components/wire/hector.proto``).
+project's wire encoding (``components/wire/hector.proto``). With ``--encoding ros2`` it speaks
+ROS 2 instead (``sensor_msgs/msg/Image``, ``geometry_msgs/msg/PoseStamped``,
+``geometry_msgs/msg/Twist`` in CDR on ``rmw_zenoh``'s key expressions, with its attachments and
+graph tokens: :mod:`components.ros2`, docs/protocol.md "On a ROS 2 robot").
 
 :class:`FreeRunner` is the transport-free core. It steps the component once per accepted
 *trigger* sample (the camera frame), with ``t`` = the frame's own time stamp and ``dt`` = the
@@ -32,11 +35,30 @@ from typing import Any
 
 import numpy as np
 
-from components import wire
-from components.protocol import Component, coerce, resolve_parameters
+from components import ros2, wire
+from components.protocol import Component, Variable, coerce, resolve_parameters
 
 #: a frame later than this many nominal periods after the previous one is counted as a gap
 GAP_PERIODS = 1.5
+
+
+@dataclass(frozen=True)
+class Codec:
+    """How samples are written on the wire: ``decode(variable, payload) -> (array, stamp
+    [ns])`` (ValueError if malformed) and ``encode(variable, value, stamp) -> bytes``."""
+
+    name: str
+    decode: Callable[[Variable, bytes], tuple[np.ndarray, int]]
+    encode: Callable[[Variable, Any, int], bytes]
+
+
+#: the project's protobuf messages (components/wire)
+PROTOBUF = Codec(
+    "protobuf", lambda variable, payload: wire.decode_with_time(variable.kind, payload), wire.encode
+)
+#: ROS 2 messages in CDR (components/ros2)
+ROS2 = Codec("ros2", ros2.decode, ros2.encode)
+CODECS = {codec.name: codec for codec in (PROTOBUF, ROS2)}
 
 
 @dataclass
@@ -71,6 +93,7 @@ class FreeRunner:
         period_ns: int | None = None,
         log: Callable[[str], None] = print,
         outputs: list[str] | None = None,
+        codec: Codec = PROTOBUF,
     ):
         self.description = component_class.describe(dict(parameters or {}))
         if trigger not in self.description.inputs:
@@ -87,6 +110,7 @@ class FreeRunner:
         self.outputs = list(outputs) if outputs is not None else list(self.description.outputs)
         self.period_ns = int(period_ns or self.description.period_ns)
         self.log = log
+        self.codec = codec
         self.component = component_class()
         self.component.setup(self.parameters, seed, 0, world)
         self.held: dict[str, np.ndarray] = {}
@@ -106,7 +130,7 @@ class FreeRunner:
     def _decode(self, name: str, payload: bytes) -> tuple[np.ndarray, int] | None:
         variable = self.description.inputs[name]
         try:
-            array, stamp = wire.decode_with_time(variable.kind, payload)
+            array, stamp = self.codec.decode(variable, payload)
             array = coerce(array, variable.dtype, variable.shape, name)
             if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
                 raise ValueError("not finite")
@@ -162,7 +186,7 @@ class FreeRunner:
         for output in self.outputs:
             variable = self.description.outputs[output]
             value = coerce(outputs[output], variable.dtype, variable.shape, output)
-            encoded[output] = wire.encode(variable, value, stamp)
+            encoded[output] = self.codec.encode(variable, value, stamp)
         return encoded
 
     def summary(self) -> str:
@@ -176,6 +200,55 @@ class FreeRunner:
         self.component.terminate()
 
 
+@dataclass(frozen=True)
+class RosGraph:
+    """The ROS 2 side of a free-running block: the node it appears as and its topics,
+    ``{port name: topic}`` for the subscriptions (inputs) and publications (outputs)."""
+
+    node: ros2.Node
+    description: Any  # the component's ComponentDescription
+    subscriptions: Mapping[str, str]
+    publications: Mapping[str, str]
+
+    def _msgtype(self, name: str, table) -> str:
+        return ros2.message_type(table[name])
+
+    def input_keys(self) -> dict[str, str]:
+        """Subscriber keys: any type hash, so a camera on another distribution's definition
+        of the same message type still arrives (and is checked by the decoder)."""
+        inputs = self.description.inputs
+        return {
+            name: ros2.topic_key(
+                self.node.domain_id, self.node.topic(t), self._msgtype(name, inputs), "*"
+            )
+            for name, t in self.subscriptions.items()
+        }
+
+    def output_keys(self) -> dict[str, str]:
+        outputs = self.description.outputs
+        return {
+            name: ros2.topic_key(
+                self.node.domain_id, self.node.topic(t), self._msgtype(name, outputs)
+            )
+            for name, t in self.publications.items()
+        }
+
+    def tokens(self, zid: str) -> dict[str, str]:
+        """Liveliness tokens: ``{"": node token, port name: its entity's token}``."""
+        tokens = {"": self.node.node_token(zid)}
+        entity = 0
+        for kind, table, ports in (
+            ("MS", self.subscriptions, self.description.inputs),
+            ("MP", self.publications, self.description.outputs),
+        ):
+            for name, topic in table.items():
+                entity += 1
+                tokens[name] = self.node.entity_token(
+                    zid, entity, kind, topic, self._msgtype(name, ports)
+                )
+        return tokens
+
+
 def serve_free_running(
     runner: FreeRunner,
     input_keys: Mapping[str, str],
@@ -184,9 +257,14 @@ def serve_free_running(
     listen: list[str],
     alive_key: str | None = None,
     zenoh_config: str | None = None,
+    ros: RosGraph | None = None,
 ) -> int:
     """Subscribe to ``input_keys`` (input name -> key expression), step ``runner`` on the
-    trigger, publish the ``output_keys`` outputs; until SIGINT / SIGTERM (exit 0)."""
+    trigger, publish the ``output_keys`` outputs; until SIGINT / SIGTERM (exit 0).
+
+    With ``ros``, the keys are its rmw_zenoh keys, the node and each subscription and
+    publication declare their liveliness tokens, and every published sample carries
+    rmw_zenoh's attachment: sequence number, the frame's time stamp, the publisher's GID."""
     import queue
     import signal
 
@@ -201,6 +279,13 @@ def serve_free_running(
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     session = bus.open_session(listen=listen, connect=connect, config_file=zenoh_config)
+    graph_tokens, gids, sequence = [], {}, {}
+    if ros is not None:
+        input_keys, output_keys = ros.input_keys(), ros.output_keys()
+        tokens = ros.tokens(str(session.info.zid()))
+        gids = {name: ros2.gid(tokens[name]) for name in ros.publications}
+        sequence = dict.fromkeys(ros.publications, 0)
+        graph_tokens = [session.liveliness().declare_token(t) for t in tokens.values()]
     subscribers = []
     for name, key in input_keys.items():
 
@@ -239,13 +324,21 @@ def serve_free_running(
                 continue
             for output, data in runner.on_sample(name, payload).items():
                 publisher = publishers.get(output)
-                if publisher is not None:
+                if publisher is None:
+                    continue
+                if output in gids:
+                    sequence[output] += 1
+                    extra = ros2.attachment(sequence[output], runner.last_stamp, gids[output])
+                    publisher.put(data, attachment=extra)
+                else:
                     publisher.put(data)
     finally:
         runner.log(runner.summary())
         runner.terminate()
         if token is not None:
             token.undeclare()
+        for graph_token in graph_tokens:
+            graph_token.undeclare()
         for listener in listeners:
             listener.undeclare()
         for subscriber in subscribers:

@@ -445,28 +445,59 @@ def cmd_component(args) -> int:
 def _free_running(args, component_class) -> int:
     import yaml
 
-    from components.free_running import FreeRunner, parse_goal, serve_free_running
+    from components.free_running import CODECS, FreeRunner, RosGraph, parse_goal, serve_free_running
+    from components.ros2 import Node, check_topic
 
     problems = []
     inputs = dict(_pairs(args.input, "--input", problems))
     outputs = dict(_pairs(args.output, "--output", problems))
-    for flag, name, table in (
-        ("--camera-key", "image", inputs),
-        ("--pose-key", "body_pose", inputs),
-        ("--command-key", "command", outputs),
-    ):
-        value = getattr(args, flag[2:].replace("-", "_"))
+    ros = args.encoding == "ros2"
+    what, other = ("topic", "key") if ros else ("key", "topic")
+    for port, table in (("camera", inputs), ("pose", inputs), ("command", outputs)):
+        if getattr(args, f"{port}_{other}"):
+            problems.append(
+                Problem(
+                    f"--{port}-{other}",
+                    f"is for --encoding {'protobuf' if ros else 'ros2'}",
+                    f"use --{port}-{what} with --encoding {args.encoding}",
+                )
+            )
+        value = getattr(args, f"{port}_{what}")
         if value:
-            table[name] = value
+            table[{"camera": "image", "pose": "body_pose"}.get(port, port)] = value
     trigger = args.trigger or ("image" if "image" in inputs else next(iter(inputs), None))
     if trigger is None or trigger not in inputs:
         problems.append(
-            Problem("--camera-key/--input", "no trigger input key", "e.g. --camera-key robot/cam")
+            Problem(
+                f"--camera-{what}/--input",
+                f"no trigger input {what}",
+                "e.g. --camera-topic /camera/image_raw" if ros else "e.g. --camera-key robot/cam",
+            )
         )
     if not outputs:
         problems.append(
-            Problem("--command-key/--output", "no output key", "e.g. --command-key robot/cmd")
+            Problem(
+                f"--command-{what}/--output",
+                f"no output {what}",
+                "e.g. --command-topic /cmd_vel" if ros else "e.g. --command-key robot/cmd",
+            )
         )
+    node = None
+    if ros:
+        domain = args.ros_domain_id
+        if domain is None:
+            text = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+            domain = int(text) if text.isdigit() else -1
+        if not 0 <= domain <= 232:
+            problems.append(
+                Problem("--ros-domain-id", f"{domain} is not a ROS 2 domain id", "0..232")
+            )
+        node = Node(domain, args.ros_node_name, args.ros_namespace)
+        for name, topic in {**inputs, **outputs}.items():
+            try:
+                check_topic(topic)
+            except ValueError as error:
+                problems.append(Problem(f"{name} topic", str(error), "e.g. /camera/image_raw"))
     parameters = {}
     for key, value in _pairs(args.param, "--param", problems):
         parameters[key] = yaml.safe_load(value)
@@ -486,12 +517,14 @@ def _free_running(args, component_class) -> int:
             world=world,
             log=lambda line: print(line, file=sys.stderr, flush=True),
             outputs=list(outputs),
+            codec=CODECS[args.encoding],
         )
     except ValueError as error:
         raise ProblemsError([Problem(args.name, str(error))]) from None
     unknown = sorted(set(inputs) - set(runner.description.inputs))
     if unknown:
         raise ProblemsError([Problem("--input", f"{args.name} has no inputs {unknown}")])
+    graph = RosGraph(node, runner.description, inputs, outputs) if ros else None
     return serve_free_running(
         runner,
         inputs,
@@ -500,6 +533,7 @@ def _free_running(args, component_class) -> int:
         listen=args.listen or ["tcp/127.0.0.1:0"],
         alive_key=args.alive_key,
         zenoh_config=args.zenoh_config,
+        ros=graph,
     )
 
 
@@ -695,6 +729,25 @@ def build_parser() -> argparse.ArgumentParser:
     free.add_argument("--goal", help="vision: goal X,Y [m] in the pose's frame")
     free.add_argument("--seed", type=int, default=0)
     free.add_argument("--alive-key", help="declare a liveliness token on this key when ready")
+    ros = p.add_argument_group(
+        "ROS 2", "--free-running on a ROS 2 robot (rmw_zenoh keys, CDR; docs/protocol.md)"
+    )
+    ros.add_argument(
+        "--encoding",
+        choices=["protobuf", "ros2"],
+        default="protobuf",
+        help="the samples' encoding: this project's protobuf keys (default) or ROS 2 topics",
+    )
+    ros.add_argument("--camera-topic", help="vision: sensor_msgs/msg/Image topic")
+    ros.add_argument("--pose-topic", help="vision: geometry_msgs/msg/PoseStamped topic")
+    ros.add_argument("--command-topic", help="vision: geometry_msgs/msg/Twist topic to publish")
+    ros.add_argument(
+        "--ros-domain-id",
+        type=int,
+        help="ROS_DOMAIN_ID (default: the environment's ROS_DOMAIN_ID, else 0)",
+    )
+    ros.add_argument("--ros-node-name", default="hector_vision", help="node name (hector_vision)")
+    ros.add_argument("--ros-namespace", default="/", help="node namespace (/)")
     p.set_defaults(func=cmd_component)
     p = sub.add_parser("export-fmu", help="write an FMI 2.0 co-simulation FMU of a component")
     p.add_argument("name", choices=["walknet"])

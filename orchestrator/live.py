@@ -1,25 +1,26 @@
 """Live view: a run served on a Foxglove WebSocket while it runs (``hector run --live``).
 
-One channel per recorded output, named and typed as in the MCAP recording (topic
+Built on the Foxglove SDK (``foxglove-sdk``: its WebSocket server, channels and schemas). One
+channel per recorded output, named and typed as in the MCAP recording (topic
 ``/<component>/<variable>``, protobuf, the same FileDescriptorSet schemas), so the Foxglove app
-shows camera frames, nearness maps, poses and plots of any scalar. The server runs on its own
-thread with its own asyncio loop; the lockstep loop only puts each new payload into a slot that
-holds the latest sample per channel (O(1), never waits), and a sender task forwards the slots
-to subscribed clients: a slow viewer skips samples instead of slowing the run. It listens on
-127.0.0.1 unless told otherwise.
+shows camera frames, nearness maps, poses and plots of any scalar. The lockstep loop only puts
+each new payload into a slot that holds the latest sample per channel (O(1), never waits); a
+sender thread hands the slots to the SDK, which queues them per client (and drops what a client
+is too slow to take): a slow viewer skips samples instead of slowing the run. Channels without a
+subscribed client cost nothing but the slot. The server listens on 127.0.0.1 unless told
+otherwise, and lives in its own SDK context, so nothing else of the process is served.
 """
 
 from __future__ import annotations
 
-import asyncio
-import logging
 import threading
-import warnings
-from base64 import b64encode
 
 from components import wire
 from components.protocol import ComponentDescription
 from orchestrator.recording import topic
+
+#: messages the SDK keeps per client before it drops the oldest (about 1 s of a full run)
+CLIENT_BACKLOG = 256
 
 
 class LiveView:
@@ -34,92 +35,85 @@ class LiveView:
         name: str = "hector-cosim",
     ):
         self.host, self.port, self.name = host, port, name
-        self.channels: dict[tuple[str, str], dict] = {}
+        #: (component, output) -> (topic, schema name, FileDescriptorSet bytes)
+        self.channels: dict[tuple[str, str], tuple[str, str, bytes]] = {}
         for component, description in descriptions.items():
             for variable_name, variable in description.outputs.items():
                 if recorded is not None and (component, variable_name) not in recorded:
                     continue
                 schema = wire.schema_name(variable)
-                self.channels[(component, variable_name)] = {
-                    "topic": topic(component, variable_name),
-                    "encoding": "protobuf",
-                    "schemaName": schema,
-                    "schema": b64encode(wire.file_descriptor_set(schema)).decode("ascii"),
-                    "schemaEncoding": "protobuf",
-                }
+                self.channels[(component, variable_name)] = (
+                    topic(component, variable_name),
+                    schema,
+                    wire.file_descriptor_set(schema),
+                )
         self._latest: dict[tuple[str, str], tuple[int, bytes]] = {}
         self._lock = threading.Lock()
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._wake: asyncio.Event | None = None
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._serve, name="live-view", daemon=True)
-        self.dropped = 0  # samples replaced before they could be sent
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._server = None
+        self._sdk_channels: dict = {}
+        self._thread = threading.Thread(target=self._send, name="live-view", daemon=True)
+        self.dropped = 0  # samples replaced in their slot before they could be sent
 
     @property
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
     def start(self, timeout_s: float = 10.0) -> None:
+        """Listen and advertise every channel; RuntimeError if the address cannot be used."""
+        import foxglove
+
+        self._context = context = foxglove.Context()  # kept: the channels live in it
+        try:
+            self._server = foxglove.start_server(
+                name=self.name,
+                host=self.host,
+                port=self.port,
+                context=context,
+                message_backlog_size=CLIENT_BACKLOG,
+            )
+        except Exception as error:  # the SDK raises its own error for a busy or bad address
+            raise RuntimeError(f"live view could not listen on {self.url}: {error}") from None
+        self.port = self._server.port
+        for key, (name, schema, data) in self.channels.items():
+            self._sdk_channels[key] = foxglove.Channel(
+                name,
+                schema=foxglove.Schema(name=schema, encoding="protobuf", data=data),
+                message_encoding="protobuf",
+                context=context,
+            )
         self._thread.start()
-        if not self._ready.wait(timeout_s) or self._error is not None:
-            raise RuntimeError(f"live view could not listen on {self.url}: {self._error}")
 
     def publish(self, component: str, variable: str, payload: bytes, t_ns: int) -> None:
         """Offer a sample (non-blocking; the newer sample of a channel replaces the older)."""
         key = (component, variable)
-        if key not in self.channels or self._loop is None:
+        if key not in self.channels or self._server is None:
             return
         with self._lock:
             if key in self._latest:
                 self.dropped += 1
             self._latest[key] = (int(t_ns), payload)
-        self._loop.call_soon_threadsafe(self._wake.set)
+        self._wake.set()
 
     def close(self) -> None:
-        if self._loop is not None and self._stop is not None:
-            self._loop.call_soon_threadsafe(self._stop.set)
+        if self._server is None:
+            return
+        self._stop.set()
+        self._wake.set()
         self._thread.join(timeout=10)
+        for channel in self._sdk_channels.values():
+            channel.close()
+        self._server.stop()
+        self._server = None
 
-    def _serve(self) -> None:
-        self._stop = None
-        try:
-            asyncio.run(self._main())
-        except BaseException as error:  # reported by start() or lost after the run
-            self._error = error
-            self._ready.set()
-
-    async def _main(self) -> None:
-        with warnings.catch_warnings():  # foxglove-websocket uses websockets' legacy server
-            warnings.simplefilter("ignore", DeprecationWarning)
-            from foxglove_websocket.server import FoxgloveServer
-        logger = logging.getLogger("hector.live")
-        logger.setLevel(logging.WARNING)
-        self._loop = asyncio.get_running_loop()
-        self._wake = asyncio.Event()
-        self._stop = asyncio.Event()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            server = FoxgloveServer(self.host, self.port, self.name, logger=logger)
-            server.start()
-            await server.wait_opened()
-        ids = {key: await server.add_channel(channel) for key, channel in self.channels.items()}
-        self._ready.set()
-        try:
-            while not self._stop.is_set():
-                waiter = asyncio.ensure_future(self._wake.wait())
-                stopper = asyncio.ensure_future(self._stop.wait())
-                await asyncio.wait({waiter, stopper}, return_when=asyncio.FIRST_COMPLETED)
-                waiter.cancel()
-                stopper.cancel()
-                self._wake.clear()
-                with self._lock:
-                    batch, self._latest = self._latest, {}
-                for key, (t_ns, payload) in batch.items():
-                    try:
-                        await server.send_message(ids[key], t_ns, payload)
-                    except Exception:  # a client that went away mid-send
-                        pass
-        finally:
-            server.close()
-            await server.wait_closed()
+    def _send(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait()
+            self._wake.clear()
+            with self._lock:
+                batch, self._latest = self._latest, {}
+            for key, (t_ns, payload) in batch.items():
+                channel = self._sdk_channels[key]
+                if channel.has_sinks():
+                    channel.log(payload, log_time=t_ns)

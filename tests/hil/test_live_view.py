@@ -47,7 +47,7 @@ def test_a_websocket_client_follows_the_run(write_scenario, tmp_path):
         while True:
             try:
                 socket = connect(
-                    f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"], open_timeout=5
+                    f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=5
                 )
                 break
             except OSError:

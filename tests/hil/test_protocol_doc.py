@@ -11,6 +11,8 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
+
 from components import bus
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "protocol.md"
@@ -20,9 +22,13 @@ def blocks(language: str) -> list[str]:
     return re.findall(rf"```{language}\n(.*?)```", DOC.read_text(), flags=re.S)
 
 
-def test_the_documented_example_talks_to_the_documented_command(tmp_path, reap):
-    (command_text,) = [b for b in blocks("bash") if "--free-running" in b]
-    (example,) = blocks("python")
+@pytest.mark.parametrize("encoding", ["protobuf", "ros2"])
+def test_the_documented_example_talks_to_the_documented_command(tmp_path, reap, encoding):
+    ros = encoding == "ros2"
+    (command_text,) = [
+        b for b in blocks("bash") if "--free-running" in b and ("--encoding ros2" in b) == ros
+    ]
+    (example,) = [b for b in blocks("python") if ("rosbags" in b) == ros]
     endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
     argv = shlex.split(command_text.replace("\\\n", " "))
     argv = [endpoint if a == "tcp/127.0.0.1:7447" else a for a in argv]
@@ -52,10 +58,13 @@ def test_the_documented_example_talks_to_the_documented_command(tmp_path, reap):
     finally:
         reap(child)
     match = re.match(
-        r"(\d+) commands, the last stamped (\d+) ns: forward (\S+) m/s", printed.getvalue()
+        r"(\d+) (commands|twists), the last stamped (\d+) ns: forward (\S+) m/s",
+        printed.getvalue(),
     )
     assert match, printed.getvalue()
-    count, stamp, forward = int(match[1]), int(match[2]), float(match[3])
+    count, stamp, forward = int(match[1]), int(match[3]), float(match[4])
+    assert match[2] == ("twists" if ros else "commands")
     assert 30 <= count <= 40 and float(forward) == 0.2
-    assert (stamp - 1_000_000_000) % 50_000_000 == 0  # stamped with a frame's own time
+    first = 1_700_000_000_000_000_000 if ros else 1_000_000_000
+    assert stamp >= first and stamp % 50_000_000 == 0  # stamped with a frame's own time
     assert child.returncode == 0

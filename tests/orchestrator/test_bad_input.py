@@ -508,3 +508,16 @@ def test_an_unreachable_connect_endpoint_is_named(hector, tmp_path):
         "t/pose", "--command-key", "t/command", "--connect", nowhere,
     )  # fmt: skip
     assert f"{nowhere}: no Zenoh peer answered" in one_line_error(done, "--connect")
+
+
+def test_ros2_flags_are_checked_before_anything_starts(hector):
+    ros = ["component", "vision", "--free-running", "--encoding", "ros2"]
+    done = hector(*ros, "--camera-topic", "/cam", "--pose-topic", "/p", "--command-topic", "/2x")
+    assert "'/2x' is not a ROS 2 topic name" in one_line_error(done, "command topic")
+    done = hector(*ros, "--camera-key", "robot/cam", "--command-topic", "/cmd_vel")
+    assert "is for --encoding protobuf" in done.stderr and "--camera-topic" in done.stderr
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    done = hector(*ros, "--camera-topic", "/c", "--command-topic", "/v", "--ros-domain-id", "300")
+    assert "300 is not a ROS 2 domain id" in one_line_error(done, "--ros-domain-id")
+    done = hector("component", "vision", "--free-running", "--camera-topic", "/c")
+    assert "is for --encoding ros2" in done.stderr and done.returncode == 2
