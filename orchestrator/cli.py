@@ -546,6 +546,17 @@ def _pairs(items, flag, problems):
         yield key.strip(), value.strip()
 
 
+def cmd_export_rosbag(args) -> int:
+    from orchestrator.rosbag import export_rosbag
+
+    try:
+        report = export_rosbag(args.recording, args.out)
+    except ValueError as error:
+        raise ProblemsError([Problem("export-rosbag", str(error))]) from None
+    print(report.describe())
+    return 0
+
+
 def cmd_export_fmu(args) -> int:
     if args.name != "walknet":
         raise ProblemsError([])  # pragma: no cover - argparse restricts choices
@@ -749,6 +760,12 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--ros-node-name", default="hector_vision", help="node name (hector_vision)")
     ros.add_argument("--ros-namespace", default="/", help="node namespace (/)")
     p.set_defaults(func=cmd_component)
+    p = sub.add_parser(
+        "export-rosbag", help="write a recording as a ROS 2 bag (MCAP storage, CDR messages)"
+    )
+    p.add_argument("recording", help="recording.mcap of a run")
+    p.add_argument("--out", required=True, help="bag directory to create")
+    p.set_defaults(func=cmd_export_rosbag)
     p = sub.add_parser("export-fmu", help="write an FMI 2.0 co-simulation FMU of a component")
     p.add_argument("name", choices=["walknet"])
     p.add_argument("--out", required=True, help="FMU file or directory")

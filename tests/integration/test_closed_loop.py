@@ -158,3 +158,56 @@ def test_the_default_walks_around_the_cylinder_from_the_papers_start(tmp_path, r
     # most of the walk went towards the goal (10 m away at the start): 4.1 m here, where the
     # camera-azimuth reading's zig-zag gets 2.9 m closer in the same 30 s
     assert 10.0 - np.hypot(5.0 - body[0], body[1]) > 3.6
+
+
+def test_the_recording_exports_to_a_ros2_bag_message_for_message(first_phase, tmp_path, hector):
+    """hector export-rosbag: every message of the closed loop's recording in the bag, on its
+    topic, with the right ROS 2 type, its time stamps to the nanosecond and its values."""
+    from components import ros2, wire
+    from orchestrator.recording import descriptions_from_recording
+    from orchestrator.rosbag import read_bag
+
+    out, _ = first_phase
+    recording = out / "recording.mcap"
+    done = hector("export-rosbag", recording, "--out", tmp_path / "bag")
+    assert done.returncode == 0, done.stderr
+    descriptions = descriptions_from_recording(recording)
+    expected: dict[str, list] = {}
+    for topic, _, log_time, payload in read_messages(recording):
+        component, name = topic[1:].split("/")
+        variable = descriptions[component].outputs[name]
+        expected.setdefault(topic, []).append((log_time, variable, payload))
+    seen: dict[str, list] = {}
+    for topic, msgtype, stamp, message in read_bag(tmp_path / "bag"):
+        seen.setdefault(topic, []).append((msgtype, stamp, message))
+    assert seen.keys() == expected.keys()
+    assert "/renderer/image" in seen and "/vision/command" in seen
+    for topic, messages in expected.items():
+        assert len(seen[topic]) == len(messages), topic
+        for (log_time, variable, payload), (msgtype, stamp, message) in zip(
+            messages, seen[topic], strict=True
+        ):
+            assert msgtype == ros2.message_type(variable) and stamp == log_time
+            value, own_stamp = wire.decode_with_time(variable.kind, payload)
+            if msgtype == ros2.IMAGE:
+                assert message.encoding == {"uint16": "mono16", "float32": "32FC1"}[variable.dtype]
+                np.testing.assert_array_equal(ros2.image_array(message), value)
+            elif msgtype == ros2.POSE_STAMPED:
+                p, q = message.pose.position, message.pose.orientation
+                assert [p.x, p.y, p.z, q.x, q.y, q.z, q.w] == value.tolist()
+            elif msgtype == ros2.TWIST:
+                assert [message.linear.x, message.angular.z] == value.tolist()
+            else:
+                assert message.data.tolist() == np.ravel(value).astype(np.float64).tolist()
+                assert [d.size for d in message.layout.dim] == list(variable.shape)
+            if msgtype in (ros2.IMAGE, ros2.POSE_STAMPED):
+                header = message.header.stamp
+                assert header.sec * 1_000_000_000 + header.nanosec == own_stamp
+    types = {topic: m[0][0] for topic, m in seen.items()}
+    assert types["/vision/command"] == ros2.TWIST
+    assert types["/dynamics/body_pose"] == ros2.POSE_STAMPED
+    assert types["/vision/gamma"] == ros2.FLOAT64_ARRAY
+    again = hector("export-rosbag", recording, "--out", tmp_path / "bag")
+    assert again.returncode == 2 and "exists" in again.stderr and "Traceback" not in again.stderr
+    missing = hector("export-rosbag", tmp_path / "none.mcap", "--out", tmp_path / "b2")
+    assert missing.returncode == 2 and "no such recording" in missing.stderr
