@@ -204,6 +204,28 @@ def cmd_run(args) -> int:
             problems.append(
                 Problem("HECTOR_RUN_KEY", str(error), "unset it, or give 64 hex digits")
             )
+    remote = list(args.remote or [])
+    for name in remote:
+        if name not in plan.descriptions:
+            problems.append(
+                Problem(
+                    "--remote",
+                    f"no component {name!r}",
+                    f"use one of {', '.join(plan.descriptions)}",
+                )
+            )
+        if name in external:
+            problems.append(Problem("--remote", f"{name!r} is also --external", "give one of them"))
+    if remote and execution == "in_process":
+        problems.append(Problem("--remote", "needs the bus", "drop --in-process"))
+    if remote and not os.environ.get("HECTOR_RUN_KEY"):
+        problems.append(
+            Problem(
+                "--remote",
+                "a component served elsewhere needs the run's key",
+                "export the same HECTOR_RUN_KEY (64 hex digits) here and where it runs",
+            )
+        )
     if external and execution == "in_process":
         problems.append(Problem("--external", "needs the bus", "drop --in-process"))
     if external and speed is None:
@@ -213,7 +235,7 @@ def cmd_run(args) -> int:
     if problems:
         raise ProblemsError(problems)
     run_id = args.run_id
-    if external:
+    if external or remote:
         import uuid
 
         from components import bus
@@ -230,6 +252,12 @@ def cmd_run(args) -> int:
         print(
             f"{name} is external: it reads {', '.join(sources) or 'nothing'} and publishes "
             f"{', '.join(outputs)}",
+            flush=True,
+        )
+    for name in remote:
+        print(
+            f"{name} is remote: start it with hector component {name} --run-id {run_id} "
+            f"--instance {name} --connect <this run's --listen endpoint>",
             flush=True,
         )
     if args.parallel and execution != "in_process":
@@ -290,6 +318,7 @@ def cmd_run(args) -> int:
             on_fault=report_fault,
             realtime_speed=speed,
             external=external,
+            remote=remote,
             run_id=run_id,
             live=live,
             parallel=args.parallel,
@@ -639,6 +668,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="do not start this component: a free-running block (robot I/O) reads its inputs "
         "from, and publishes its outputs on, the run's output keys (needs --realtime)",
+    )
+    p.add_argument(
+        "--remote",
+        action="append",
+        metavar="NAME",
+        help="do not start this component: it is served elsewhere (hector component NAME "
+        "--run-id RUN_ID, e.g. on another host, with the same HECTOR_RUN_KEY) and stepped in "
+        "lockstep like the others",
     )
     p.add_argument("--run-id", help="the run's key prefix hector/<run-id>/ (default: random)")
     p.add_argument(

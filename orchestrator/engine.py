@@ -83,6 +83,7 @@ class Orchestrator(LockstepEngine):
         external: list[str] | None = None,
         live=None,
         zenoh_config: str | None = None,
+        remote: list[str] | None = None,
     ):
         super().__init__(
             plan, out_dir, run_id, progress, observers, record, on_fault, realtime_speed, live
@@ -103,6 +104,16 @@ class Orchestrator(LockstepEngine):
         unknown = sorted(set(self.external) - set(plan.descriptions))
         if unknown:
             raise ValueError(f"external components {unknown} are not in the scenario")
+        #: components served by hand elsewhere (``hector component NAME --run-id R``, e.g. on
+        #: another host, with the run's HECTOR_RUN_KEY): not started here, set up and stepped
+        #: in lockstep like the others once their liveliness token is seen
+        self.remote = list(remote or [])
+        unknown = sorted(set(self.remote) - set(plan.descriptions))
+        if unknown:
+            raise ValueError(f"remote components {unknown} are not in the scenario")
+        both = sorted(set(self.remote) & set(self.external))
+        if both:
+            raise ValueError(f"components {both} cannot be both remote and external")
         self._arrivals: queue.Queue = queue.Queue()
         self._external_subscribers: list = []
         self.session: zenoh.Session | None = None
@@ -136,6 +147,16 @@ class Orchestrator(LockstepEngine):
         return self.control.start_up_retries if self.control else 0
 
     # ------------------------------------------------------------------ start-up
+    def _component_listen(self) -> str:
+        """Where a component started here listens: on loopback, unless components run on
+        other hosts (``remote``): then on the address (and protocol) of our first listen
+        endpoint, so that they can reach it directly for the data plane."""
+        if not self.remote:
+            return "tcp/127.0.0.1:0"
+        protocol, _, address = self.listen[0].partition("/")
+        host = address.rsplit(":", 1)[0]
+        return f"{protocol}/{host}:0"
+
     def _component_endpoints(self) -> list[str]:
         """Where components connect: our own listen endpoints, wildcard hosts made loopback."""
         endpoints = []
@@ -167,8 +188,10 @@ class Orchestrator(LockstepEngine):
                         ),
                     )
                 )
+        for name in self.remote:
+            self.supervisor.expect_remote(name)
         for name, spec in self.scenario.components.items():
-            if name in self.external:
+            if name in self.external or name in self.remote:
                 continue
             command = spec.command(sys.executable) + [
                 "--run-id",
@@ -176,7 +199,7 @@ class Orchestrator(LockstepEngine):
                 "--name",
                 name,
                 "--listen",
-                "tcp/127.0.0.1:0",
+                self._component_listen(),
             ]
             for endpoint in self._component_endpoints():
                 command += ["--connect", endpoint]

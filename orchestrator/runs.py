@@ -25,11 +25,13 @@ def run_scenario(
     external: list[str] | None = None,
     live=None,
     parallel: bool = False,
+    remote: list[str] | None = None,
 ) -> dict:
     """Run ``plan``; always writes the summary (also after a fault, then re-raises).
 
     ``realtime_speed`` paces simulated time to the wall clock (1.0 = real time); ``external``
-    components are not started but bridged on the bus (see :class:`Orchestrator`).
+    components are not started but bridged on the bus (see :class:`Orchestrator`); ``remote``
+    components are not started either but served by hand elsewhere and stepped in lockstep.
     ``on_fault(fault)`` is called the moment a component fault is detected, before the
     clean-up, the summary and the plot (the CLI prints its one-line error there).
 
@@ -54,9 +56,17 @@ def run_scenario(
         "live": live,
     }
     if execution == "bus":
-        options.update(listen=listen, connect=connect, external=external, zenoh_config=zenoh_config)
-    elif external or zenoh_config:
-        raise ValueError("external components and a zenoh config need the bus (not --in-process)")
+        options.update(
+            listen=listen,
+            connect=connect,
+            external=external,
+            zenoh_config=zenoh_config,
+            remote=remote,
+        )
+    elif external or zenoh_config or remote:
+        raise ValueError(
+            "external and remote components and a zenoh config need the bus (not --in-process)"
+        )
     else:
         options["parallel"] = parallel
     orchestrator = engines[execution](plan, out_dir, **options)

@@ -44,6 +44,8 @@ class Supervisor:
         self.run_id = run_id
         self.outstanding = outstanding
         self.processes: dict[str, subprocess.Popen] = {}
+        #: components served elsewhere (another host): watched by their liveliness token only
+        self.remote: set[str] = set()
         self.logs: dict[str, Path] = {}
         self.session: zenoh.Session | None = None
         self._events: queue.Queue = queue.Queue()
@@ -81,20 +83,31 @@ class Supervisor:
                 start_new_session=True,  # own process group: we always reap it ourselves
             )
 
+    def expect_remote(self, name: str) -> None:
+        """``name`` is served by a process elsewhere (``hector component NAME --run-id R``):
+        wait for its liveliness token, and name it the moment the token goes."""
+        self.remote.add(name)
+        self.logs.setdefault(name, Path(f"<{name}: served elsewhere, its own log>"))
+
     def wait_until_up(self, timeout_s: float) -> float:
         """Start the watchdog; wait until every process's liveliness token is there; the
         deadline (monotonic s) the set-up must also keep."""
         self._watchdog = threading.Thread(target=self._watch, daemon=True)
         self._watchdog.start()
         deadline = time.monotonic() + timeout_s
-        while set(self.processes) - self._alive:
+        while (set(self.processes) | self.remote) - self._alive:
             self.check()
             if time.monotonic() > deadline:
-                missing = sorted(set(self.processes) - self._alive)
+                missing = sorted((set(self.processes) | self.remote) - self._alive)
+                where = (
+                    "start it with hector component NAME --run-id RUN_ID and the run's "
+                    "HECTOR_RUN_KEY, connected to this run's endpoint"
+                    if missing[0] in self.remote
+                    else f"log: {self.logs[missing[0]]}"
+                )
                 raise ComponentFault(
                     missing[0],
-                    f"component {missing[0]!r} did not come up within {timeout_s:g} s "
-                    f"(log: {self.logs[missing[0]]})",
+                    f"component {missing[0]!r} did not come up within {timeout_s:g} s ({where})",
                 )
             try:
                 self._events.get(timeout=POLL_S)
@@ -142,11 +155,15 @@ class Supervisor:
         ``grace_s`` to finish exiting."""
         for name, message in list(self._hung.items()):  # the watchdog may add one meanwhile
             raise ComponentFault(name, message)
-        if suspect is not None and grace_s > 0:
+        if suspect in self.processes and grace_s > 0:
             try:
                 self.processes[suspect].wait(timeout=grace_s)
             except subprocess.TimeoutExpired:
                 pass
+        elif suspect in self.remote and grace_s > 0:  # its token's withdrawal on its way
+            deadline = time.monotonic() + grace_s
+            while suspect not in self._dead and time.monotonic() < deadline:
+                time.sleep(POLL_S)
         for name, message in list(self._hung.items()):  # found while we waited
             raise ComponentFault(name, message)
         for name, process in self.processes.items():
@@ -159,6 +176,13 @@ class Supervisor:
             if name in self._dead and not self._still_alive(name):
                 raise ComponentFault(
                     name, f"component {name!r} lost its bus connection (log: {self.logs[name]})"
+                )
+        for name in sorted(self.remote):
+            if name in self._dead and not self._still_alive(name):
+                raise ComponentFault(
+                    name,
+                    f"component {name!r} (served elsewhere) is gone: its liveliness token "
+                    "was withdrawn (the process ended, or the link to its host broke)",
                 )
 
     def _still_alive(self, name: str) -> bool:
@@ -173,8 +197,10 @@ class Supervisor:
         return False
 
     def running(self) -> list[str]:
-        """The components whose process runs and whose token has not gone."""
-        return [n for n, p in self.processes.items() if p.poll() is None and n not in self._dead]
+        """The components whose process runs (or, served elsewhere, whose token is up) and
+        whose token has not gone."""
+        local = [n for n, p in self.processes.items() if p.poll() is None and n not in self._dead]
+        return local + sorted(n for n in self.remote if n in self._alive and n not in self._dead)
 
     def stop_watching(self) -> None:
         self._watchdog_stop.set()
