@@ -339,6 +339,37 @@ def cmd_run(args) -> int:
     return 0
 
 
+#: how long ``hector sweep --scheduler`` waits for the scheduler's port to accept [s]
+SCHEDULER_PROBE_S = 5.0
+
+
+def _scheduler_problem(address: str) -> Problem | None:
+    """A Dask scheduler address that cannot be parsed, or whose port accepts no connection
+    within :data:`SCHEDULER_PROBE_S`, as one problem; None if it looks usable."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    fix = "give the scheduler's address, e.g. tcp://host:8786 (dask scheduler prints it)"
+    try:
+        protocol, location = parse_address(address, strict=True)
+        if protocol not in ("tcp", "tls", "ws", "wss"):
+            return None  # e.g. inproc:// or ucx://: left to Dask
+        host, port = parse_host_port(location)
+    except ValueError as error:
+        return Problem("--scheduler", f"{address!r} is not a Dask address ({error})", fix)
+    try:
+        socket.create_connection((host, int(port)), timeout=SCHEDULER_PROBE_S).close()
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        return Problem(
+            "--scheduler",
+            f"{address}: nothing accepts a connection there ({reason})",
+            "start the scheduler first (dask scheduler), or check the address",
+        )
+    return None
+
+
 def cmd_sweep(args) -> int:
     """Exit 0 when every run finished (goal, collision, time limit, a stop condition), 1 when
     any ended in ``fault`` or ``error`` (its row is written all the same), 2 invalid input
@@ -372,6 +403,10 @@ def cmd_sweep(args) -> int:
         )
     if args.scheduler is not None and not args.scheduler.strip():
         problems.append(Problem("--scheduler", "is empty", "e.g. --scheduler tcp://host:8786"))
+    elif args.scheduler is not None:
+        problem = _scheduler_problem(args.scheduler)
+        if problem is not None:
+            problems.append(problem)
     if args.run_timeout is not None and not args.run_timeout > 0:
         problems.append(
             Problem("--run-timeout", f"must be > 0, got {args.run_timeout}", "e.g. 600")

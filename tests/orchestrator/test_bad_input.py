@@ -521,3 +521,18 @@ def test_ros2_flags_are_checked_before_anything_starts(hector):
     assert "300 is not a ROS 2 domain id" in one_line_error(done, "--ros-domain-id")
     done = hector("component", "vision", "--free-running", "--camera-topic", "/c")
     assert "is for --encoding ros2" in done.stderr and done.returncode == 2
+
+
+def test_a_bad_or_unreachable_sweep_scheduler_is_one_line_exit_2(hector, tmp_path):
+    """hector sweep's endpoint is its Dask scheduler: malformed, or nothing listening (a free
+    loopback port): one line naming --scheduler, exit 2, nothing written."""
+    sweep = ["sweep", "scenarios/walk.yaml", "--vary", "stop_time=0.1,0.2"]
+    nowhere = f"tcp://127.0.0.1:{bus.free_loopback_port()}"
+    for address, says in (
+        ("bogus/xyz", "is not a Dask address"),
+        ("tcp://127.0.0.1", "missing port number"),
+        (nowhere, "nothing accepts a connection there (Connection refused)"),
+    ):
+        done = hector(*sweep, "--scheduler", address, "--out", tmp_path / "sweep")
+        assert says in one_line_error(done, "--scheduler"), done.stderr
+        assert not (tmp_path / "sweep").exists()
