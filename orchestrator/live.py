@@ -9,6 +9,9 @@ sender thread hands the slots to the SDK, which queues them per client (and drop
 is too slow to take): a slow viewer skips samples instead of slowing the run. Channels without a
 subscribed client cost nothing but the slot. The server listens on 127.0.0.1 unless told
 otherwise, and lives in its own SDK context, so nothing else of the process is served.
+
+The recordings stay on the ``mcap`` package: the SDK's MCAP writer took 1.25 x as long for the
+messages of a closed loop and cannot set a message's publish time (``benchmarks/mcap_writers.py``).
 """
 
 from __future__ import annotations
