@@ -233,6 +233,17 @@ class RosGraph:
             for name, t in self.publications.items()
         }
 
+    def warm_up(self) -> None:
+        """Build rosbags' CDR code for every port now (~0.4 s the first time per message type),
+        not on the first frame."""
+        ports = [self.description.inputs[n] for n in self.subscriptions]
+        ports += [self.description.outputs[n] for n in self.publications]
+        for variable in ports:
+            zeros = np.zeros(variable.shape, dtype=variable.dtype)
+            if variable.kind == "pose":
+                zeros[6] = 1.0
+            ros2.decode(variable, ros2.encode(variable, zeros, 0))
+
     def tokens(self, zid: str) -> dict[str, str]:
         """Liveliness tokens: ``{"": node token, port name: its entity's token}``."""
         tokens = {"": self.node.node_token(zid)}
@@ -281,6 +292,7 @@ def serve_free_running(
     session = bus.open_session(listen=listen, connect=connect, config_file=zenoh_config)
     graph_tokens, gids, sequence = [], {}, {}
     if ros is not None:
+        ros.warm_up()
         input_keys, output_keys = ros.input_keys(), ros.output_keys()
         tokens = ros.tokens(str(session.info.zid()))
         gids = {name: ros2.gid(tokens[name]) for name in ros.publications}
