@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up hector-cosim on a fresh Debian machine (Python 3.11, root, no GPU needed):
-# system libraries for headless OpenGL (Mesa EGL: llvmpipe on CPU, the GPU driver where present),
+# system libraries for headless OpenGL (Mesa EGL: llvmpipe on CPU, the GPU driver where present)
+# and the tools of the two-host test (iproute2, openssl),
 # then a virtual environment at .venv with the project and its test tools. Safe to re-run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,6 +16,9 @@ have_lib libGL.so.1 || need_packages+=(libgl1)
 compgen -G "/usr/lib/*/dri/swrast_dri.so" >/dev/null || compgen -G "/usr/lib/*/dri/libdril_dri.so" >/dev/null \
   || need_packages+=(libgl1-mesa-dri)
 python3 -c "import venv, ensurepip" 2>/dev/null || need_packages+=(python3-venv)
+# the two-host test: network namespaces (ip) and its TLS certificates (openssl)
+command -v ip >/dev/null || need_packages+=(iproute2)
+command -v openssl >/dev/null || need_packages+=(openssl)
 if [ ${#need_packages[@]} -gt 0 ]; then
   echo "setup: installing system packages: ${need_packages[*]}"
   if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=""; fi
