@@ -54,6 +54,7 @@ class DynamicsConfig:
     gravity: float  # [m/s^2]
     obstacle_friction: float  # Coulomb friction coefficient robot vs obstacles
     collision_detector: str  # DART collision backend
+    camera_yaw_smoothing: float  # [s] low-pass time constant of the camera's yaw (0: body yaw)
 
     @classmethod
     def from_parameters(cls, p: Mapping[str, Any]) -> DynamicsConfig:
@@ -63,7 +64,14 @@ class DynamicsConfig:
         for name in ("stiffness", "torque_limit"):
             if not p[name] > 0:
                 raise ValueError(f"{name} must be > 0, got {p[name]}")
-        for name in ("damping", "posture_noise", "settle_time", "gravity", "obstacle_friction"):
+        for name in (
+            "damping",
+            "posture_noise",
+            "settle_time",
+            "gravity",
+            "obstacle_friction",
+            "camera_yaw_smoothing",
+        ):
             if not p[name] >= 0:
                 raise ValueError(f"{name} must be >= 0, got {p[name]}")
         if p["collision_detector"] not in DETECTORS:
@@ -82,6 +90,7 @@ class DynamicsConfig:
             gravity=float(p["gravity"]),
             obstacle_friction=float(p["obstacle_friction"]),
             collision_detector=str(p["collision_detector"]),
+            camera_yaw_smoothing=float(p["camera_yaw_smoothing"]),
         )
 
 
@@ -189,6 +198,12 @@ class Dynamics(Component):
                 f"DART collision backend, one of {', '.join(DETECTORS)}",
             ),
             Variable(
+                "camera_yaw_smoothing", P, "float64", (), "s", 0.0,
+                "time constant of a first-order low-pass on the camera's yaw: 0 = the body's "
+                "yaw, as in the paper (roll and pitch compensated, yaw not); > 0 = a yaw "
+                "stabiliser that takes out the stride-coupled yaw (a diagnostic option)",
+            ),
+            Variable(
                 "joint_targets", I, "float64", (N_JOINTS,), "rad", standing.tolist(),
                 "motor positions (spring rest angles), JOINT_NAMES order",
             ),
@@ -279,7 +294,8 @@ class Dynamics(Component):
         self._apply_targets(initial)
         for _ in range(round(config.settle_time * NS_PER_S / config.physics_step_ns)):
             self.world.step()
-        return self._outputs()
+        self._camera_yaw: float | None = None  # the smoothed yaw, set by the first output
+        return self._outputs(0)
 
     def step(self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]) -> dict[str, Any]:
         if self.world is None or self.config is None:
@@ -300,7 +316,7 @@ class Dynamics(Component):
         for _ in range(dt_ns // self.config.physics_step_ns):
             self.world.step()
         self.t_ns += dt_ns
-        return self._outputs()
+        return self._outputs(dt_ns)
 
     def terminate(self) -> None:
         self.world = None
@@ -476,7 +492,20 @@ class Dynamics(Component):
             self._roles[collision_object] = role
         return role
 
-    def _outputs(self) -> dict[str, Any]:
+    def _smoothed_camera_yaw(self, body_yaw: float, dt_ns: int) -> float:
+        """The camera's yaw [rad]: the body's, or with ``camera_yaw_smoothing`` = tau > 0 the
+        body's through a first-order low-pass (exact for a held input over the step, on the
+        unwrapped angle: ``yaw += (1 - exp(-dt / tau)) * wrap(body_yaw - yaw)``)."""
+        tau = self.config.camera_yaw_smoothing
+        if tau <= 0.0 or self._camera_yaw is None:
+            self._camera_yaw = body_yaw
+            return body_yaw
+        gain = 1.0 - math.exp(-dt_ns / NS_PER_S / tau)
+        error = math.remainder(body_yaw - self._camera_yaw, 2.0 * math.pi)
+        self._camera_yaw = math.remainder(self._camera_yaw + gain * error, 2.0 * math.pi)
+        return self._camera_yaw
+
+    def _outputs(self, dt_ns: int) -> dict[str, Any]:
         """Every output from the state after the last physics substep (contacts and forces are
         those of the last substep's collision result)."""
         config = self.config
@@ -489,7 +518,7 @@ class Dynamics(Component):
             [self.body.getLinearVelocity(), self.body.getAngularVelocity()]
         )
         camera_position = position + rotation @ config.camera_offset
-        camera_yaw = yaw_of(rotation)
+        camera_yaw = self._smoothed_camera_yaw(yaw_of(rotation), dt_ns)
         camera_quaternion = np.array(
             [0.0, 0.0, math.sin(camera_yaw / 2.0), math.cos(camera_yaw / 2.0)]
         )

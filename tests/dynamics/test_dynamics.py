@@ -295,3 +295,40 @@ def test_ground_friction_comes_from_the_world(friction: float, slides: bool) -> 
     dynamics.world.setGravity([3.0, 0.0, -9.81])
     moved = run(dynamics, 100)[-1]["body_pose"][0] - initial["body_pose"][0]
     assert (moved > 0.3) if slides else (abs(moved) < 0.01)
+
+
+def test_camera_yaw_smoothing_takes_out_the_stride_coupled_yaw(tmp_path) -> None:
+    """Walking straight (walknet, 4 s): with camera_yaw_smoothing = 0 the camera's yaw is the
+    body's; with 0.3 s the robot walks the same steps bit for bit, while the camera's yaw rate
+    over the stride loses most of its power and its yaw still follows the body's."""
+    from pathlib import Path
+
+    from components.world import yaw_from_pose
+    from orchestrator.graph import check
+    from orchestrator.recording import read_signals
+    from orchestrator.runs import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    walk = Path(__file__).resolve().parents[2] / "scenarios" / "walk.yaml"
+    series = {}
+    for tau in (0.0, 0.3):
+        plan = check(load_scenario(walk, ["stop_time=4", f"dynamics.camera_yaw_smoothing={tau}"]))
+        run_scenario(plan, tmp_path / str(tau), execution="in_process")
+        signals = read_signals(tmp_path / str(tau) / "recording.mcap")
+        series[tau] = {
+            name: np.array([yaw_from_pose(pose) for _, pose in signals[f"/dynamics/{name}"]])
+            for name in ("body_pose", "camera_pose")
+        }
+    rigid, smoothed = series[0.0], series[0.3]
+    np.testing.assert_allclose(rigid["camera_pose"], rigid["body_pose"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(smoothed["body_pose"], rigid["body_pose"])  # same walk
+
+    def rate_rms(yaw):  # [rad/s] over 1-4 s (100 Hz samples)
+        return float(np.sqrt(np.mean(np.square(np.diff(np.unwrap(yaw[100:])) / 0.01))))
+
+    body, camera = rate_rms(rigid["body_pose"]), rate_rms(smoothed["camera_pose"])
+    assert body > math.radians(1.0)  # the stride does rock the body in yaw
+    print(f"yaw-rate RMS: body {math.degrees(body):.2f} deg/s, camera {math.degrees(camera):.2f}")
+    assert camera < 0.5 * body, (math.degrees(body), math.degrees(camera))
+    lag = np.abs(np.unwrap(smoothed["camera_pose"]) - np.unwrap(smoothed["body_pose"]))
+    assert lag[100:].max() < math.radians(2.0)
