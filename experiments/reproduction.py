@@ -108,16 +108,16 @@ def overrides_of(candidate: str) -> list[str]:
 @functools.cache
 def scenario_for(candidate: str, scenario: Path, folder: Path) -> Path:
     """The scenario file a candidate runs: ``scenario`` itself, or, for a true front end, a copy
-    in ``folder`` with :data:`TRUE_SOURCE_CONNECTIONS` added (nothing else changed). Scenarios
-    with mesh files (relative paths) are refused: the copy lives elsewhere. Written once per
-    (candidate, scenario, folder), however many jobs of a study use it."""
+    in ``folder`` with :data:`TRUE_SOURCE_CONNECTIONS` added (nothing else changed; relative
+    mesh paths are made absolute, since the copy lives elsewhere: the same files). Written once
+    per (candidate, scenario, folder), however many jobs of a study use it."""
     if CANDIDATES[candidate].get("nearness_source", "emd") == "emd":
         return scenario
     import yaml
 
     data = yaml.safe_load(scenario.read_text())
-    if data.get("world", {}).get("meshes"):
-        raise SystemExit(f"{candidate}: {scenario.name} has meshes; wire the true source by hand")
+    for mesh in data.get("world", {}).get("meshes", []):
+        mesh["path"] = str((scenario.parent / mesh["path"]).resolve())
     data["connections"] = list(data["connections"]) + [dict(c) for c in TRUE_SOURCE_CONNECTIONS]
     data["name"] = f"{data['name']}_{CANDIDATES[candidate]['nearness_source']}"
     folder.mkdir(parents=True, exist_ok=True)

@@ -119,6 +119,11 @@ def test_a_true_source_candidate_runs_a_copy_with_the_true_inputs_wired(tmp_path
     original = load_scenario(cluttered)
     assert len(scenario.connections) == len(original.connections) + 2
     assert scenario.world == original.world  # nothing else changed
+    forest = reproduction.scenario_for("stretched_true_nearness", reproduction.FOREST, tmp_path)
+    scenario = load_scenario(forest, overrides)
+    check(scenario)  # the trunks' mesh found from the copy: the same file
+    original = load_scenario(reproduction.FOREST)
+    assert [m.path for m in scenario.world.meshes] == [m.path for m in original.world.meshes]
 
 
 def test_collision_anatomy_names_the_obstacle_the_phase_and_the_clearance(tmp_path):
