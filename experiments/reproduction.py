@@ -509,7 +509,7 @@ def cmd_forest(args) -> None:
                     "threshold": 12.0,
                     "start": "S",
                     "seed": seed,
-                    "scenario": FOREST,
+                    "scenario": scenario_for(candidate, FOREST, args.out / args.study),
                     "run_dir": args.out / args.study / candidate / f"seed{seed}",
                     "overrides": overrides_of(candidate) + ["world.collision_margin=0.0"],
                 }
