@@ -82,3 +82,62 @@ def test_a_websocket_client_follows_the_run(write_scenario, tmp_path):
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)
             run.wait()
+
+
+FAST_COUNTING = """
+base_step: 0.001
+stop_time: 20.0
+components:
+  c: {component: counter}
+"""
+
+
+def test_a_viewer_that_never_reads_does_not_hold_the_run_back(write_scenario, tmp_path):
+    """A client subscribes to a channel and then reads nothing while the run (not paced, 20000
+    ticks) publishes as fast as it steps: the run ends normally, and what the client finds
+    afterwards is far fewer samples than were published (the server dropped them instead of
+    blocking the loop)."""
+    port = bus.free_loopback_port()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", str(write_scenario(FAST_COUNTING)),
+         "--out", str(tmp_path / "out"), "--in-process", "--live", "--live-port", str(port),
+         "--quiet"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                socket = connect(
+                    f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=5,
+                    max_size=None, max_queue=None,
+                )  # fmt: skip
+                break
+            except OSError:
+                assert run.poll() is None, run.communicate()
+                assert time.monotonic() < deadline, "the live view did not come up"
+                time.sleep(0.01)
+        with socket:
+            channels = {}
+            while "/c/count" not in channels:
+                message = json.loads(socket.recv(timeout=10))
+                if message["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in message["channels"]})
+            socket.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": 1, "channelId": channels["/c/count"]["id"]}]}))  # fmt: skip
+            _, stderr = run.communicate(timeout=120)  # we read nothing meanwhile
+            assert run.returncode == 0, stderr
+            received = 0
+            try:
+                while True:
+                    frame = socket.recv(timeout=2)
+                    received += isinstance(frame, bytes) and frame[0] == 1
+            except (TimeoutError, Exception):  # drained, or the server closed at the end
+                pass
+        print(f"received {received} of 20000")
+        assert 0 < received < 20000 // 2, received
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
