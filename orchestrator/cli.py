@@ -169,7 +169,6 @@ def cmd_run(args) -> int:
     execution = "in_process" if args.in_process else scenario.execution
     if execution == "bus":
         _check_listen(args.listen, args.zenoh_config)
-    _check_out(args.out)
     if execution == "bus":
         for endpoint in _unreachable(args.connect, args.zenoh_config):
             print(
@@ -234,6 +233,7 @@ def cmd_run(args) -> int:
         )
     if problems:
         raise ProblemsError(problems)
+    _check_out(args.out)  # after every check of the command line: nothing made before
     run_id = args.run_id
     if external or remote:
         import uuid

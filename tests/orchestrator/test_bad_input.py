@@ -536,3 +536,13 @@ def test_a_bad_or_unreachable_sweep_scheduler_is_one_line_exit_2(hector, tmp_pat
         done = hector(*sweep, "--scheduler", address, "--out", tmp_path / "sweep")
         assert says in one_line_error(done, "--scheduler"), done.stderr
         assert not (tmp_path / "sweep").exists()
+
+
+def test_remote_components_are_checked_before_anything_starts(hector, tmp_path):
+    walk = ["run", "scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet"]
+    done = hector(*walk, "--out", tmp_path / "a", "--remote", "walknet")
+    assert "needs the run's key" in one_line_error(done, "--remote")
+    assert not (tmp_path / "a").exists()
+    done = hector(*walk, "--out", tmp_path / "b", "--remote", "nobody", "--in-process")
+    assert done.returncode == 2 and "no component 'nobody'" in done.stderr
+    assert "needs the bus" in done.stderr and "Traceback" not in done.stderr
