@@ -185,15 +185,19 @@ def cmd_run(args) -> int:
         if not (speed > 0 and speed < 1e6):
             problems.append(Problem("--speed", f"must be a positive factor, got {args.speed}"))
     external = list(args.external or [])
-    for name in external:
-        if name not in plan.descriptions:
-            problems.append(
-                Problem(
-                    "--external",
-                    f"no component {name!r}",
-                    f"use one of {', '.join(plan.descriptions)}",
+    remote = list(args.remote or [])
+    for flag, names in (("--external", external), ("--remote", remote)):
+        for name in names:
+            if name not in plan.descriptions:
+                problems.append(
+                    Problem(
+                        flag,
+                        f"no component {name!r}",
+                        f"use one of {', '.join(plan.descriptions)}",
+                    )
                 )
-            )
+        if names and execution == "in_process":
+            problems.append(Problem(flag, "needs the bus", "drop --in-process"))
     if execution == "bus" and os.environ.get("HECTOR_RUN_KEY"):
         from components.auth import RunKey, RunKeyError
 
@@ -203,20 +207,9 @@ def cmd_run(args) -> int:
             problems.append(
                 Problem("HECTOR_RUN_KEY", str(error), "unset it, or give 64 hex digits")
             )
-    remote = list(args.remote or [])
     for name in remote:
-        if name not in plan.descriptions:
-            problems.append(
-                Problem(
-                    "--remote",
-                    f"no component {name!r}",
-                    f"use one of {', '.join(plan.descriptions)}",
-                )
-            )
         if name in external:
             problems.append(Problem("--remote", f"{name!r} is also --external", "give one of them"))
-    if remote and execution == "in_process":
-        problems.append(Problem("--remote", "needs the bus", "drop --in-process"))
     if remote and not os.environ.get("HECTOR_RUN_KEY"):
         problems.append(
             Problem(
@@ -225,8 +218,6 @@ def cmd_run(args) -> int:
                 "export the same HECTOR_RUN_KEY (64 hex digits) here and where it runs",
             )
         )
-    if external and execution == "in_process":
-        problems.append(Problem("--external", "needs the bus", "drop --in-process"))
     if external and speed is None:
         problems.append(
             Problem("--external", "an outside block runs on the wall clock", "add --realtime")

@@ -3,7 +3,6 @@ samples dropped and counted, on real Zenoh sessions for the vision block."""
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import time
 import uuid
@@ -101,7 +100,7 @@ def test_vision_filters_use_the_frame_interval():
     assert results[0] > 0 and results[1] > 0 and results[0] != results[1]
 
 
-def test_free_running_vision_on_the_bus(tmp_path, reap):
+def test_free_running_vision_on_the_bus(tmp_path, reap, spawn):
     """A stand-in robot publishes frames in wall-clock time (one duplicate, one out of order,
     one malformed, one late): the block answers every accepted frame, stamped with it, with
     exactly the command a local block fed the same frames computes."""
@@ -114,11 +113,7 @@ def test_free_running_vision_on_the_bus(tmp_path, reap):
         "--command-key", f"{prefix}/command", "--goal", "10,0",
         "--listen", f"tcp/127.0.0.1:{port}", "--alive-key", f"{prefix}/alive",
     ]  # fmt: skip
-    with open(log_path, "wb") as log:
-        child = subprocess.Popen(
-            command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )  # fmt: skip
+    child = spawn(command, log_path)
     session = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=[f"tcp/127.0.0.1:{port}"])
     commands = []
     subscriber = session.declare_subscriber(

@@ -4,6 +4,7 @@ decodes its messages with the advertised schemas."""
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import os
 import signal
@@ -33,33 +34,47 @@ def message_class(channel):
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
 
 
-def test_a_websocket_client_follows_the_run(write_scenario, tmp_path):
+def live_run(scenario, out, *flags) -> tuple[subprocess.Popen, int]:
+    """``hector run SCENARIO --live`` on a free port, in its own process group; (run, port)."""
     port = bus.free_loopback_port()
     run = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "run", str(write_scenario(COUNTING)),
-         "--out", str(tmp_path / "out"), "--realtime", "--live", "--live-port", str(port),
-         "--quiet"],
+        [sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(out),
+         *flags, "--live", "--live-port", str(port), "--quiet"],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
     )  # fmt: skip
+    return run, port
+
+
+@contextlib.contextmanager
+def viewer(run, port, retry_s: float, **options):
+    """A Foxglove WebSocket client of the run's live view once it listens (bounded wait), and
+    the channels it advertised, by topic, once ``/c/count`` is among them; closed on exit."""
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            socket = connect(
+                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=5,
+                **options,
+            )  # fmt: skip
+            break
+        except OSError:
+            assert run.poll() is None, run.communicate()
+            assert time.monotonic() < deadline, "the live view did not come up"
+            time.sleep(retry_s)
+    with socket:
+        channels = {}
+        while "/c/count" not in channels:
+            message = json.loads(socket.recv(timeout=10))
+            if message["op"] == "advertise":
+                channels.update({c["topic"]: c for c in message["channels"]})
+        yield socket, channels
+
+
+def test_a_websocket_client_follows_the_run(write_scenario, tmp_path):
+    run, port = live_run(write_scenario(COUNTING), tmp_path / "out", "--realtime")
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                socket = connect(
-                    f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=5
-                )
-                break
-            except OSError:
-                assert run.poll() is None, run.communicate()
-                assert time.monotonic() < deadline, "the live view did not come up"
-                time.sleep(0.1)
-        with socket:
-            channels = {}
-            while "/c/count" not in channels:
-                message = json.loads(socket.recv(timeout=10))
-                if message["op"] == "advertise":
-                    channels.update({c["topic"]: c for c in message["channels"]})
+        with viewer(run, port, 0.1) as (socket, channels):
             count = channels["/c/count"]
             assert count["encoding"] == "protobuf" and count["schemaName"] == "hector.Tensor"
             socket.send(json.dumps({"op": "subscribe", "subscriptions": [
@@ -97,33 +112,9 @@ def test_a_viewer_that_never_reads_does_not_hold_the_run_back(write_scenario, tm
     ticks) publishes as fast as it steps: the run ends normally, and what the client finds
     afterwards is far fewer samples than were published (the server dropped them instead of
     blocking the loop)."""
-    port = bus.free_loopback_port()
-    run = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "run", str(write_scenario(FAST_COUNTING)),
-         "--out", str(tmp_path / "out"), "--in-process", "--live", "--live-port", str(port),
-         "--quiet"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True,
-    )  # fmt: skip
+    run, port = live_run(write_scenario(FAST_COUNTING), tmp_path / "out", "--in-process")
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                socket = connect(
-                    f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=5,
-                    max_size=None, max_queue=None,
-                )  # fmt: skip
-                break
-            except OSError:
-                assert run.poll() is None, run.communicate()
-                assert time.monotonic() < deadline, "the live view did not come up"
-                time.sleep(0.01)
-        with socket:
-            channels = {}
-            while "/c/count" not in channels:
-                message = json.loads(socket.recv(timeout=10))
-                if message["op"] == "advertise":
-                    channels.update({c["topic"]: c for c in message["channels"]})
+        with viewer(run, port, 0.01, max_size=None, max_queue=None) as (socket, channels):
             socket.send(json.dumps({"op": "subscribe", "subscriptions": [
                 {"id": 1, "channelId": channels["/c/count"]["id"]}]}))  # fmt: skip
             _, stderr = run.communicate(timeout=120)  # we read nothing meanwhile
@@ -133,7 +124,7 @@ def test_a_viewer_that_never_reads_does_not_hold_the_run_back(write_scenario, tm
                 while True:
                     frame = socket.recv(timeout=2)
                     received += isinstance(frame, bytes) and frame[0] == 1
-            except (TimeoutError, Exception):  # drained, or the server closed at the end
+            except Exception:  # drained (TimeoutError), or the server closed at the end
                 pass
         print(f"received {received} of 20000")
         assert 0 < received < 20000 // 2, received

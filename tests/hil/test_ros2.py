@@ -4,7 +4,6 @@ frames and a pose to the free-running block and reads its Twist commands."""
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import time
 
@@ -144,7 +143,7 @@ def ros_robot_frames(texture):
     return frames, protobuf
 
 
-def test_free_running_vision_on_ros2_keys(tmp_path, reap):
+def test_free_running_vision_on_ros2_keys(tmp_path, reap, spawn):
     """A robot-side session (plain zenoh, rosbags' CDR) on rmw_zenoh's keys: the block shows up
     in the ROS graph, answers every accepted frame with one Twist stamped (in the attachment)
     with the frame's time, and its commands are exactly the protobuf mode's for the same
@@ -158,11 +157,7 @@ def test_free_running_vision_on_ros2_keys(tmp_path, reap):
         "--pose-topic", "/robot/pose", "--command-topic", "/cmd_vel", "--goal", "10,0",
         "--ros-domain-id", str(domain), "--listen", f"tcp/127.0.0.1:{port}",
     ]  # fmt: skip
-    with open(log_path, "wb") as log:
-        child = subprocess.Popen(
-            command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )  # fmt: skip
+    child = spawn(command, log_path)
     session = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=[f"tcp/127.0.0.1:{port}"])
     received = []  # (CDR payload, attachment bytes)
     twist_key = ros2.topic_key(domain, "/cmd_vel", ros2.TWIST)

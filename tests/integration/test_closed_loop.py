@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.stream_reader import StreamReader
 
 from components.world import yaw_from_pose
 from orchestrator.graph import check
@@ -22,29 +21,6 @@ MS = 1_000_000
 def run(out, stop_time, seed=None, execution=None, parallel=False):
     scenario = load_scenario(SINGLE_CYLINDER, [f"stop_time={stop_time}"], seed)
     return run_scenario(check(scenario), out, execution=execution, parallel=parallel)
-
-
-#: MCAP records that hold file offsets (they move with the metadata's length) or a CRC
-OFFSET_RECORDS = ("ChunkIndex", "MetadataIndex", "SummaryOffset", "Footer", "DataEnd")
-
-
-def mcap_records(path):
-    """Every record of an MCAP file in file order, as comparable tuples; offset and CRC records
-    left out, and the ``run`` metadata without its run id and execution mode."""
-    records = []
-    with open(path, "rb") as stream:
-        for record in StreamReader(stream).records:
-            kind = type(record).__name__
-            if kind in OFFSET_RECORDS:
-                continue
-            if kind == "Metadata" and record.name == "run":
-                fields = {
-                    k: v for k, v in record.metadata.items() if k not in ("run_id", "execution")
-                }
-                records.append((kind, record.name, sorted(fields.items())))
-                continue
-            records.append((kind, sorted(vars(record).items())))
-    return records
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +70,7 @@ def test_same_seed_same_bytes_through_the_whole_loop(tmp_path):
     assert first == second
 
 
-def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path):
+def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path, mcap_records):
     """Bus, in-process serial (the default) and in-process with a wave's components on their
     own threads at once: one recording."""
     bus_summary = run(tmp_path / "bus", 1.0, seed=3)

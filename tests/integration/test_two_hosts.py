@@ -24,8 +24,6 @@ from orchestrator.recording import read_messages
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE_CYLINDER = ROOT / "scenarios" / "single_cylinder.yaml"
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_closed_loop import mcap_records  # noqa: E402
 
 PORT = 7447  # each namespace has its own port space
 
@@ -37,7 +35,8 @@ def ip(*args: str) -> subprocess.CompletedProcess:
 class Hosts:
     """Namespaces ``a`` and ``b`` with addresses ``address_a`` and ``address_b``."""
 
-    def __init__(self):
+    def __init__(self, spawn):
+        self.spawn = spawn  # the conftest's spawn fixture
         tag = secrets.token_hex(3)
         self.a, self.b = f"hector-a-{tag}", f"hector-b-{tag}"
         self.address_a, self.address_b = "10.213.0.1", "10.213.0.2"
@@ -73,12 +72,8 @@ class Hosts:
             ip("netns", "del", name)
 
     def popen(self, host: str, argv: list[str], log: Path, env=None) -> subprocess.Popen:
-        with open(log, "wb") as out:
-            return subprocess.Popen(
-                ["ip", "netns", "exec", host, *argv], cwd=ROOT, stdout=out,
-                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                start_new_session=True,
-            )  # fmt: skip
+        """``argv`` in namespace ``host``, in its own process group, logged to ``log``."""
+        return self.spawn(["ip", "netns", "exec", host, *argv], log, cwd=ROOT, env=env)
 
 
 def openssl(*args: str, cwd: Path) -> None:
@@ -123,12 +118,12 @@ def zenoh_config(folder: Path, name: str, ca: str = "ca") -> Path:
 
 
 @pytest.fixture(scope="module")
-def lab(tmp_path_factory):
+def lab(tmp_path_factory, spawn):
     if os.geteuid() != 0:
         pytest.skip("network namespaces need root (CAP_NET_ADMIN)")
     if shutil.which("openssl") is None:
         pytest.skip("no openssl to make the test's certificates")
-    hosts = Hosts()
+    hosts = Hosts(spawn)
     reason = hosts.create()
     if reason:
         pytest.skip(reason)
@@ -146,18 +141,7 @@ def hector(*args) -> list[str]:
     return [sys.executable, "-m", "orchestrator.cli", *[str(a) for a in args]]
 
 
-def reap_all(*processes) -> None:
-    for process in processes:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGTERM)
-        try:
-            process.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
-
-
-def run_across(lab, out: Path, stop_time: float, kill_after_s: float | None = None):
+def run_across(lab, reap, out: Path, stop_time: float, kill_after_s: float | None = None):
     """The single cylinder with the vision block on host B; returns (run exit code, run log
     lines with their arrival times, the time the vision block was killed or None)."""
     hosts, configs = lab
@@ -201,15 +185,16 @@ def run_across(lab, out: Path, stop_time: float, kill_after_s: float | None = No
         run.wait(timeout=180)
         reader.join(timeout=10)
     finally:
-        reap_all(run, vision)
+        for process in (run, vision):
+            reap(process)
     return run.returncode, lines, killed
 
 
-def test_the_vision_block_on_another_host_over_mutual_tls(lab, tmp_path):
+def test_the_vision_block_on_another_host_over_mutual_tls(lab, reap, tmp_path, mcap_records):
     """The recording of the two-host run (vision in namespace B, every link TLS with client
     certificates) equals the loopback run's record for record (only the run's id in its
     metadata differs)."""
-    code, lines, _ = run_across(lab, tmp_path / "lab", 2.0)
+    code, lines, _ = run_across(lab, reap, tmp_path / "lab", 2.0)
     text = "".join(line for _, line in lines)
     assert code == 0, text + (tmp_path / "lab" / "vision.log").read_text()
     assert "time_limit: reached stop_time 2 s" in text
@@ -228,8 +213,8 @@ def test_the_vision_block_on_another_host_over_mutual_tls(lab, tmp_path):
     assert "/vision/command" in vision_topics and "/vision/nearness" in vision_topics
 
 
-def test_a_component_killed_across_the_link_is_named_within_2_s(lab, tmp_path):
-    code, lines, killed = run_across(lab, tmp_path / "kill", 60.0, kill_after_s=4.0)
+def test_a_component_killed_across_the_link_is_named_within_2_s(lab, reap, tmp_path):
+    code, lines, killed = run_across(lab, reap, tmp_path / "kill", 60.0, kill_after_s=4.0)
     errors = [(t, line) for t, line in lines if line.startswith("error: component 'vision'")]
     assert code != 0 and errors, "".join(line for _, line in lines)
     seen, line = errors[0]
@@ -268,7 +253,7 @@ ROBOT = textwrap.dedent(
 
 
 def test_free_running_across_the_link_and_a_peer_without_our_certificate_gets_nothing(
-    lab, tmp_path
+    lab, reap, tmp_path
 ):
     """The free-running block on host B, a robot-side session on host A over mutual TLS: the
     robot gets its commands; a session on A whose certificate our CA did not sign (it trusts
@@ -298,7 +283,8 @@ def test_free_running_across_the_link_and_a_peer_without_our_certificate_gets_no
             assert process.returncode == 0, stderr
             results[role] = json.loads(stdout.strip().splitlines()[-1])["commands"]
     finally:
-        reap_all(vision, *sides.values())
+        for process in (vision, *sides.values()):
+            reap(process)
     log = (tmp_path / "vision.log").read_text()
     assert results["robot"] >= 60, (results, log)  # 8 s at 20 Hz, less the start-up
     assert results["rogue"] == 0, (results, log)
