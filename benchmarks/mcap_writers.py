@@ -108,10 +108,9 @@ def main() -> None:
         print(f"{len(messages)} messages, {size / 1e6:.1f} MB of payload")
         mcap_s, mcap_bytes = best_of(lambda: with_mcap(messages))
         sdk_s, sdk_bytes = best_of(lambda: with_sdk(messages, folder / "sdk.mcap"))
-    same_messages = read_back(mcap_bytes) == read_back(sdk_bytes)
-    same_data = [m[:2] + m[3:] for m in read_back(mcap_bytes)] == [
-        m[:2] + m[3:] for m in read_back(sdk_bytes)
-    ]
+    ours, theirs = read_back(mcap_bytes), read_back(sdk_bytes)
+    same_messages = ours == theirs
+    same_data = [m[:2] + m[3:] for m in ours] == [m[:2] + m[3:] for m in theirs]
     print(f"mcap package: {mcap_s * 1e3:.0f} ms, {len(mcap_bytes)} bytes")
     print(f"Foxglove SDK: {sdk_s * 1e3:.0f} ms, {len(sdk_bytes)} bytes")
     print(f"same bytes: {mcap_bytes == sdk_bytes}; same messages (with publish times): "

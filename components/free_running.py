@@ -210,28 +210,21 @@ class RosGraph:
     subscriptions: Mapping[str, str]
     publications: Mapping[str, str]
 
-    def _msgtype(self, name: str, table) -> str:
-        return ros2.message_type(table[name])
+    def _key(self, topic: str, variable, type_hash: str | None = None) -> str:
+        node = self.node
+        return ros2.topic_key(
+            node.domain_id, node.topic(topic), ros2.message_type(variable), type_hash
+        )
 
     def input_keys(self) -> dict[str, str]:
         """Subscriber keys: any type hash, so a camera on another distribution's definition
         of the same message type still arrives (and is checked by the decoder)."""
         inputs = self.description.inputs
-        return {
-            name: ros2.topic_key(
-                self.node.domain_id, self.node.topic(t), self._msgtype(name, inputs), "*"
-            )
-            for name, t in self.subscriptions.items()
-        }
+        return {n: self._key(t, inputs[n], "*") for n, t in self.subscriptions.items()}
 
     def output_keys(self) -> dict[str, str]:
         outputs = self.description.outputs
-        return {
-            name: ros2.topic_key(
-                self.node.domain_id, self.node.topic(t), self._msgtype(name, outputs)
-            )
-            for name, t in self.publications.items()
-        }
+        return {n: self._key(t, outputs[n]) for n, t in self.publications.items()}
 
     def warm_up(self) -> None:
         """Build rosbags' CDR code for every port now (~0.4 s the first time per message type),
@@ -255,7 +248,7 @@ class RosGraph:
             for name, topic in table.items():
                 entity += 1
                 tokens[name] = self.node.entity_token(
-                    zid, entity, kind, topic, self._msgtype(name, ports)
+                    zid, entity, kind, topic, ros2.message_type(ports[name])
                 )
         return tokens
 

@@ -31,6 +31,7 @@ Key expressions and attachments follow ``rmw_zenoh``'s design document (ros2/rmw
 
 from __future__ import annotations
 
+import re
 import struct
 from dataclasses import dataclass
 from functools import cache
@@ -117,7 +118,8 @@ def encode(variable: Variable, value, t_ns: int, frame_id: str = "") -> bytes:
     """One sample of ``variable`` as the CDR bytes of its ROS 2 message (with the header time
     ``t_ns`` where the message has a header; ``frame_id`` defaults to ``world`` for poses and
     to the port's name for images)."""
-    store, types = typestore(), typestore().types
+    store = typestore()
+    types = store.types
     msgtype = message_type(variable)
     array = np.asarray(value)
     if msgtype == IMAGE:
@@ -221,8 +223,6 @@ def topic_key(domain_id: int, topic: str, msgtype: str, hash_: str | None = None
 def check_topic(topic: str) -> str:
     """``topic`` if it is a valid ROS 2 topic name (letters, digits, ``_``, ``/``, ``~``; no
     empty token, no token starting with a digit); else ValueError naming what is wrong."""
-    import re
-
     body = topic[1:] if topic.startswith(("/", "~/")) else topic
     body = body[1:] if body.startswith("/") else body
     tokens = body.split("/")

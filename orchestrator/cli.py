@@ -169,7 +169,6 @@ def cmd_run(args) -> int:
     execution = "in_process" if args.in_process else scenario.execution
     if execution == "bus":
         _check_listen(args.listen, args.zenoh_config)
-    if execution == "bus":
         for endpoint in _unreachable(args.connect, args.zenoh_config):
             print(
                 f"warning: --connect {endpoint}: no Zenoh peer answered within "
@@ -508,7 +507,11 @@ def _free_running(args, component_class) -> int:
     outputs = dict(_pairs(args.output, "--output", problems))
     ros = args.encoding == "ros2"
     what, other = ("topic", "key") if ros else ("key", "topic")
-    for port, table in (("camera", inputs), ("pose", inputs), ("command", outputs)):
+    for port, name, table in (
+        ("camera", "image", inputs),
+        ("pose", "body_pose", inputs),
+        ("command", "command", outputs),
+    ):
         if getattr(args, f"{port}_{other}"):
             problems.append(
                 Problem(
@@ -519,7 +522,7 @@ def _free_running(args, component_class) -> int:
             )
         value = getattr(args, f"{port}_{what}")
         if value:
-            table[{"camera": "image", "pose": "body_pose"}.get(port, port)] = value
+            table[name] = value
     trigger = args.trigger or ("image" if "image" in inputs else next(iter(inputs), None))
     if trigger is None or trigger not in inputs:
         problems.append(
