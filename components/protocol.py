@@ -37,7 +37,7 @@ from __future__ import annotations
 import abc
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -283,6 +283,19 @@ class Component(abc.ABC):
     @abc.abstractmethod
     def step(self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]) -> Mapping[str, Any]:
         """Advance from ``t_ns`` by ``dt_ns`` using the inputs at ``t_ns``; return every output."""
+
+    def step_async(
+        self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]
+    ) -> Callable[[], Mapping[str, Any]]:
+        """:meth:`step` in two halves: start the step and return a function that finishes it
+        and returns its outputs. A component whose step waits for work done elsewhere (the
+        renderer: OpenGL draws on the driver's own threads) starts that work here and waits
+        for it in the returned function, so that the caller can do other work in between (the
+        in-process pipeline, :mod:`orchestrator.in_process`). The caller makes no other call
+        on this component until it has called the returned function, exactly once, on the same
+        thread. The default does the whole step here."""
+        outputs = self.step(t_ns, dt_ns, inputs)
+        return lambda: outputs
 
     def terminate(self) -> None:
         """Release resources. Called once at the end of a run, also after an error."""

@@ -25,7 +25,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -69,12 +69,26 @@ class ComponentHost:
         """One step on input values (arrays, by input name); its outputs, stamped ``t_ns``
         (feedthrough) or ``t_ns + dt_ns``. No encoding: a sample is encoded where it is
         recorded or published."""
+        return self.submit_samples(t_ns, dt_ns, inputs)()
+
+    def submit_samples(
+        self, t_ns: int, dt_ns: int, inputs: Mapping[str, Any]
+    ) -> Callable[[], list[Sample]]:
+        """:meth:`step_samples` in two halves (the model's ``step_async``): starts the step
+        and returns the function that finishes it and gives its output samples."""
         assert self.component is not None and self.description is not None, "setup first"
         started = time.perf_counter()
-        outputs = self.component.step(int(t_ns), int(dt_ns), inputs)
+        finish_model = self.component.step_async(int(t_ns), int(dt_ns), inputs)
         self.model_seconds += time.perf_counter() - started
-        stamp = t_ns if self.description.feedthrough else t_ns + dt_ns
-        return self.output_samples(outputs, int(stamp), partial=False)
+        stamp = int(t_ns if self.description.feedthrough else t_ns + dt_ns)
+
+        def finish() -> list[Sample]:
+            started = time.perf_counter()
+            outputs = finish_model()
+            self.model_seconds += time.perf_counter() - started
+            return self.output_samples(outputs, stamp, partial=False)
+
+        return finish
 
     def setup(self, request: wire.SetupRequest) -> list[wire.Port]:
         return [sample.port() for sample in self.setup_samples(request)]

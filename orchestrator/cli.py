@@ -254,6 +254,10 @@ def cmd_run(args) -> int:
         problems.append(
             Problem("--parallel", "only means something in-process", "add --in-process")
         )
+    if not args.pipeline and execution != "in_process":
+        problems.append(
+            Problem("--no-pipeline", "only means something in-process", "add --in-process")
+        )
     if execution == "in_process" and (args.listen or args.connect or args.zenoh_config):
         raise ProblemsError(
             [
@@ -312,6 +316,7 @@ def cmd_run(args) -> int:
             run_id=run_id,
             live=live,
             parallel=args.parallel,
+            pipeline=args.pipeline,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -688,6 +693,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="with --in-process: step a wave's components at once, each on its own thread "
         "(same recording; slower where the models hold the GIL, as on a CPU-only machine)",
+    )
+    p.add_argument(
+        "--no-pipeline",
+        dest="pipeline",
+        action="store_false",
+        help="with --in-process: step every component at its place in the schedule instead of "
+        "finishing the steps whose outputs are needed later (the camera chain) when they are "
+        "needed (same recording; for stepping through the schedule in a debugger)",
     )
     p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock")
     p.add_argument("--speed", type=float, help="with --realtime: simulated s per wall s (1)")

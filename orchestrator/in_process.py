@@ -14,17 +14,33 @@ What the bus adds and this mode does not have: process isolation (a component th
 interpreter ends the run), deadline supervision (``step_timeout`` is not enforced: a model that
 hangs hangs the run) and the live ``hector/<run_id>/...`` output topics. It is the fast path for
 sweeps and the one to use in a debugger (every component's code runs on this thread).
+
+**The pipeline** (on by default, ``pipeline=False`` / ``hector run --no-pipeline`` to step
+every component at its place in the schedule). A step whose outputs no consumer needs yet is
+started at its place in the schedule and finished when the first consumer asks for its
+outputs: the camera chain of the closed loop (renderer -> vision -> walknet, with the command's
+one-frame delay) is finished one camera period later, and in between the GL driver renders the
+frame on its own threads (llvmpipe) or the GPU while this thread steps the dynamics and the
+walking controller (a component's ``step_async``, :class:`components.protocol.Component`).
+Every step still runs on this thread, with the inputs it has in the serial order, and a
+component's steps run one at a time in order; a step is deferred only if no stop condition or
+robot signal watches its outputs. The recording is the serial run's byte for byte: each step's
+samples go to its place in its tick, and a tick is written once all its steps have finished.
+On a fault the recording ends where the serial run's ends (the ticks before the failing step;
+an earlier deferred step that fails is the one reported); the watched signals (the summary's
+path) may then include up to one camera period more than the serial run's.
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
 from components.runner import ComponentHost, _one_line, load_class
 from components.samples import Sample
 from orchestrator.faults import ComponentFault
-from orchestrator.lockstep import LockstepEngine
+from orchestrator.lockstep import LockstepEngine, stop_requested
 
 
 class InProcessOrchestrator(LockstepEngine):
@@ -44,8 +60,10 @@ class InProcessOrchestrator(LockstepEngine):
     #: engine options that only mean something on the bus
     BUS_ONLY = ("listen", "connect", "external", "zenoh_config")
 
-    def __init__(self, plan, out_dir, parallel: bool = False, **options):
-        """``options`` as for :class:`Orchestrator`, less the bus-only ones (:data:`BUS_ONLY`)."""
+    def __init__(self, plan, out_dir, parallel: bool = False, pipeline: bool = True, **options):
+        """``options`` as for :class:`Orchestrator`, less the bus-only ones (:data:`BUS_ONLY`).
+        ``pipeline``: defer steps whose outputs are not needed yet (the module's docstring;
+        not with ``parallel``)."""
         given = sorted(k for k in self.BUS_ONLY if options.get(k))
         if given:
             raise ValueError(f"an in-process run has no bus: {', '.join(given)} need the bus")
@@ -62,6 +80,15 @@ class InProcessOrchestrator(LockstepEngine):
         self.call_seconds: dict[str, float] = dict.fromkeys(plan.descriptions, 0.0)
         #: of those, the seconds inside each model's own step (filled in at shutdown)
         self.model_seconds: dict[str, float] = {}
+        self.pipeline = bool(pipeline) and not self.parallel
+        #: pipeline: the components whose steps may be deferred, each one's unfinished step,
+        #: the ticks not written yet (tick time, its steps' records in schedule order) and the
+        #: time up to which the recording holds every tick
+        self._deferrable: set[str] = set()
+        self._jobs: dict[str, _Job] = {}
+        self._unwritten: deque[tuple[int, list]] = deque()
+        self._written_until = 0
+        self._fault_t_ns: int | None = None  # the tick of the call that failed last
 
     def start(self) -> None:
         self._open_outputs()
@@ -74,6 +101,8 @@ class InProcessOrchestrator(LockstepEngine):
             if self.parallel:
                 self._threads[name] = ThreadPoolExecutor(1, thread_name_prefix=f"hector-{name}")
         self._setup_all(deadline=float("inf"))
+        watched = {name for name, _ in self._watched}
+        self._deferrable = set(self.hosts) - watched if self.pipeline else set()
 
     def _setup_components(self, requests, deadline):
         return self._run_calls(
@@ -109,14 +138,165 @@ class InProcessOrchestrator(LockstepEngine):
             }
         results = {}
         for name, (result, error) in outcomes.items():
-            if error is not None:  # the bus path's message, word for word
-                raise ComponentFault(
-                    name,
-                    f"component {name!r} failed in {op} at t = {t_ns / 1e9:.3f} s: "
-                    f"{_one_line(error)}",
-                ) from error
+            if error is not None:
+                raise self._fault(name, op, t_ns, error) from error
             results[name] = result
         return results
+
+    def _fault(self, name: str, op: str, t_ns: int, error: BaseException) -> ComponentFault:
+        """The fault of a failed call, in the bus path's words."""
+        self._fault_t_ns = t_ns
+        return ComponentFault(
+            name, f"component {name!r} failed in {op} at t = {t_ns / 1e9:.3f} s: {_one_line(error)}"
+        )
+
+    def _call(self, name: str, t_ns: int, function, *arguments):
+        """One step call (or half of one) on this thread, timed; a failure is its fault."""
+        result, error = self._timed(name, function, arguments)
+        if error is not None:
+            raise self._fault(name, "step", t_ns, error) from error
+        return result
+
+    # ------------------------------------------------------------------------ the pipeline
+    def step_tick(self, t_ns: int) -> None:
+        if not self.pipeline:
+            return super().step_tick(t_ns)
+        self._fault_t_ns = None
+        try:
+            self._pipeline_tick(t_ns)
+        except ComponentFault as fault:
+            # the serial run would have finished and recorded every tick before the failing
+            # call's: finish those (a deferred step among them that fails came first)
+            failed_at = self._fault_t_ns if self._fault_t_ns is not None else t_ns
+            earlier = self._settle(before_ns=failed_at)
+            self.completed_ns = self._written_until
+            raise (earlier or fault) from None
+        self._write_finished_ticks()
+
+    def _pipeline_tick(self, t_ns: int) -> None:
+        """Step the components due at ``t_ns`` in schedule order: a deferrable one is started
+        (or only given its inputs, if one of them is itself unfinished) and left unfinished;
+        the others are stepped at once."""
+        entries: list = []  # per step, in schedule order: its records, or its job
+        self._unwritten.append((t_ns, entries))
+        for wave in self._waves_at(t_ns):
+            stepped = []  # (name, its samples, its records) of the wave's undeferred steps
+            for name in wave:
+                previous = self._jobs.get(name)
+                if previous is not None:  # a component's steps run one at a time, in order
+                    self._finish(previous)
+                host, dt_ns = self.hosts[name], self.plan.periods_ns[name]
+                inputs = self._pipeline_inputs(name, t_ns, deferred=name in self._deferrable)
+                if name in self._deferrable:
+                    feedthrough = self.plan.descriptions[name].feedthrough
+                    job = _Job(name, t_ns, dt_ns, t_ns if feedthrough else t_ns + dt_ns, inputs)
+                    if not any(isinstance(v, _Pending) for v in inputs.values()):
+                        job.finish = self._call(
+                            name, t_ns, host.submit_samples, t_ns, dt_ns, inputs
+                        )
+                    self._jobs[name] = job
+                    entries.append(job)
+                    continue
+                records: list = []
+                samples = self._call(name, t_ns, host.step_samples, t_ns, dt_ns, inputs)
+                stepped.append((name, samples, records))
+                entries.append(records)
+            for name, samples, records in stepped:  # as serial: once the whole wave answered
+                self._store(name, samples, t_ns, records)
+                self.steps[name] += 1
+
+    def _pipeline_inputs(self, consumer: str, t_ns: int, deferred: bool) -> dict:
+        """The inputs of ``consumer`` at ``t_ns`` as the serial run gives them. An input whose
+        sample is the output of an unfinished step: that step is finished first, or, for a
+        deferred consumer, the input refers to it (:class:`_Pending`)."""
+        inputs = {}
+        for name, _, connection in self._input_plan[consumer]:
+            if connection is not None:
+                job = self._jobs.get(connection.source.component)
+                if job is not None and job.stamp <= t_ns - connection.delay_ns:
+                    if deferred:
+                        inputs[name] = _Pending(job, connection.source.variable)
+                        continue
+                    self._finish(job)
+            inputs[name] = self._input_sample(consumer, name, connection, t_ns).array()
+        return inputs
+
+    def _finish(self, job: _Job) -> None:
+        """Finish a deferred step (and first the unfinished steps it takes inputs from)."""
+        if job.samples is not None:
+            return
+        name = job.name
+        for input_name, value in job.inputs.items():
+            if isinstance(value, _Pending):
+                self._finish(value.job)
+                job.inputs[input_name] = value.job.samples[value.variable].array()
+        if job.finish is None:
+            host = self.hosts[name]
+            job.finish = self._call(
+                name, job.t_ns, host.submit_samples, job.t_ns, job.dt_ns, job.inputs
+            )
+        samples = self._call(name, job.t_ns, job.finish)
+        self._store(name, samples, job.t_ns, job.records)
+        job.samples = {sample.name: sample for sample in samples}
+        job.inputs = {}
+        self.steps[name] += 1
+        if self._jobs.get(name) is job:
+            del self._jobs[name]
+
+    def _write_finished_ticks(self, before_ns: int = 2**63 - 1) -> None:
+        """Write the oldest ticks (before ``before_ns``) whose steps have all finished, in
+        order."""
+        while self._unwritten:
+            t_ns, entries = self._unwritten[0]
+            if t_ns >= before_ns or any(isinstance(e, _Job) and e.samples is None for e in entries):
+                return
+            self._unwritten.popleft()
+            if self.recorder is not None:
+                records = [r for e in entries for r in (e.records if isinstance(e, _Job) else e)]
+                if records:
+                    self.recorder.write_many(records)
+            self._written_until = t_ns + self.plan.tick_ns
+
+    def _settle(self, before_ns: int) -> ComponentFault | None:
+        """Finish and write every tick before ``before_ns``; the fault of a step among them
+        that fails (then nothing after it is written), else None."""
+        fault = None
+        while self._unwritten and self._unwritten[0][0] < before_ns:
+            for entry in self._unwritten[0][1]:
+                if isinstance(entry, _Job):
+                    try:
+                        self._finish(entry)
+                    except ComponentFault as error:
+                        fault = error
+                        break
+            if fault is not None:
+                break
+            self._write_finished_ticks(before_ns)
+        if fault is not None or before_ns < 2**63 - 1:
+            self._unwritten.clear()  # the failing tick and what came after it: never written
+        return fault
+
+    def _drain(self) -> None:
+        """Finish every deferred step and write every tick (the end of a run)."""
+        fault = self._settle(before_ns=2**63 - 1)
+        self.completed_ns = self._written_until
+        if fault is not None:
+            raise fault
+
+    def _recorded_until(self, t_ns: int) -> int:
+        return self._written_until if self.pipeline else t_ns
+
+    def run_loop(self, stop_check):
+        if not self.pipeline:
+            return super().run_loop(stop_check)
+        try:
+            verdict = super().run_loop(stop_check)
+        except KeyboardInterrupt:
+            if stop_requested():  # stopped at a tick boundary: the ticks stepped count
+                self._drain()
+            raise
+        self._drain()
+        return verdict
 
     def _timed(self, name: str, function, arguments) -> tuple[object, BaseException | None]:
         """(result, None) or (None, the exception) of one call; its wall time is counted."""
@@ -149,3 +329,28 @@ class InProcessOrchestrator(LockstepEngine):
             self.hosts.clear()
             if self.recorder is not None:
                 self.recorder.close()
+
+
+class _Job:
+    """A deferred step of the pipeline: component ``name`` stepped from ``t_ns`` by ``dt_ns``
+    on ``inputs`` (arrays, or :class:`_Pending` references); ``finish`` once started,
+    ``samples`` (by output name) once finished; ``records``: its samples to record, in its
+    tick's place."""
+
+    __slots__ = ("name", "t_ns", "dt_ns", "stamp", "inputs", "finish", "samples", "records")
+
+    def __init__(self, name: str, t_ns: int, dt_ns: int, stamp: int, inputs: dict):
+        self.name, self.t_ns, self.dt_ns, self.inputs = name, t_ns, dt_ns, inputs
+        self.stamp = stamp  # of its outputs: t_ns (feedthrough) or t_ns + dt_ns
+        self.finish = None
+        self.samples: dict[str, Sample] | None = None
+        self.records: list = []
+
+
+class _Pending:
+    """An input of a deferred step: output ``variable`` of the unfinished step ``job``."""
+
+    __slots__ = ("job", "variable")
+
+    def __init__(self, job: _Job, variable: str):
+        self.job, self.variable = job, variable

@@ -32,6 +32,11 @@ from orchestrator.recording import Recorder
 _STOP_REQUESTED = threading.Event()
 
 
+def stop_requested() -> bool:
+    """Whether :func:`request_stop` has been called in this process."""
+    return _STOP_REQUESTED.is_set()
+
+
 def request_stop() -> bool:
     """Ask the running lockstep loop to stop at the next tick boundary (outcome
     ``interrupted``); returns True if a stop had already been requested."""
@@ -194,10 +199,16 @@ class LockstepEngine:
     def shutdown(self) -> None:
         raise NotImplementedError
 
-    def _store(self, name: str, samples: list[Sample], step_t_ns: int) -> None:
+    def _store(
+        self, name: str, samples: list[Sample], step_t_ns: int, records: list | None = None
+    ) -> None:
         """Keep, record and watch the output samples of one step of ``name`` made at
         ``step_t_ns``. Nothing is encoded or decoded here unless needed: the recorder and the
-        live view take bytes, the watched signals arrays."""
+        live view take bytes, the watched signals arrays. The samples to record go to
+        ``records`` if given (the in-process pipeline keeps one list per step), else to the
+        tick being stepped."""
+        if records is None:
+            records = self._tick_records
         for sample in samples:
             port, stamp = sample.name, sample.stamp
             key = (name, port)
@@ -207,10 +218,10 @@ class LockstepEngine:
             if self.recorder is not None and key in self._recorded:
                 if self._samples[key] % self._recorded[key] == 0:
                     record = (name, port, sample, stamp, step_t_ns)
-                    if self._tick_records is None:
+                    if records is None:
                         self.recorder.write(*record)
                     else:
-                        self._tick_records.append(record)
+                        records.append(record)
                 self._samples[key] += 1
             if key in self._watched:
                 array = sample.array()
@@ -245,24 +256,28 @@ class LockstepEngine:
         """Every input of ``consumer`` at time t as (input name, wire schema, sample):
         connected ones from their producer's history (at t - delay), the others from their
         start value."""
-        inputs = []
-        for name, schema, connection in self._input_plan[consumer]:
-            sample = None
-            if connection is not None:
-                source = connection.source
-                history = self.history[(source.component, source.variable)]
-                sample = history.at(t_ns - connection.delay_ns)
-            if sample is None:
-                sample = self._fallbacks.get((consumer, name))
-            if sample is None:
-                raise ComponentFault(
-                    consumer,
-                    f"input {consumer}.{name} has no value at t = {t_ns / 1e9:.3f} s (its producer "
-                    f"{connection.source if connection else '-'} has not produced one yet): "
-                    "give the input a start value",
-                )
-            inputs.append((name, schema, sample))
-        return inputs
+        return [
+            (name, schema, self._input_sample(consumer, name, connection, t_ns))
+            for name, schema, connection in self._input_plan[consumer]
+        ]
+
+    def _input_sample(self, consumer: str, name: str, connection, t_ns: int) -> Sample:
+        """Input ``name`` of ``consumer`` at time t (see :meth:`_inputs_for`)."""
+        sample = None
+        if connection is not None:
+            source = connection.source
+            history = self.history[(source.component, source.variable)]
+            sample = history.at(t_ns - connection.delay_ns)
+        if sample is None:
+            sample = self._fallbacks.get((consumer, name))
+        if sample is None:
+            raise ComponentFault(
+                consumer,
+                f"input {consumer}.{name} has no value at t = {t_ns / 1e9:.3f} s (its producer "
+                f"{connection.source if connection else '-'} has not produced one yet): "
+                "give the input a start value",
+            )
+        return sample
 
     def step_tick(self, t_ns: int) -> None:
         """Step every component due at ``t_ns``, wave by wave. The tick is atomic in the
@@ -276,12 +291,21 @@ class LockstepEngine:
         finally:
             self._tick_records = None
 
-    def _step_waves(self, t_ns: int) -> None:
+    def _waves_at(self, t_ns: int) -> list[list[str]]:
+        """The waves of the components due at ``t_ns``."""
         due = self._due(t_ns)
         waves = self._waves.get(due)
         if waves is None:  # the due sets repeat with the periods' least common multiple
             waves = self._waves[due] = self.plan.waves(list(due))
-        for wave in waves:
+        return waves
+
+    def _recorded_until(self, t_ns: int) -> int:
+        """Simulated time up to which the recording holds every tick, once the tick that ends
+        at ``t_ns`` has been stepped (the in-process pipeline writes some ticks later)."""
+        return t_ns
+
+    def _step_waves(self, t_ns: int) -> None:
+        for wave in self._waves_at(t_ns):
             outputs = self._step_wave(wave, t_ns)
             for name in wave:  # fixed order: deterministic recording
                 self._store(name, outputs[name], t_ns)
@@ -304,7 +328,7 @@ class LockstepEngine:
                     self.worst_lag_s = max(self.worst_lag_s, behind)
             self.step_tick(t_ns)
             t_ns += tick
-            self.completed_ns = t_ns
+            self.completed_ns = self._recorded_until(t_ns)
             if t_ns % (tick * 64) == 0:
                 for history in self.history.values():
                     history.prune(t_ns)

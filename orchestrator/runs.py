@@ -26,6 +26,7 @@ def run_scenario(
     live=None,
     parallel: bool = False,
     remote: list[str] | None = None,
+    pipeline: bool = True,
 ) -> dict:
     """Run ``plan``; always writes the summary (also after a fault, then re-raises).
 
@@ -39,7 +40,9 @@ def run_scenario(
     calls, :mod:`orchestrator.in_process`); None = the scenario's ``execution``. Both write
     the same recording bytes for the same scenario and seed. ``parallel`` (in-process): step
     a wave's components at once, each on its own thread, instead of one after the other on
-    this thread (same recording).
+    this thread (same recording). ``pipeline`` (in-process, not with ``parallel``): defer the
+    steps whose outputs are not needed yet (:mod:`orchestrator.in_process`; same recording);
+    False steps every component at its place in the schedule.
     """
     out_dir = Path(out_dir)
     metrics = RunMetrics(plan.scenario)
@@ -69,6 +72,7 @@ def run_scenario(
         )
     else:
         options["parallel"] = parallel
+        options["pipeline"] = pipeline
     orchestrator = engines[execution](plan, out_dir, **options)
     fault = None
     try:

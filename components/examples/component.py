@@ -107,6 +107,9 @@ class Faulty(Component):
                 Variable(
                     "fail_at", P, unit="s", start=-1.0, description="raise at this t (<0: never)"
                 ),
+                Variable(
+                    "u", I, start=0.0, description="ignored (lets a test place it behind another)"
+                ),
                 Variable("steps", O, start=0.0),
             ),
             10_000_000,

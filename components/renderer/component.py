@@ -9,7 +9,7 @@ quaternion, scalar last). The image at time t is the view from the pose at t (fe
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -171,6 +171,14 @@ class Renderer(Component):
         return None
 
     def step(self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]) -> Mapping[str, Any]:
+        return self.step_async(t_ns, dt_ns, inputs)()
+
+    def step_async(
+        self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]
+    ) -> Callable[[], Mapping[str, Any]]:
+        """Hands the frame's draw calls to the GL driver and returns the function that reads
+        the frame back (``image``, ``distance``): in between, the driver renders on its own
+        threads while the caller goes on."""
         if self.engine is None:
             raise RuntimeError("Renderer.step called before setup")
         pose = np.asarray(inputs.get("camera_pose", DEFAULT_CAMERA_POSE), dtype=np.float64)
@@ -178,8 +186,14 @@ class Renderer(Component):
             raise ValueError(f"camera_pose must be 7 finite numbers, got {pose!r}")
         if np.linalg.norm(pose[3:]) < 1e-9:
             raise ValueError("camera_pose quaternion (qx, qy, qz, qw) must not be zero")
-        image, distance = self.engine.render(pose[:3], pose[3:])
-        return {"image": image, "distance": distance}
+        engine = self.engine
+        frame = engine.submit(pose[:3], pose[3:])
+
+        def finish() -> Mapping[str, Any]:
+            image, distance = engine.finish(frame)
+            return {"image": image, "distance": distance}
+
+        return finish
 
     def render(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Convenience: (image, distance) for one pose ``[x, y, z, qx, qy, qz, qw]``."""

@@ -324,6 +324,15 @@ class _Draw:
     cull_front: bool
 
 
+class _Submitted:
+    """A frame handed to the GL driver and not yet read back (:meth:`FisheyeEngine.submit`)."""
+
+    __slots__ = ("done",)
+
+    def __init__(self) -> None:
+        self.done = False
+
+
 class FisheyeEngine:
     """Owns the GL context, the scene's GPU objects and the render passes."""
 
@@ -511,8 +520,37 @@ class FisheyeEngine:
         """Image (height, width) uint16 [10-bit] and distance (height, width) float32 [m] seen
         from camera ``position`` (3,) [m] with orientation ``quaternion`` (qx, qy, qz, qw),
         both in the world frame; camera frame x forward, y left, z up."""
+        if not profile:
+            return self.finish(self.submit(position, quaternion))
         with self.ctx:  # make this engine's context current (several engines may coexist)
             return self._render(position, quaternion, profile)
+
+    def submit(self, position: np.ndarray, quaternion: np.ndarray) -> _Submitted:
+        """Start a frame (arguments as :meth:`render`): the draw calls are handed to the GL
+        driver, which works on them on its own threads (llvmpipe) or the GPU while the caller
+        does other work; :meth:`finish` waits for them and returns what :meth:`render` would.
+        One frame at a time: a frame is finished before the next is submitted."""
+        if getattr(self, "_open_frame", None) is not None:
+            raise RuntimeError("the frame submitted before is not finished yet")
+        with self.ctx:  # leaving the context flushes the commands to the driver
+            self._cube_pass(position, quaternion)
+            if self.fisheye_mode == "gl":
+                self._gl_fisheye_pass()
+        self._open_frame = _Submitted()
+        return self._open_frame
+
+    def finish(self, frame: _Submitted) -> tuple[np.ndarray, np.ndarray]:
+        """The image and distance of a :meth:`submit`-ted frame (see :meth:`render`)."""
+        if frame.done or frame is not getattr(self, "_open_frame", None):
+            raise RuntimeError("this frame was finished already")
+        frame.done = True
+        self._open_frame = None
+        with self.ctx:
+            if self.fisheye_mode == "gl":
+                return self._gl_readback()
+            self.atlas_intensity.read_into(self._intensity_buffer)
+            self.atlas_distance.read_into(self._distance_buffer)
+            return self._cpu_fisheye()
 
     def _render(
         self, position: np.ndarray, quaternion: np.ndarray, profile: bool

@@ -18,9 +18,11 @@ SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cy
 MS = 1_000_000
 
 
-def run(out, stop_time, seed=None, execution=None, parallel=False):
+def run(out, stop_time, seed=None, execution=None, parallel=False, pipeline=True):
     scenario = load_scenario(SINGLE_CYLINDER, [f"stop_time={stop_time}"], seed)
-    return run_scenario(check(scenario), out, execution=execution, parallel=parallel)
+    return run_scenario(
+        check(scenario), out, execution=execution, parallel=parallel, pipeline=pipeline
+    )
 
 
 @pytest.fixture(scope="module")
@@ -71,15 +73,19 @@ def test_same_seed_same_bytes_through_the_whole_loop(tmp_path):
 
 
 def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path, mcap_records):
-    """Bus, in-process serial (the default) and in-process with a wave's components on their
-    own threads at once: one recording."""
+    """Bus, in-process with the pipeline (the default: the camera chain finished when walknet
+    needs the command), in-process serial (every step at its place) and in-process with a
+    wave's components on their own threads at once: one recording."""
     bus_summary = run(tmp_path / "bus", 1.0, seed=3)
     local_summary = run(tmp_path / "local", 1.0, seed=3, execution="in_process")
+    serial_summary = run(tmp_path / "serial", 1.0, seed=3, execution="in_process", pipeline=False)
     threads_summary = run(tmp_path / "threads", 1.0, seed=3, execution="in_process", parallel=True)
     assert local_summary["steps"] == bus_summary["steps"] == threads_summary["steps"]
+    assert serial_summary["steps"] == local_summary["steps"]
     bus_records = mcap_records(tmp_path / "bus" / "recording.mcap")
     local_records = mcap_records(tmp_path / "local" / "recording.mcap")
     assert mcap_records(tmp_path / "threads" / "recording.mcap") == local_records
+    assert mcap_records(tmp_path / "serial" / "recording.mcap") == local_records
     kinds = [r[0] for r in bus_records]
     assert kinds.count("Message") > 1000
     metadata_names = [r[1] if r[1] == "run" else dict(r[1])["name"] for r in bus_records

@@ -119,3 +119,103 @@ def test_cli_flag_and_scenario_field(write_scenario, tmp_path):
         "run", str(path), "--out", str(tmp_path / "x"), "--in-process", "--listen", "tcp/1.2.3.4:1"
     )
     assert done.returncode == 2 and "an in-process run has no bus" in done.stderr
+
+
+# The pipeline: `camera` (every 5th tick) and `g` are watched by nothing, so their steps are
+# deferred until `fast` takes g's output one camera period later; `fast` and `victim` are
+# watched (stop conditions), so they are stepped at their place in the schedule.
+PIPELINED = """
+base_step: 0.01
+stop_time: 0.6
+seed: 2
+components:
+  fast: {component: counter, parameters: {noise: 0.5}}
+  camera: {component: counter, period: 0.05, parameters: {noise: 1.0}}
+  g: {component: gain, period: 0.05, parameters: {gain: 0.5}}
+  victim: {component: faulty, parameters: {fail_at: VICTIM}}
+  late: {component: faulty, period: 0.05, parameters: {fail_at: LATE}}
+connections:
+  - {from: fast.count, to: camera.increment}
+  - {from: camera.count, to: g.u}
+  - {from: g.y, to: fast.increment, delay: 0.05}
+  - {from: g.y, to: late.u}
+stop_when:
+  - {signal: fast.count, op: '>', value: 1.0e+9}
+  - {signal: victim.steps, op: '>', value: 1.0e+9}
+"""
+
+
+def pipelined(write_scenario, victim=-1.0, late=-1.0):
+    text = PIPELINED.replace("VICTIM", str(victim)).replace("LATE", str(late))
+    return check(load_scenario(write_scenario(text, f"p_{victim}_{late}.yaml")))
+
+
+def run_both_ways(plan, tmp_path):
+    """The plan run in-process with and without the pipeline: (pipelined, serial, faults)."""
+    runs, faults = [], []
+    for pipeline in (True, False):
+        orchestrator = InProcessOrchestrator(plan, tmp_path / f"p{pipeline}", pipeline=pipeline)
+        try:
+            orchestrator.run()
+            faults.append(None)
+        except ComponentFault as fault:
+            faults.append(fault)
+        runs.append(orchestrator)
+    return runs[0], runs[1], faults
+
+
+def test_the_pipeline_defers_unwatched_steps_and_records_the_serial_bytes(write_scenario, tmp_path):
+    plan = pipelined(write_scenario)
+    piped, serial, faults = run_both_ways(plan, tmp_path)
+    assert faults == [None, None]
+    assert piped._deferrable == {"camera", "g", "late"}  # fast and victim are watched
+    assert serial._deferrable == set()
+    assert (
+        piped.result.steps
+        == serial.result.steps
+        == {
+            "fast": 60,
+            "camera": 12,
+            "g": 12,
+            "victim": 60,
+            "late": 12,
+        }
+    )
+    recorded = messages(tmp_path / "pTrue")
+    assert len(recorded) > 300
+    assert recorded == messages(tmp_path / "pFalse")
+    bus = Orchestrator(plan, tmp_path / "bus")
+    bus.run()
+    assert messages(tmp_path / "bus") == recorded
+
+
+def test_a_step_that_fails_while_a_deferred_one_is_open_ends_the_recording_as_serial(
+    write_scenario, tmp_path
+):
+    # victim (stepped at once) fails at t = 0.33 s while camera's and g's steps of 0.30 s are
+    # still open: the recording must still hold every tick before 0.33 s
+    piped, serial, faults = run_both_ways(pipelined(write_scenario, victim=0.33), tmp_path)
+    assert [f.component for f in faults] == ["victim", "victim"]
+    assert str(faults[0]) == str(faults[1])
+    assert "failed in step at t = 0.330 s" in str(faults[0])
+    recorded = messages(tmp_path / "pTrue")
+    assert recorded == messages(tmp_path / "pFalse")
+    assert max(t for topic, _, t, _ in recorded if topic == "/g/y") == 300_000_000
+    assert piped.result.end_time_ns == serial.result.end_time_ns == 330_000_000
+    assert piped.result.latest == serial.result.latest  # the watched signals too
+
+
+def test_a_deferred_step_that_fails_late_is_reported_as_the_serial_run_reports_it(
+    write_scenario, tmp_path
+):
+    # late's step at 0.30 s waits for g's output of the same tick, so it runs (and fails) only
+    # when the next step needs it; by then fast has gone on: the fault and the recording must
+    # still be the serial run's
+    piped, serial, faults = run_both_ways(pipelined(write_scenario, late=0.3), tmp_path)
+    assert [f.component for f in faults] == ["late", "late"]
+    assert str(faults[0]) == str(faults[1])
+    assert "failed in step at t = 0.300 s" in str(faults[0])
+    assert serial.result.steps["fast"] == 31  # ticks 0 .. 0.30 s (fast comes before late)
+    assert piped.result.steps["fast"] > 31  # the pipeline had gone on past the failing step
+    assert messages(tmp_path / "pTrue") == messages(tmp_path / "pFalse")
+    assert piped.result.end_time_ns == serial.result.end_time_ns == 300_000_000

@@ -119,6 +119,25 @@ def test_same_pose_gives_identical_images(room_renderer):
     assert np.array_equal(first[0], third[0]) and np.array_equal(first[1], third[1])
 
 
+def test_a_step_in_two_halves_gives_the_steps_bytes(room_renderer):
+    """step_async hands the frame to the driver and its finisher reads it back: the same bytes
+    as step, with other work between the halves; one open frame at a time."""
+    pose = _pose(-0.4, -0.2, 0.4, yaw=-0.3)
+    whole = room_renderer.step(0, 50_000_000, {"camera_pose": pose})
+    finish = room_renderer.step_async(0, 50_000_000, {"camera_pose": pose})
+    np.linalg.svd(np.random.default_rng(0).normal(size=(200, 200)))  # the caller goes on
+    with pytest.raises(RuntimeError, match="not finished yet"):
+        room_renderer.step_async(0, 50_000_000, {"camera_pose": _pose(0.0, 0.0, 0.4)})
+    halves = finish()
+    assert np.array_equal(whole["image"], halves["image"])
+    assert np.array_equal(whole["distance"], halves["distance"])
+    with pytest.raises(RuntimeError, match="finished already"):
+        finish()
+    with pytest.raises(ValueError, match="7 finite numbers"):  # checked when the step starts
+        room_renderer.step_async(0, 50_000_000, {"camera_pose": np.full(7, np.nan)})
+    assert np.array_equal(room_renderer.render(pose)[0], whole["image"])  # still usable
+
+
 def test_left_is_left_and_up_is_up(room_renderer):
     """From (-1, 0, 1) facing -y (yaw -90 deg) the cylinder at (2, 0) is to the left (+x is the
     camera's left): it is nearer than the walls in the left half. Floor (1 m below) is nearer
