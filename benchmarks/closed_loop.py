@@ -2,14 +2,18 @@
 
 Runs ``scenarios/single_cylinder.yaml`` with its default record settings for ``SIM_SECONDS`` of
 simulated time (before the robot reaches the cylinder), once with every component its own
-process over Zenoh and once with every component in this process (``--in-process``). The
-real-time factor is simulated time / wall time of the stepping loop (start-up and the summary
-are left out and printed separately). Bus: each process's CPU seconds during the loop (from
-/proc). In-process: the wall seconds inside each component's calls. Both runs must record the
-same messages (checked). In-process, each component's in-loop cost per simulated second is
+process over Zenoh, once with every component in this process (``--in-process``, with the
+pipeline: the camera chain finished when walknet needs its command) and once in-process
+serial (``--no-pipeline``, the baseline of the pipeline's gain). The real-time factor is
+simulated time / wall time of the stepping loop (start-up and the summary are left out and
+printed separately). Bus: each process's CPU seconds during the loop (from /proc).
+In-process: the wall seconds inside each component's calls (with the pipeline the renderer's
+draw calls run on the driver's threads between its two halves, which are not counted). All
+three runs must record the same messages (checked). In-process, each component's in-loop cost per simulated second is
 split into its model's own ``step`` and the adapter around it (outputs checked and made samples).
 
     python benchmarks/closed_loop.py     # last lines: RESULT closed_loop_real_time_factor=...
+                                         #             RESULT in_process_pipeline_over_serial=...
                                          #             RESULT in_process_real_time_factor=...
                                          #             RESULT bus_over_in_process=...
 """
@@ -50,11 +54,15 @@ def own_cpu_seconds() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run(execution: str, out: Path) -> dict:
+def run(execution: str, out: Path, pipeline: bool = True) -> dict:
     plan = check(load_scenario(SCENARIO, [f"stop_time={SIM_SECONDS}"]))
     metrics = RunMetrics(plan.scenario)
-    kind = InProcessOrchestrator if execution == "in_process" else Orchestrator
-    orchestrator = kind(plan, out, observers=[metrics.observe])
+    if execution == "in_process":
+        orchestrator = InProcessOrchestrator(
+            plan, out, observers=[metrics.observe], pipeline=pipeline
+        )
+    else:
+        orchestrator = Orchestrator(plan, out, observers=[metrics.observe])
     started = time.perf_counter()
     try:
         orchestrator.start()
@@ -119,15 +127,22 @@ def main() -> None:
         out = Path(folder)
         bus = run("bus", out / "bus")
         local = run("in_process", out / "local")
-        same = list(read_messages(out / "bus" / "recording.mcap")) == list(
-            read_messages(out / "local" / "recording.mcap")
-        )
+        serial = run("in_process", out / "serial", pipeline=False)
+        recorded = [
+            list(read_messages(out / name / "recording.mcap"))
+            for name in ("bus", "local", "serial")
+        ]
+        same = recorded[0] == recorded[1] == recorded[2]
     print(f"machine: {os.cpu_count()} cores; scenario {SCENARIO.name}, default record settings")
     bus_factor = report("bus", bus)
-    local_factor = report("in-process", local)
-    print(f"in-process / bus speed: {local_factor / bus_factor:.2f}; same messages: {same}")
+    local_factor = report("in-process (pipeline, the default)", local)
+    serial_factor = report("in-process serial (--no-pipeline, the baseline)", serial)
+    print(
+        f"in-process / bus speed: {local_factor / bus_factor:.2f}; pipeline / serial: "
+        f"{local_factor / serial_factor:.2f}; same messages in all three: {same}"
+    )
     if not same:
-        raise SystemExit("the two runs recorded different messages")
+        raise SystemExit("the runs recorded different messages")
     walking, _ = dynamics_benchmark.real_time_factor("walking")
     print(
         f"standalone (benchmarks/dynamics.py, walking-like pattern, physics only): dynamics "
@@ -135,6 +150,7 @@ def main() -> None:
         "benchmarks/walknet.py, vision.py, renderer.py (other inputs than the loop's)"
     )
     print(f"RESULT closed_loop_real_time_factor={bus_factor:.2f}")
+    print(f"RESULT in_process_pipeline_over_serial={local_factor / serial_factor:.2f}")
     print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
     print(f"RESULT bus_over_in_process={bus_factor / local_factor:.2f}")
 
