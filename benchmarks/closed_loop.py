@@ -31,8 +31,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks import dynamics as dynamics_benchmark  # noqa: E402
+from components.runner import ComponentHost, load_class  # noqa: E402
 from orchestrator.engine import Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
+from orchestrator.history import setup_request, world_to_json  # noqa: E402
 from orchestrator.in_process import InProcessOrchestrator  # noqa: E402
 from orchestrator.metrics import RunMetrics  # noqa: E402
 from orchestrator.recording import read_messages  # noqa: E402
@@ -54,7 +56,43 @@ def own_cpu_seconds() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run(execution: str, out: Path, pipeline: bool = True) -> dict:
+def capture_inputs(orchestrator: InProcessOrchestrator) -> dict[str, list]:
+    """Keep every step's (t_ns, dt_ns, inputs) of each in-process component, as it is made."""
+    captured: dict[str, list] = {}
+    for name, host in orchestrator.hosts.items():
+        steps = captured[name] = []
+
+        def submit(t_ns, dt_ns, inputs, _submit=host.submit_samples, _steps=steps):
+            _steps.append((t_ns, dt_ns, inputs))
+            return _submit(t_ns, dt_ns, inputs)
+
+        host.submit_samples = submit
+        host.step_samples = lambda t_ns, dt_ns, inputs, _submit=submit: _submit(
+            t_ns, dt_ns, inputs
+        )()
+    return captured
+
+
+def standalone_on_loop_inputs(plan, captured: dict[str, list]) -> dict[str, float]:
+    """Each component alone (a fresh instance, the run's parameters, seed and world), stepped
+    on the very inputs it was given in the loop, in order: the wall seconds of its ``step``
+    calls. The same inputs give the same outputs, so each model does the loop's work without
+    the loop around it."""
+    world_json = world_to_json(plan.scenario)
+    seconds = {}
+    for name, steps in captured.items():
+        host = ComponentHost(load_class(plan.scenario.components[name].class_spec), name)
+        host.setup_samples(setup_request(plan, name, "standalone", world_json))
+        model = host.component
+        started = time.perf_counter()
+        for t_ns, dt_ns, inputs in steps:
+            model.step(t_ns, dt_ns, inputs)
+        seconds[name] = time.perf_counter() - started
+        host.terminate()
+    return seconds
+
+
+def run(execution: str, out: Path, pipeline: bool = True, capture: bool = False) -> dict:
     plan = check(load_scenario(SCENARIO, [f"stop_time={SIM_SECONDS}"]))
     metrics = RunMetrics(plan.scenario)
     if execution == "in_process":
@@ -66,6 +104,7 @@ def run(execution: str, out: Path, pipeline: bool = True) -> dict:
     started = time.perf_counter()
     try:
         orchestrator.start()
+        captured = capture_inputs(orchestrator) if capture else {}
         ready = time.perf_counter()
         calls_before = dict(getattr(orchestrator, "call_seconds", {}))  # less the set-up calls
         cpu_before = {n: process_cpu_seconds(p.pid) for n, p in orchestrator.processes.items()}
@@ -91,6 +130,7 @@ def run(execution: str, out: Path, pipeline: bool = True) -> dict:
             for n, s in getattr(orchestrator, "call_seconds", {}).items()
         },
         "models": getattr(orchestrator, "model_seconds", {}),
+        "standalone": standalone_on_loop_inputs(plan, captured) if capture else {},
     }
 
 
@@ -119,15 +159,33 @@ def report(name: str, result: dict) -> float:
                 f"    {name:10s} {seconds / result['sim_s'] * 1e3:7.1f} ms / "
                 f"{model / result['sim_s'] * 1e3:7.1f} ms  (x {seconds / max(model, 1e-9):.2f})"
             )
+    if result["standalone"]:
+        print(
+            "  the same per simulated second, each component alone on the inputs it had in the "
+            "loop (in-loop call / standalone step):"
+        )
+        for name, alone in sorted(result["standalone"].items(), key=lambda i: -i[1]):
+            seconds = result["calls"][name]
+            print(
+                f"    {name:10s} {seconds / result['sim_s'] * 1e3:7.1f} ms / "
+                f"{alone / result['sim_s'] * 1e3:7.1f} ms  (x {seconds / max(alone, 1e-9):.2f})"
+            )
     return factor
+
+
+def worst_in_loop_over_standalone(result: dict) -> float:
+    """The largest in-loop call / standalone ratio of the components (see :func:`report`)."""
+    return max(result["calls"][n] / max(s, 1e-9) for n, s in result["standalone"].items())
 
 
 def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
-        bus = run("bus", out / "bus")
+        # in-process first: a bus run's processes and threads may still be winding down
+        # after it, and would slow whatever runs next
+        serial = run("in_process", out / "serial", pipeline=False, capture=True)
         local = run("in_process", out / "local")
-        serial = run("in_process", out / "serial", pipeline=False)
+        bus = run("bus", out / "bus")
         recorded = [
             list(read_messages(out / name / "recording.mcap"))
             for name in ("bus", "local", "serial")
@@ -150,6 +208,8 @@ def main() -> None:
         "benchmarks/walknet.py, vision.py, renderer.py (other inputs than the loop's)"
     )
     print(f"RESULT closed_loop_real_time_factor={bus_factor:.2f}")
+    worst = worst_in_loop_over_standalone(serial)
+    print(f"RESULT in_loop_over_standalone_worst={worst:.2f}")
     print(f"RESULT in_process_pipeline_over_serial={local_factor / serial_factor:.2f}")
     print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
     print(f"RESULT bus_over_in_process={bus_factor / local_factor:.2f}")
