@@ -43,6 +43,11 @@ from orchestrator.faults import ComponentFault
 from orchestrator.lockstep import LockstepEngine, stop_requested
 
 
+#: the pipeline finishes a deferred step at the latest when its tick is this many ticks old
+#: (a step whose outputs no consumer takes would otherwise hold every later tick's records)
+MAX_UNWRITTEN_TICKS = 64
+
+
 class InProcessOrchestrator(LockstepEngine):
     """Runs a :class:`~orchestrator.graph.Plan` with every component in this process.
 
@@ -164,6 +169,12 @@ class InProcessOrchestrator(LockstepEngine):
         self._fault_t_ns = None
         try:
             self._pipeline_tick(t_ns)
+            self._write_finished_ticks()
+            if len(self._unwritten) > MAX_UNWRITTEN_TICKS:  # a step nobody asks for: finish it
+                for entry in self._unwritten[0][1]:
+                    if isinstance(entry, _Job):
+                        self._finish(entry)
+                self._write_finished_ticks()
         except ComponentFault as fault:
             # the serial run would have finished and recorded every tick before the failing
             # call's: finish those (a deferred step among them that fails came first)
@@ -171,7 +182,6 @@ class InProcessOrchestrator(LockstepEngine):
             earlier = self._settle(before_ns=failed_at)
             self.completed_ns = self._written_until
             raise (earlier or fault) from None
-        self._write_finished_ticks()
 
     def _pipeline_tick(self, t_ns: int) -> None:
         """Step the components due at ``t_ns`` in schedule order: a deferrable one is started

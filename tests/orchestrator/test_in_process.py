@@ -9,7 +9,7 @@ import pytest
 
 from orchestrator.engine import ComponentFault, Orchestrator
 from orchestrator.graph import check
-from orchestrator.in_process import InProcessOrchestrator
+from orchestrator.in_process import MAX_UNWRITTEN_TICKS, InProcessOrchestrator
 from orchestrator.recording import read_messages, read_metadata
 from orchestrator.scenario import load_scenario
 
@@ -219,3 +219,32 @@ def test_a_deferred_step_that_fails_late_is_reported_as_the_serial_run_reports_i
     assert piped.result.steps["fast"] > 31  # the pipeline had gone on past the failing step
     assert messages(tmp_path / "pTrue") == messages(tmp_path / "pFalse")
     assert piped.result.end_time_ns == serial.result.end_time_ns == 300_000_000
+
+
+def test_a_deferred_step_nobody_asks_for_is_finished_within_64_ticks(write_scenario, tmp_path):
+    # slow's output goes nowhere, so nothing asks for it: the pipeline must still finish its
+    # step (and write the ticks held behind it) within MAX_UNWRITTEN_TICKS, not at its next step
+    plan = check(
+        load_scenario(
+            write_scenario(
+                """
+                base_step: 0.01
+                stop_time: 3.0
+                components:
+                  fast: {component: counter}
+                  slow: {component: counter, period: 1.0}
+                connections:
+                  - {from: fast.count, to: slow.increment}
+                stop_when:
+                  - {signal: fast.count, op: '>', value: 1.0e+9}
+                """
+            )
+        )
+    )
+    held = []
+    piped = InProcessOrchestrator(plan, tmp_path / "piped")
+    piped.run(lambda t_ns: held.append(len(piped._unwritten)))
+    assert piped._deferrable == {"slow"}
+    assert max(held) == MAX_UNWRITTEN_TICKS  # it did hold ticks back, and no more than that
+    InProcessOrchestrator(plan, tmp_path / "serial", pipeline=False).run()
+    assert messages(tmp_path / "piped") == messages(tmp_path / "serial")
