@@ -42,7 +42,6 @@ from components.samples import Sample
 from orchestrator.faults import ComponentFault
 from orchestrator.lockstep import LockstepEngine, stop_requested
 
-
 #: the pipeline finishes a deferred step at the latest when its tick is this many ticks old
 #: (a step whose outputs no consumer takes would otherwise hold every later tick's records)
 MAX_UNWRITTEN_TICKS = 64
