@@ -653,7 +653,10 @@ def cmd_table(args) -> None:
 def collision_anatomy(run_dir: Path) -> dict:
     """What a collision run hit and how: the obstacle and its radius, the vision phase at the
     end (translation or rotation on the spot), the camera's clearance from that obstacle's
-    surface then, the simulated time and path. From the run's summary and recording alone."""
+    surface then, the simulated time and path. From the run's summary and recording alone.
+    The obstacle is the one the camera rule names, or, for a physical contact, the one the
+    dynamics reports touching at the end (``collision_obstacle``), which need not be the one
+    the camera came nearest to during the run."""
     import json
 
     from components.problems import ProblemsError
@@ -668,8 +671,14 @@ def collision_anatomy(run_dir: Path) -> dict:
     world, problems = parse_world(resolved["world"], base_dir=Path(scenario["file"]).parent)
     if problems:
         raise ProblemsError(problems)
-    signals = read_signals(recording, ["/vision/phase", "/dynamics/camera_pose"])
-    name = summary.get("nearest_obstacle")
+    signals = read_signals(
+        recording, ["/vision/phase", "/dynamics/camera_pose", "/dynamics/collision_obstacle"]
+    )
+    name = summary.get("collided_with")
+    if name in (None, "", "contact"):  # physical contact: what the dynamics touched last
+        touched = signals["/dynamics/collision_obstacle"]
+        index = int(touched[-1][1]) if touched else -1
+        name = world.obstacle_names()[index] if index >= 0 else summary.get("nearest_obstacle")
     cylinder = next((c for c in world.cylinders if c.name == name), None)
     _, camera = signals["/dynamics/camera_pose"][-1]
     clearance = (

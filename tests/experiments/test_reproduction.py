@@ -147,6 +147,29 @@ def test_collision_anatomy_names_the_obstacle_the_phase_and_the_clearance(tmp_pa
     assert anatomy["t_s"] == summary["simulated_time_s"] < 4.0
 
 
+def test_collision_anatomy_names_the_obstacle_touched_not_the_nearest_one(tmp_path):
+    """A physical contact (no camera margin): the obstacle is the one the dynamics reports
+    touching at the end, whatever the camera came nearest to during the run (the summary's
+    nearest_obstacle, replaced here by another name)."""
+    import json
+
+    from orchestrator.graph import check
+    from orchestrator.runs import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    overrides = ["world.start.position=[-2.3, 0]", "vision.threshold=1.0e+9", "stop_time=8"]
+    overrides += ["record.images=false", "world.collision_margin=0.0"]
+    summary = run_scenario(
+        check(load_scenario(reproduction.SINGLE, overrides)), tmp_path, execution="in_process"
+    )
+    assert summary["outcome"] == "collision" and summary["collided_with"] == "contact"
+    tampered = dict(summary, nearest_obstacle="wall_+x")
+    (tmp_path / "summary.json").write_text(json.dumps(tampered))
+    anatomy = reproduction.collision_anatomy(tmp_path)
+    assert anatomy["obstacle"] == "cylinder" and anatomy["radius_m"] == 1.0
+    assert 0.0 < anatomy["camera_clearance_m"] < 0.5
+
+
 def test_paired_worlds_counts_the_discordant_layouts_and_mcnemar():
     def rows(goals, clearance=1.0):
         return [
