@@ -221,6 +221,9 @@ def cmd_run(args) -> int:
         problems.append(
             Problem("--external", "an outside block runs on the wall clock", "add --realtime")
         )
+    for flag, given in (("--parallel", args.parallel), ("--no-pipeline", not args.pipeline)):
+        if given and execution != "in_process":
+            problems.append(Problem(flag, "only means something in-process", "add --in-process"))
     if problems:
         raise ProblemsError(problems)
     _check_out(args.out)  # after every check of the command line: nothing made before
@@ -249,14 +252,6 @@ def cmd_run(args) -> int:
             f"{name} is remote: start it with hector component {name} --run-id {run_id} "
             f"--instance {name} --connect <this run's --listen endpoint>",
             flush=True,
-        )
-    if args.parallel and execution != "in_process":
-        problems.append(
-            Problem("--parallel", "only means something in-process", "add --in-process")
-        )
-    if not args.pipeline and execution != "in_process":
-        problems.append(
-            Problem("--no-pipeline", "only means something in-process", "add --in-process")
         )
     if execution == "in_process" and (args.listen or args.connect or args.zenoh_config):
         raise ProblemsError(

@@ -546,3 +546,11 @@ def test_remote_components_are_checked_before_anything_starts(hector, tmp_path):
     done = hector(*walk, "--out", tmp_path / "b", "--remote", "nobody", "--in-process")
     assert done.returncode == 2 and "no component 'nobody'" in done.stderr
     assert "needs the bus" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_in_process_flags_on_the_bus_are_one_line_and_nothing_starts(hector, tmp_path):
+    walk = ["run", "scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet"]
+    for flag in ("--parallel", "--no-pipeline"):
+        done = hector(*walk, "--out", tmp_path / flag, flag)
+        assert "only means something in-process" in one_line_error(done, flag), done.stderr
+        assert not (tmp_path / flag).exists()
