@@ -50,14 +50,16 @@ MAX_UNWRITTEN_TICKS = 64
 class InProcessOrchestrator(LockstepEngine):
     """Runs a :class:`~orchestrator.graph.Plan` with every component in this process.
 
-    By default every call is made on the calling thread, one after the other (the one to use
-    in a debugger). ``parallel=True``: the components of one wave are stepped at the same
+    By default every call is made on the calling thread, with the pipeline (the module's
+    docstring): steps whose outputs are not needed yet are finished when they are;
+    ``pipeline=False`` makes every step at its place, one after the other (the one to use to
+    step through the schedule in a debugger). ``parallel=True``: the components of one wave are stepped at the same
     time, each on a thread of its own that makes every call of that component (an OpenGL
     context stays on the thread that made it); the wave's outputs are stored in the wave's
     fixed order once all have returned, so the recording is the serial run's, byte for byte.
     Threads gain only where the models release the GIL for long stretches; on the 2-core VM
     without a GPU they lose (README, "Where the closed loop's time goes": a wave's steps are
-    short Python calls that convoy on the GIL), hence serial by default."""
+    short Python calls that convoy on the GIL), hence one thread by default."""
 
     execution = "in_process"
 
