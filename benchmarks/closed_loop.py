@@ -66,10 +66,7 @@ def capture_inputs(orchestrator: InProcessOrchestrator) -> dict[str, list]:
             _steps.append((t_ns, dt_ns, inputs))
             return _submit(t_ns, dt_ns, inputs)
 
-        host.submit_samples = submit
-        host.step_samples = lambda t_ns, dt_ns, inputs, _submit=submit: _submit(
-            t_ns, dt_ns, inputs
-        )()
+        host.submit_samples = submit  # step_samples goes through it too
     return captured
 
 

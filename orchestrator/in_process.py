@@ -45,6 +45,8 @@ from orchestrator.lockstep import LockstepEngine, stop_requested
 #: the pipeline finishes a deferred step at the latest when its tick is this many ticks old
 #: (a step whose outputs no consumer takes would otherwise hold every later tick's records)
 MAX_UNWRITTEN_TICKS = 64
+#: a time after every tick (the pipeline's "no limit")
+_NEVER = 2**63 - 1
 
 
 class InProcessOrchestrator(LockstepEngine):
@@ -172,15 +174,15 @@ class InProcessOrchestrator(LockstepEngine):
             self._pipeline_tick(t_ns)
             self._write_finished_ticks()
             if len(self._unwritten) > MAX_UNWRITTEN_TICKS:  # a step nobody asks for: finish it
-                for entry in self._unwritten[0][1]:
-                    if isinstance(entry, _Job):
-                        self._finish(entry)
+                self._finish_steps_of(self._unwritten[0][1])
                 self._write_finished_ticks()
         except ComponentFault as fault:
             # the serial run would have finished and recorded every tick before the failing
-            # call's: finish those (a deferred step among them that fails came first)
+            # call's: finish those (a deferred step among them that fails came first); the
+            # failing tick and what came after it are never written
             failed_at = self._fault_t_ns if self._fault_t_ns is not None else t_ns
             earlier = self._settle(before_ns=failed_at)
+            self._unwritten.clear()
             self.completed_ns = self._written_until
             raise (earlier or fault) from None
 
@@ -254,7 +256,13 @@ class InProcessOrchestrator(LockstepEngine):
         if self._jobs.get(name) is job:
             del self._jobs[name]
 
-    def _write_finished_ticks(self, before_ns: int = 2**63 - 1) -> None:
+    def _finish_steps_of(self, entries: list) -> None:
+        """Finish the deferred steps among one tick's entries."""
+        for entry in entries:
+            if isinstance(entry, _Job):
+                self._finish(entry)
+
+    def _write_finished_ticks(self, before_ns: int = _NEVER) -> None:
         """Write the oldest ticks (before ``before_ns``) whose steps have all finished, in
         order."""
         while self._unwritten:
@@ -268,30 +276,23 @@ class InProcessOrchestrator(LockstepEngine):
                     self.recorder.write_many(records)
             self._written_until = t_ns + self.plan.tick_ns
 
-    def _settle(self, before_ns: int) -> ComponentFault | None:
+    def _settle(self, before_ns: int = _NEVER) -> ComponentFault | None:
         """Finish and write every tick before ``before_ns``; the fault of a step among them
-        that fails (then nothing after it is written), else None."""
-        fault = None
+        that fails (the ticks from its own on stay unwritten), else None."""
         while self._unwritten and self._unwritten[0][0] < before_ns:
-            for entry in self._unwritten[0][1]:
-                if isinstance(entry, _Job):
-                    try:
-                        self._finish(entry)
-                    except ComponentFault as error:
-                        fault = error
-                        break
-            if fault is not None:
-                break
+            try:
+                self._finish_steps_of(self._unwritten[0][1])
+            except ComponentFault as fault:
+                return fault
             self._write_finished_ticks(before_ns)
-        if fault is not None or before_ns < 2**63 - 1:
-            self._unwritten.clear()  # the failing tick and what came after it: never written
-        return fault
+        return None
 
     def _drain(self) -> None:
         """Finish every deferred step and write every tick (the end of a run)."""
-        fault = self._settle(before_ns=2**63 - 1)
+        fault = self._settle()
         self.completed_ns = self._written_until
         if fault is not None:
+            self._unwritten.clear()
             raise fault
 
     def _recorded_until(self, t_ns: int) -> int:

@@ -327,10 +327,7 @@ class _Draw:
 class _Submitted:
     """A frame handed to the GL driver and not yet read back (:meth:`FisheyeEngine.submit`)."""
 
-    __slots__ = ("done",)
-
-    def __init__(self) -> None:
-        self.done = False
+    __slots__ = ()
 
 
 class FisheyeEngine:
@@ -349,6 +346,7 @@ class FisheyeEngine:
             raise ValueError(f"fisheye_pass must be one of {FISHEYE_PASSES}")
         self.lens = lens
         self.options = options
+        self._open_frame: _Submitted | None = None  # submitted, not finished yet
         self.ctx = create_context(device_index, libegl)
         self._gl_objects: list = []
         self._draws: list[_Draw] = []
@@ -530,7 +528,7 @@ class FisheyeEngine:
         driver, which works on them on its own threads (llvmpipe) or the GPU while the caller
         does other work; :meth:`finish` waits for them and returns what :meth:`render` would.
         One frame at a time: a frame is finished before the next is submitted."""
-        if getattr(self, "_open_frame", None) is not None:
+        if self._open_frame is not None:
             raise RuntimeError("the frame submitted before is not finished yet")
         with self.ctx:  # leaving the context flushes the commands to the driver
             self._cube_pass(position, quaternion)
@@ -541,9 +539,8 @@ class FisheyeEngine:
 
     def finish(self, frame: _Submitted) -> tuple[np.ndarray, np.ndarray]:
         """The image and distance of a :meth:`submit`-ted frame (see :meth:`render`)."""
-        if frame.done or frame is not getattr(self, "_open_frame", None):
+        if frame is not self._open_frame:
             raise RuntimeError("this frame was finished already")
-        frame.done = True
         self._open_frame = None
         with self.ctx:
             if self.fisheye_mode == "gl":
