@@ -2,7 +2,8 @@
 
 N null components (each its own process, one scalar output) step in lockstep for K steps; the
 per-step overhead per component is the stepping loop's wall time / (K * N). For comparison, the
-same run measures a bare Zenoh query round trip (Python, empty payload) to a child process.
+same run measures a bare Zenoh query round trip (Python, empty payload) to a child process,
+and the same loop with ``BATCH_TICKS`` ticks per query (``--batch-ticks``).
 
     python benchmarks/bus_overhead.py        # last line: RESULT lockstep_tick_over_round_trip=...
 """
@@ -27,6 +28,7 @@ from orchestrator.scenario import parse_scenario  # noqa: E402
 N_COMPONENTS = 4
 K_STEPS = 2000
 ROUND_TRIPS = 2000
+BATCH_TICKS = 8
 
 ECHO_SERVER = """
 import sys, zenoh, threading
@@ -78,7 +80,7 @@ def bare_round_trip_us() -> float:
         session.close()
 
 
-def lockstep_us_per_component_step() -> tuple[float, float]:
+def lockstep_us_per_component_step(batch_ticks: int = 1) -> tuple[float, float]:
     scenario = parse_scenario(
         {
             "base_step": 0.01,
@@ -88,7 +90,7 @@ def lockstep_us_per_component_step() -> tuple[float, float]:
     )
     plan = check(scenario)
     with tempfile.TemporaryDirectory() as out:
-        orchestrator = Orchestrator(plan, out, record=False)
+        orchestrator = Orchestrator(plan, out, record=False, batch_ticks=batch_ticks)
         try:
             orchestrator.start()
             for t in range(50):  # warm-up ticks before the measured loop
@@ -105,6 +107,7 @@ def lockstep_us_per_component_step() -> tuple[float, float]:
 def main() -> None:
     round_trip = bare_round_trip_us()
     per_component, per_tick = lockstep_us_per_component_step()
+    _, per_tick_batched = lockstep_us_per_component_step(BATCH_TICKS)
     print(f"machine: {os.cpu_count()} cores; {N_COMPONENTS} null components x {K_STEPS} steps")
     print(f"bare zenoh query round trip (median): {round_trip:.1f} us")
     print(f"lockstep tick (all {N_COMPONENTS} components, parallel): {per_tick:.1f} us")
@@ -115,6 +118,11 @@ def main() -> None:
         f"lockstep tick = {per_tick / round_trip:.2f} x bare round trip "
         "(1 = the parallel steps cost one round trip)"
     )
+    print(
+        f"lockstep tick in batches of {BATCH_TICKS} ticks (--batch-ticks): {per_tick_batched:.1f} us"
+        f" = {per_tick_batched / round_trip:.2f} x bare round trip"
+    )
+    print(f"RESULT lockstep_tick_over_round_trip_batched={per_tick_batched / round_trip:.2f}")
     print(f"RESULT bus_overhead_us_per_component_step={per_component:.1f}")
     print(f"RESULT lockstep_tick_over_round_trip={per_tick / round_trip:.2f}")
 

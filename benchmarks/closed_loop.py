@@ -1,20 +1,22 @@
 """Speed of the full closed loop (paper single-cylinder scenario), on the bus and in-process.
 
 Runs ``scenarios/single_cylinder.yaml`` with its default record settings for ``SIM_SECONDS`` of
-simulated time (before the robot reaches the cylinder), once with every component its own
-process over Zenoh, once with every component in this process (``--in-process``, with the
+simulated time (before the robot reaches the cylinder), twice with every component its own
+process over Zenoh (tick by tick, the default, and in batches of ``BATCH_TICKS`` ticks per
+query, ``--batch-ticks``), once with every component in this process (``--in-process``, with the
 pipeline: the camera chain finished when walknet needs its command) and once in-process
 serial (``--no-pipeline``, the baseline of the pipeline's gain). The real-time factor is
 simulated time / wall time of the stepping loop (start-up and the summary are left out and
 printed separately). Bus: each process's CPU seconds during the loop (from /proc).
 In-process: the wall seconds inside each component's calls (with the pipeline the renderer's
 draw calls run on the driver's threads between its two halves, which are not counted). All
-three runs must record the same messages (checked). In-process, each component's in-loop cost per simulated second is
-split into its model's own ``step`` and the adapter around it (outputs checked and made samples).
+four runs must record the same messages (checked). In-process, each component's in-loop
+cost per simulated second is split into its model's own ``step`` and the adapter around it (outputs checked and made samples).
 
     python benchmarks/closed_loop.py     # last lines: RESULT closed_loop_real_time_factor=...
                                          #             RESULT in_process_pipeline_over_serial=...
                                          #             RESULT in_process_real_time_factor=...
+                                         #             RESULT bus_batched_over_tick_by_tick=...
                                          #             RESULT bus_over_in_process=...
 """
 
@@ -41,6 +43,7 @@ from orchestrator.recording import read_messages  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 
 SIM_SECONDS = 12.0
+BATCH_TICKS = 8  # the batched bus run: ticks per query
 SCENARIO = ROOT / "scenarios" / "single_cylinder.yaml"
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
@@ -89,7 +92,9 @@ def standalone_on_loop_inputs(plan, captured: dict[str, list]) -> dict[str, floa
     return seconds
 
 
-def run(execution: str, out: Path, pipeline: bool = True, capture: bool = False) -> dict:
+def run(
+    execution: str, out: Path, pipeline: bool = True, capture: bool = False, batch_ticks: int = 1
+) -> dict:
     plan = check(load_scenario(SCENARIO, [f"stop_time={SIM_SECONDS}"]))
     metrics = RunMetrics(plan.scenario)
     if execution == "in_process":
@@ -97,7 +102,7 @@ def run(execution: str, out: Path, pipeline: bool = True, capture: bool = False)
             plan, out, observers=[metrics.observe], pipeline=pipeline
         )
     else:
-        orchestrator = Orchestrator(plan, out, observers=[metrics.observe])
+        orchestrator = Orchestrator(plan, out, observers=[metrics.observe], batch_ticks=batch_ticks)
     started = time.perf_counter()
     try:
         orchestrator.start()
@@ -183,18 +188,21 @@ def main() -> None:
         serial = run("in_process", out / "serial", pipeline=False, capture=True)
         local = run("in_process", out / "local")
         bus = run("bus", out / "bus")
+        batched = run("bus", out / "batched", batch_ticks=BATCH_TICKS)
         recorded = [
             list(read_messages(out / name / "recording.mcap"))
-            for name in ("bus", "local", "serial")
+            for name in ("bus", "batched", "local", "serial")
         ]
-        same = recorded[0] == recorded[1] == recorded[2]
+        same = all(r == recorded[0] for r in recorded[1:])
     print(f"machine: {os.cpu_count()} cores; scenario {SCENARIO.name}, default record settings")
     bus_factor = report("bus", bus)
+    batched_factor = report(f"bus, batches of {BATCH_TICKS} ticks (--batch-ticks)", batched)
     local_factor = report("in-process (pipeline, the default)", local)
     serial_factor = report("in-process serial (--no-pipeline, the baseline)", serial)
     print(
         f"in-process / bus speed: {local_factor / bus_factor:.2f}; pipeline / serial: "
-        f"{local_factor / serial_factor:.2f}; same messages in all three: {same}"
+        f"{local_factor / serial_factor:.2f}; bus batched / tick by tick: "
+        f"{batched_factor / bus_factor:.2f}; same messages in all four: {same}"
     )
     if not same:
         raise SystemExit("the runs recorded different messages")
@@ -209,6 +217,8 @@ def main() -> None:
     print(f"RESULT in_loop_over_standalone_worst={worst:.2f}")
     print(f"RESULT in_process_pipeline_over_serial={local_factor / serial_factor:.2f}")
     print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
+    print(f"RESULT bus_batched_over_tick_by_tick={batched_factor / bus_factor:.2f}")
+    print(f"RESULT bus_batched_over_in_process={batched_factor / local_factor:.2f}")
     print(f"RESULT bus_over_in_process={bus_factor / local_factor:.2f}")
 
 

@@ -23,7 +23,13 @@ from collections.abc import Sequence
 
 import zenoh
 
-CONTROL_OPS = ("describe", "setup", "step", "terminate")
+CONTROL_OPS = ("describe", "setup", "step", "steps", "terminate")
+
+
+def batch_step_op(t_ns: int) -> str:
+    """What a reply to one step of a ``steps`` batch is signed for: the operation and the
+    step's time, so that no reply of a batch can stand in for another one's."""
+    return f"steps@{int(t_ns)}"
 
 
 def run_prefix(run_id: str) -> str:

@@ -166,7 +166,7 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
 INPUT_WAIT_S = 1.0
 INPUT_DEADLINE_S = 30.0
 #: samples of each output a producer keeps to answer a consumer that missed a publication
-CACHE_SAMPLES = 8
+CACHE_SAMPLES = 32
 
 
 class DataPlane:
@@ -347,15 +347,32 @@ def serve(
                 query.drop()
                 continue
             last_sequence = sequence
+
+            def answer(reply: wire.Reply, signed_op: str, query=query, sequence=sequence) -> None:
+                message = reply.SerializeToString()
+                query.reply(
+                    query.key_expr,
+                    message,
+                    express=True,
+                    attachment=key.sign_reply(run_id, name, signed_op, sequence, message),
+                )
+
+            if op == "steps":  # a batch: one signed reply per step, in order
+                for request in wire.StepBatch.FromString(payload).steps:
+                    try:
+                        reply = _step(host, data, request)
+                    except Exception as error:  # reported for this step; the batch ends
+                        reply = wire.Reply(ok=False, error=_one_line(error))
+                        traceback.print_exc(file=sys.stderr)
+                    answer(reply, bus.batch_step_op(request.t_ns))
+                    if not reply.ok:
+                        break
+                query.drop()
+                continue
             reply = wire.Reply(ok=True)
             try:
                 if op == "step":
-                    request = wire.StepRequest.FromString(payload)
-                    assert host.description is not None, "setup first"
-                    inputs = data.inputs(request, host.description)
-                    samples = host.step_samples(request.t_ns, request.dt_ns, inputs)
-                    data.publish(samples)  # before the reply: the consumers are asked next
-                    reply.outputs.extend(data.reply_ports(samples))
+                    reply = _step(host, data, wire.StepRequest.FromString(payload))
                 elif op == "setup":
                     request = wire.SetupRequest.FromString(payload)
                     samples = host.setup_samples(request)
@@ -372,13 +389,7 @@ def serve(
             except Exception as error:  # reported to the orchestrator, which names us
                 reply = wire.Reply(ok=False, error=_one_line(error))
                 traceback.print_exc(file=sys.stderr)
-            answer = reply.SerializeToString()
-            query.reply(
-                query.key_expr,
-                answer,
-                express=True,
-                attachment=key.sign_reply(run_id, name, op, sequence, answer),
-            )
+            answer(reply, op)
             query.drop()
             if op == "terminate":
                 return 0
@@ -392,6 +403,16 @@ def serve(
         watcher.undeclare()
         control.undeclare()
         session.close()
+
+
+def _step(host: ComponentHost, data: DataPlane, request: wire.StepRequest) -> wire.Reply:
+    """One step on the bus: the inputs (carried, or taken by key and stamp), the model's step,
+    its outputs published (before the reply: the consumers are asked next), the reply."""
+    assert host.description is not None, "setup first"
+    inputs = data.inputs(request, host.description)
+    samples = host.step_samples(request.t_ns, request.dt_ns, inputs)
+    data.publish(samples)
+    return wire.Reply(ok=True, outputs=data.reply_ports(samples))
 
 
 def _one_line(error: BaseException) -> str:

@@ -224,6 +224,23 @@ def cmd_run(args) -> int:
     for flag, given in (("--parallel", args.parallel), ("--no-pipeline", not args.pipeline)):
         if given and execution != "in_process":
             problems.append(Problem(flag, "only means something in-process", "add --in-process"))
+    if args.batch_ticks is not None:
+        if args.batch_ticks < 1:
+            problems.append(Problem("--batch-ticks", "must be at least 1", "give e.g. 8"))
+        elif execution == "in_process":
+            problems.append(
+                Problem(
+                    "--batch-ticks", "only means something on the bus", "leave out --in-process"
+                )
+            )
+        elif external or speed is not None:
+            problems.append(
+                Problem(
+                    "--batch-ticks",
+                    "batches run ahead of the wall clock and of outside blocks",
+                    "leave out --realtime and --external, or --batch-ticks",
+                )
+            )
     if problems:
         raise ProblemsError(problems)
     _check_out(args.out)  # after every check of the command line: nothing made before
@@ -312,6 +329,7 @@ def cmd_run(args) -> int:
             live=live,
             parallel=args.parallel,
             pipeline=args.pipeline,
+            batch_ticks=args.batch_ticks or 1,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -696,6 +714,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --in-process: step every component at its place in the schedule instead of "
         "finishing the steps whose outputs are needed later (the camera chain) when they are "
         "needed (same recording; for stepping through the schedule in a debugger)",
+    )
+    p.add_argument(
+        "--batch-ticks",
+        type=int,
+        metavar="N",
+        help="on the bus: send each component N ticks of steps per query; the components take "
+        "each other's outputs from the bus and run up to 2 N ticks ahead of the orchestrator "
+        "(same recording, ~1.5 x faster on 2 cores; a component that dies abruptly may take "
+        "its last replies with it, so the recording can end up to 2 N ticks before its "
+        "crash); default 1 (tick by tick)",
     )
     p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock")
     p.add_argument("--speed", type=float, help="with --realtime: simulated s per wall s (1)")

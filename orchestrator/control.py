@@ -44,8 +44,9 @@ class ControlPlane:
         self.start_up_retries = 0
         self._queriers: dict[tuple[str, str, float], zenoh.Querier] = {}
         #: the query outstanding now, for the watchdog: (operation, t_ns, the components that
-        #: have not answered yet, when it was sent [monotonic s])
-        self.outstanding: tuple[str, int, frozenset[str], float] | None = None
+        #: have not answered yet, since when [monotonic s], and the deadline [s] the watchdog
+        #: keeps, or None where zenoh's query timeout is the deadline)
+        self.outstanding: tuple[str, int, frozenset[str], float, float | None] | None = None
 
     def call(
         self,
@@ -71,7 +72,7 @@ class ControlPlane:
         can declare one); its signed answer is the proof.
         """
         sent = time.monotonic()
-        self.outstanding = (op, t_ns, frozenset(requests), sent)
+        self.outstanding = (op, t_ns, frozenset(requests), sent, None)
         try:
             pending = {
                 name: self._send(name, op, request, timeout_s) for name, request in requests.items()
@@ -91,8 +92,45 @@ class ControlPlane:
                         time.sleep(POLL_S)  # not on the bus yet: ask again
                         pending[name] = self._send(name, op, requests[name], timeout_s)
                 # answered: the watchdog leaves it alone from now on
-                self.outstanding = (op, t_ns, frozenset(requests.keys() - results.keys()), sent)
+                left = frozenset(requests.keys() - results.keys())
+                self.outstanding = (op, t_ns, left, sent, None)
             return results
+        finally:
+            self.outstanding = None
+
+    def send_batches(
+        self, batches: dict[str, wire.StepBatch], timeout_s: float
+    ) -> dict[str, tuple[int, object, float, float]]:
+        """Send each component its batch of steps (operation ``steps``, one signed query that
+        zenoh closes after ``timeout_s``); the open reply streams, read step by step with
+        :meth:`batch_reply`."""
+        return {
+            name: (*self._send(name, "steps", batch, timeout_s), timeout_s)
+            for name, batch in batches.items()
+        }
+
+    def batch_reply(
+        self, name: str, stream: tuple[int, object, float, float], t_ns: int, step_timeout_s: float
+    ) -> list[wire.Port]:
+        """The output ports of ``name``'s step at ``t_ns`` from its open batch ``stream`` (the
+        replies come step by step, in order); a fault as for :meth:`call`. Every reply this
+        step depends on has been taken before it, so the wait is the step's own: the watchdog
+        ends a component process that is not answering after ``step_timeout_s``
+        (:class:`orchestrator.supervisor.Supervisor`); a component served elsewhere has the
+        batch query's own timeout as its deadline."""
+        sequence, replies, sent, batch_timeout_s = stream
+        self.outstanding = ("step", t_ns, frozenset((name,)), time.monotonic(), step_timeout_s)
+        try:
+            return self._authentic_reply(
+                name,
+                "step",
+                sequence,
+                replies,
+                batch_timeout_s,
+                t_ns,
+                sent,
+                bus.batch_step_op(t_ns),
+            )
         finally:
             self.outstanding = None
 
@@ -105,9 +143,19 @@ class ControlPlane:
         return sequence, querier.get(payload=payload, attachment=attachment), time.monotonic()
 
     def _authentic_reply(
-        self, name: str, op: str, sequence: int, replies, timeout_s: float, t_ns: int, sent: float
+        self,
+        name: str,
+        op: str,
+        sequence: int,
+        replies,
+        timeout_s: float,
+        t_ns: int,
+        sent: float,
+        signed_op: str | None = None,
     ) -> list[wire.Port]:
-        """The first reply to query ``sequence`` that verifies with the run's key. Replies from
+        """The first reply to query ``sequence`` that verifies with the run's key (signed for
+        ``signed_op``, by default ``op``: a batch's step replies are signed for their time).
+        Replies from
         anything else answering on the component's control key are dropped and counted, error
         replies included: zenoh's own "Timeout" cannot be told from a forged one, so the
         deadline is decided when the query closes without a verified reply (zenoh closes it at
@@ -138,7 +186,9 @@ class ControlPlane:
             answer = reply.ok.payload.to_bytes()
             attachment = reply.ok.attachment
             attachment = attachment.to_bytes() if attachment is not None else None
-            if not self.run_key.verify_reply(self.run_id, name, op, sequence, answer, attachment):
+            if not self.run_key.verify_reply(
+                self.run_id, name, signed_op or op, sequence, answer, attachment
+            ):
                 self.foreign_replies += 1
                 continue
             message = wire.Reply.FromString(answer)

@@ -12,12 +12,15 @@ The roles, each in a module of its own:
 
 This module adds what only the bus has: the session, the component processes' command lines,
 the data plane (large samples go producer -> consumer on their output keys, the recorder
-subscribes to those it records: ``docs/protocol.md``), the external (free-running) blocks, and
-the shutdown that always reaps every child and finishes the recording.
+subscribes to those it records: ``docs/protocol.md``), batches of ticks (``batch_ticks``: one
+query per component for several ticks, the components taking each other's outputs from the
+bus), the external (free-running) blocks, and the shutdown that always reaps every child and
+finishes the recording.
 
 Faults: a component process that exits is detected at once; one that is stopped while a query
 to it is outstanding within ``STOPPED_GRACE_S`` + one watchdog period; any other hang at its
-per-step deadline (``step_timeout``) or when its zenoh lease expires. Each raises
+per-step deadline (``step_timeout``: zenoh's query timeout, or with batches of ticks the
+watchdog's, which kills the process) or when its zenoh lease expires. Each raises
 :class:`ComponentFault` naming the component and what happened; the run ends non-zero, every
 child is reaped, and the recording written so far is finished and readable.
 """
@@ -84,6 +87,7 @@ class Orchestrator(LockstepEngine):
         live=None,
         zenoh_config: str | None = None,
         remote: list[str] | None = None,
+        batch_ticks: int = 1,
     ):
         super().__init__(
             plan, out_dir, run_id, progress, observers, record, on_fault, realtime_speed, live
@@ -108,6 +112,17 @@ class Orchestrator(LockstepEngine):
         #: another host, with the run's HECTOR_RUN_KEY): not started here, set up and stepped
         #: in lockstep like the others once their liveliness token is seen
         self.remote = list(remote or [])
+        #: ticks sent to the components in one query each (:meth:`_step_waves`); 1: tick by tick
+        self.batch_ticks = int(batch_ticks)
+        if self.batch_ticks < 1:
+            raise ValueError(f"batch_ticks must be at least 1, got {batch_ticks}")
+        if self.batch_ticks > 1 and (self.external or realtime_speed):
+            raise ValueError(
+                "batches of ticks run ahead of the wall clock and of external blocks: "
+                "not with realtime pacing or external components"
+            )
+        #: the ticks sent and not taken yet -> (their waves, each component's reply stream)
+        self._planned: dict[int, tuple[list[list[str]], dict[str, tuple]]] = {}
         unknown = sorted(set(self.remote) - set(plan.descriptions))
         if unknown:
             raise ValueError(f"remote components {unknown} are not in the scenario")
@@ -303,28 +318,90 @@ class Orchestrator(LockstepEngine):
             due = tuple(n for n in due if n not in self.external)
         return due
 
+    def _step_request(self, name: str, t_ns: int) -> wire.StepRequest:
+        """The step query of ``name`` at ``t_ns``: each input's bytes, or, for a sample that
+        goes producer -> consumer on the bus, its key and stamp (the consumer takes it)."""
+        request = wire.StepRequest(t_ns=t_ns, dt_ns=self.plan.periods_ns[name])
+        for input_name, schema, sample in self._inputs_for(name, t_ns):
+            if isinstance(sample, Published):  # the consumer takes it from the bus
+                port = wire.Port(
+                    name=input_name, schema=schema, source=sample.key, stamp_ns=sample.stamp
+                )
+            else:
+                port = wire.Port(name=input_name, schema=schema, payload=sample.payload())
+            request.inputs.append(port)
+        return request
+
+    def _output_stamp(self, name: str, t_ns: int) -> int:
+        """The stamp of the outputs of ``name``'s step at ``t_ns`` (the protocol's rule)."""
+        feedthrough = self.plan.descriptions[name].feedthrough
+        return t_ns if feedthrough else t_ns + self.plan.periods_ns[name]
+
     def _step_wave(self, wave: list[str], t_ns: int) -> dict[str, list[Sample]]:
         """Step the components of one wave (independent of each other) at ``t_ns``: one signed
         query each, sent at once, then every reply; their output samples."""
-        requests = {}
-        for name in wave:
-            request = wire.StepRequest(t_ns=t_ns, dt_ns=self.plan.periods_ns[name])
-            for input_name, schema, sample in self._inputs_for(name, t_ns):
-                if isinstance(sample, Published):  # the consumer takes it from the bus
-                    port = wire.Port(
-                        name=input_name, schema=schema, source=sample.key, stamp_ns=sample.stamp
-                    )
-                else:
-                    port = wire.Port(name=input_name, schema=schema, payload=sample.payload())
-                request.inputs.append(port)
-            requests[name] = request
+        requests = {name: self._step_request(name, t_ns) for name in wave}
         replies = self.control.call("step", requests, self.scenario.step_timeout_s, t_ns)
-        outputs = {}
-        for name in wave:
-            period = self.plan.periods_ns[name]
-            stamp = t_ns if self.plan.descriptions[name].feedthrough else t_ns + period
-            outputs[name] = self._samples_of(name, replies[name], stamp)
-        return outputs
+        return {
+            name: self._samples_of(name, replies[name], self._output_stamp(name, t_ns))
+            for name in wave
+        }
+
+    def _step_waves(self, t_ns: int) -> None:
+        """With ``batch_ticks`` > 1, the steps of ``batch_ticks`` ticks leave in one query per
+        component (:meth:`_send_batch`), and the next batch leaves as soon as a tick of this
+        one is taken, so the components step on without waiting for the orchestrator. Each
+        tick takes its replies wave by wave, in the serial order: the same inputs, the same
+        recording, the same first fault."""
+        if self.batch_ticks == 1:
+            return super()._step_waves(t_ns)
+        if t_ns not in self._planned:
+            self._send_batch(t_ns)
+        waves, streams = self._planned.pop(t_ns)
+        for wave in waves:
+            for name in wave:  # fixed order: deterministic recording
+                ports = self.control.batch_reply(
+                    name, streams[name], t_ns, self.scenario.step_timeout_s
+                )
+                samples = self._samples_of(name, ports, self._output_stamp(name, t_ns))
+                self._store(name, samples, t_ns)
+                self.steps[name] += 1
+        if self._planned and len(self._planned) < self.batch_ticks:  # one batch ahead
+            self._send_batch(max(self._planned) + self.plan.tick_ns)
+
+    def _send_batch(self, t_ns: int) -> None:
+        """Plan the ticks from ``t_ns`` on (at most ``batch_ticks``, not past the stop time)
+        and send every component its steps in them. A step's output stamps are known before
+        it runs (``t`` or ``t + dt``), so an input that comes from a step not answered yet
+        is named by its producer's key and that stamp (a placeholder in the history until
+        the reply replaces it) and the consumer takes it from the producer's publication."""
+        tick, stop = self.plan.tick_ns, self.scenario.stop_time_ns
+        batches: dict[str, wire.StepBatch] = {}
+        ticks: dict[int, list[list[str]]] = {}
+        t = t_ns
+        while t < stop and len(ticks) < self.batch_ticks:
+            waves = ticks[t] = self._waves_at(t)
+            for wave in waves:
+                for name in wave:
+                    batches.setdefault(name, wire.StepBatch()).steps.append(
+                        self._step_request(name, t)
+                    )
+                for name in wave:  # what the later waves and ticks are given: where it will be
+                    stamp = self._output_stamp(name, t)
+                    for output, variable in self.plan.descriptions[name].outputs.items():
+                        key = bus.output_key(self.run_id, name, output)
+                        self.history[(name, output)].add(
+                            stamp, Published(variable, stamp, key, self.published)
+                        )
+            t += tick
+        if not ticks:
+            return
+        # zenoh's own deadline for the whole query (the batch before it included); a step's
+        # own deadline is kept by the watchdog (:meth:`ControlPlane.batch_reply`)
+        timeout = 2 * self.scenario.step_timeout_s * self.batch_ticks
+        streams = self.control.send_batches(batches, timeout)
+        for tick_ns, waves in ticks.items():
+            self._planned[tick_ns] = (waves, streams)
 
     # ------------------------------------------------------------------ shutdown
     def shutdown(self) -> None:

@@ -27,6 +27,7 @@ def run_scenario(
     parallel: bool = False,
     remote: list[str] | None = None,
     pipeline: bool = True,
+    batch_ticks: int = 1,
 ) -> dict:
     """Run ``plan``; always writes the summary (also after a fault, then re-raises).
 
@@ -42,7 +43,8 @@ def run_scenario(
     a wave's components at once, each on its own thread, instead of one after the other on
     this thread (same recording). ``pipeline`` (in-process, not with ``parallel``): defer the
     steps whose outputs are not needed yet (:mod:`orchestrator.in_process`; same recording);
-    False steps every component at its place in the schedule.
+    False steps every component at its place in the schedule. ``batch_ticks`` (bus): send
+    the components that many ticks of steps per query (:class:`Orchestrator`; same recording).
     """
     out_dir = Path(out_dir)
     metrics = RunMetrics(plan.scenario)
@@ -65,10 +67,12 @@ def run_scenario(
             external=external,
             zenoh_config=zenoh_config,
             remote=remote,
+            batch_ticks=batch_ticks,
         )
-    elif external or zenoh_config or remote:
+    elif external or zenoh_config or remote or batch_ticks != 1:
         raise ValueError(
-            "external and remote components and a zenoh config need the bus (not --in-process)"
+            "external and remote components, a zenoh config and batches of ticks need the bus "
+            "(not --in-process)"
         )
     else:
         options["parallel"] = parallel

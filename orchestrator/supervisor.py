@@ -37,7 +37,9 @@ class Supervisor:
     """Starts, watches and reaps the component processes of run ``run_id``.
 
     ``outstanding()`` tells the watchdog which query is waiting now: (operation, t_ns, the
-    components that have not answered, when it was sent [monotonic s]) or None.
+    components that have not answered, since when [monotonic s], a deadline [s] to keep or
+    None) or None. A component process still not answering at that deadline is killed, so
+    that the pending query returns, and named for it.
     """
 
     def __init__(self, run_id: str, outstanding: Callable[[], tuple | None]):
@@ -138,7 +140,16 @@ class Supervisor:
             outstanding = self.outstanding()
             if outstanding is None:
                 continue
-            op, t_ns, names, sent = outstanding
+            op, t_ns, names, sent, deadline_s = outstanding
+            if deadline_s is not None and now - sent >= deadline_s:
+                for name in sorted(names & set(self.processes)):
+                    if name not in self._hung:
+                        self._hung[name] = (
+                            f"component {name!r} did not answer {op} at t = {t_ns / 1e9:.3f} s "
+                            f"within its deadline of {deadline_s:g} s; killed it "
+                            f"(log: {self.logs[name]})"
+                        )
+                        signal_group(self.processes[name], signal.SIGKILL)
             for name in sorted(names & set(stopped_since)):
                 stopped_s = now - max(stopped_since[name], sent)
                 if stopped_s >= STOPPED_GRACE_S and name not in self._hung:

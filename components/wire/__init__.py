@@ -21,12 +21,20 @@ from google.protobuf import descriptor_pb2
 from google.protobuf.descriptor import FileDescriptor
 
 from components.protocol import Variable
-from components.wire.hector_pb2 import Port, Reply, SetupRequest, StepRequest, Tensor
+from components.wire.hector_pb2 import (
+    Port,
+    Reply,
+    SetupRequest,
+    StepBatch,
+    StepRequest,
+    Tensor,
+)
 
 __all__ = [
     "Port",
     "Reply",
     "SetupRequest",
+    "StepBatch",
     "StepRequest",
     "Tensor",
     "decode",

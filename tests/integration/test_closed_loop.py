@@ -18,10 +18,15 @@ SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cy
 MS = 1_000_000
 
 
-def run(out, stop_time, seed=None, execution=None, parallel=False, pipeline=True):
+def run(out, stop_time, seed=None, execution=None, parallel=False, pipeline=True, batch_ticks=1):
     scenario = load_scenario(SINGLE_CYLINDER, [f"stop_time={stop_time}"], seed)
     return run_scenario(
-        check(scenario), out, execution=execution, parallel=parallel, pipeline=pipeline
+        check(scenario),
+        out,
+        execution=execution,
+        parallel=parallel,
+        pipeline=pipeline,
+        batch_ticks=batch_ticks,
     )
 
 
@@ -73,14 +78,17 @@ def test_same_seed_same_bytes_through_the_whole_loop(tmp_path):
 
 
 def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path, mcap_records):
-    """Bus, in-process with the pipeline (the default: the camera chain finished when walknet
-    needs the command), in-process serial (every step at its place) and in-process with a
-    wave's components on their own threads at once: one recording."""
+    """Bus (tick by tick, and in batches of 8 ticks), in-process with the pipeline (the
+    default: the camera chain finished when walknet needs the command), in-process serial
+    (every step at its place) and in-process with a wave's components on their own threads
+    at once: one recording."""
     bus_summary = run(tmp_path / "bus", 1.0, seed=3)
+    batched_summary = run(tmp_path / "batched", 1.0, seed=3, batch_ticks=8)
     local_summary = run(tmp_path / "local", 1.0, seed=3, execution="in_process")
     serial_summary = run(tmp_path / "serial", 1.0, seed=3, execution="in_process", pipeline=False)
     threads_summary = run(tmp_path / "threads", 1.0, seed=3, execution="in_process", parallel=True)
     assert local_summary["steps"] == bus_summary["steps"] == threads_summary["steps"]
+    assert batched_summary["steps"] == bus_summary["steps"]
     assert serial_summary["steps"] == local_summary["steps"]
     bus_records = mcap_records(tmp_path / "bus" / "recording.mcap")
     local_records = mcap_records(tmp_path / "local" / "recording.mcap")
@@ -92,6 +100,7 @@ def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path, mcap_rec
                       if r[0] == "Metadata"]  # fmt: skip
     assert metadata_names == ["run", "scenario", "descriptions", "periods_ns", "environment"]
     assert local_records == bus_records  # schemas, channels, every message, its times and bytes
+    assert mcap_records(tmp_path / "batched" / "recording.mcap") == bus_records
     run_metadata = {
         name: read_metadata(tmp_path / name / "recording.mcap")["run"] for name in ("bus", "local")
     }

@@ -554,3 +554,16 @@ def test_in_process_flags_on_the_bus_are_one_line_and_nothing_starts(hector, tmp
         done = hector(*walk, "--out", tmp_path / flag, flag)
         assert "only means something in-process" in one_line_error(done, flag), done.stderr
         assert not (tmp_path / flag).exists()
+
+
+def test_batch_ticks_out_of_place_are_one_line_and_nothing_starts(hector, tmp_path):
+    walk = ["run", "scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet"]
+    cases = [
+        (["--batch-ticks", "0"], "must be at least 1"),
+        (["--batch-ticks", "4", "--in-process"], "only means something on the bus"),
+        (["--batch-ticks", "4", "--realtime"], "run ahead of the wall clock"),
+    ]
+    for index, (flags, message) in enumerate(cases):
+        done = hector(*walk, "--out", tmp_path / str(index), *flags)
+        assert message in one_line_error(done, "--batch-ticks"), done.stderr
+        assert not (tmp_path / str(index)).exists()

@@ -1,0 +1,138 @@
+"""Batches of ticks on the bus (``Orchestrator(batch_ticks=N)``, ``hector run --batch-ticks``):
+one query per component for N ticks, the components taking each other's outputs from the bus.
+The recording, the steps and every fault a component reports are those of the tick-by-tick
+run; a hang is named at its step deadline; an abrupt crash at a tick at or before it."""
+
+import time
+
+import pytest
+
+from components import auth, bus
+from orchestrator.engine import ComponentFault, Orchestrator
+from orchestrator.graph import check
+from orchestrator.recording import read_messages
+from orchestrator.scenario import load_scenario
+
+# fast (every tick) -> camera (every 5th) -> g (feedthrough, the same tick: a later wave)
+# -> fast again one camera period later; victim and late can be made to fail or hang
+MULTI_RATE = """
+base_step: 0.01
+stop_time: 0.6
+step_timeout: TIMEOUT
+seed: 2
+components:
+  fast: {component: counter, parameters: {noise: 0.5}}
+  camera: {component: counter, period: 0.05, parameters: {noise: 1.0}}
+  g: {component: gain, period: 0.05, parameters: {gain: 0.5}}
+  victim: {component: faulty, parameters: VICTIM}
+connections:
+  - {from: fast.count, to: camera.increment}
+  - {from: camera.count, to: g.u}
+  - {from: g.y, to: fast.increment, delay: 0.05}
+  - {from: g.y, to: victim.u}
+"""
+
+
+def plan_for(write_scenario, victim="{}", timeout=5.0):
+    text = MULTI_RATE.replace("VICTIM", victim).replace("TIMEOUT", str(timeout))
+    return check(load_scenario(write_scenario(text, f"batches_{abs(hash(text))}.yaml")))
+
+
+def messages(folder):
+    return list(read_messages(folder / "recording.mcap"))
+
+
+def run(plan, out, batch_ticks):
+    orchestrator = Orchestrator(plan, out, batch_ticks=batch_ticks)
+    fault = None
+    started = time.monotonic()
+    try:
+        orchestrator.run()
+    except ComponentFault as error:
+        fault = error
+    return orchestrator, fault, time.monotonic() - started
+
+
+def assert_reaped(orchestrator):
+    for process in orchestrator.processes.values():
+        assert process.returncode is not None
+
+
+def test_batches_record_the_tick_by_tick_bytes(write_scenario, tmp_path):
+    plan = plan_for(write_scenario)
+    ticked, fault, _ = run(plan, tmp_path / "ticked", 1)
+    assert fault is None
+    recorded = messages(tmp_path / "ticked")
+    assert len(recorded) > 300
+    for batch_ticks in (4, 7):  # 7: batches that do not line up with the 5-tick period
+        batched, fault, _ = run(plan, tmp_path / f"b{batch_ticks}", batch_ticks)
+        assert fault is None
+        assert batched.result.steps == ticked.result.steps == {
+            "fast": 60, "camera": 12, "g": 12, "victim": 60}  # fmt: skip
+        assert messages(tmp_path / f"b{batch_ticks}") == recorded
+        # queries per component: set-up, the batches, terminate (tick by tick: one per step)
+        batches = -(-60 // batch_ticks)
+        assert batched.control._sequence["fast"] == batches + 2
+        assert ticked.control._sequence["fast"] == 60 + 2
+
+
+def test_a_step_that_fails_in_a_batch_is_reported_and_recorded_as_tick_by_tick(
+    write_scenario, tmp_path
+):
+    plan = plan_for(write_scenario, "{fail_at: 0.33}")
+    ticked, ticked_fault, _ = run(plan, tmp_path / "ticked", 1)
+    batched, batched_fault, _ = run(plan, tmp_path / "batched", 8)
+    assert str(ticked_fault) == str(batched_fault)
+    assert "component 'victim' failed in step at t = 0.330 s" in str(batched_fault)
+    assert batched.completed_ns == ticked.completed_ns == 330_000_000
+    assert messages(tmp_path / "batched") == messages(tmp_path / "ticked")
+    assert_reaped(batched)
+
+
+def test_a_hang_in_a_batch_is_named_at_its_step_deadline(write_scenario, tmp_path):
+    plan = plan_for(write_scenario, "{hang_at: 0.2}", timeout=1.0)
+    batched, fault, elapsed = run(plan, tmp_path / "batched", 8)
+    assert fault.component == "victim"
+    assert "did not answer step at t = 0.200 s within its deadline of 1 s" in str(fault)
+    # the watchdog's deadline, not the batch query's own timeout (2 x 8 x 1 s)
+    assert elapsed < 8.0
+    assert batched.completed_ns == 200_000_000
+    ticked, _, _ = run(plan, tmp_path / "ticked", 1)
+    assert messages(tmp_path / "batched") == messages(tmp_path / "ticked")
+    assert_reaped(batched)
+
+
+@pytest.mark.parametrize("batch_ticks", [4])
+def test_an_abrupt_crash_in_a_batch_ends_the_recording_at_a_tick_at_or_before_it(
+    write_scenario, tmp_path, batch_ticks
+):
+    plan = plan_for(write_scenario, "{crash_at: 0.3}")
+    batched, fault, _ = run(plan, tmp_path / "batched", batch_ticks)
+    assert fault.component == "victim"
+    assert "component 'victim' died (exit code 3)" in str(fault)
+    assert_reaped(batched)
+    # the replies the crash took with it are at most the two open batches
+    assert 300_000_000 - 2 * batch_ticks * 10_000_000 <= batched.completed_ns <= 300_000_000
+    recorded = messages(tmp_path / "batched")
+    ticked, _, _ = run(plan, tmp_path / "ticked", 1)
+    assert recorded == messages(tmp_path / "ticked")[: len(recorded)]
+    assert max(t for topic, _, t, _ in recorded if topic == "/fast/count") <= 300_000_000
+
+
+def test_a_batch_reply_verifies_only_for_its_own_step():
+    """Each reply of a batch is signed for its step's time: one cannot stand in for another
+    of the same query (a replayed or reordered reply is dropped as foreign)."""
+    key = auth.RunKey.new()
+    reply = b"the reply's bytes"
+    tag = key.sign_reply("run", "fast", bus.batch_step_op(10_000_000), 3, reply)
+    assert key.verify_reply("run", "fast", bus.batch_step_op(10_000_000), 3, reply, tag)
+    assert not key.verify_reply("run", "fast", bus.batch_step_op(20_000_000), 3, reply, tag)
+    assert not key.verify_reply("run", "fast", "step", 3, reply, tag)
+
+
+def test_batches_refuse_what_runs_on_the_wall_clock(write_scenario, tmp_path):
+    plan = plan_for(write_scenario)
+    with pytest.raises(ValueError, match="at least 1"):
+        Orchestrator(plan, tmp_path / "a", batch_ticks=0)
+    with pytest.raises(ValueError, match="wall clock"):
+        Orchestrator(plan, tmp_path / "b", batch_ticks=4, realtime_speed=1.0)
