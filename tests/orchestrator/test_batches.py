@@ -3,6 +3,9 @@ one query per component for N ticks, the components taking each other's outputs 
 The recording, the steps and every fault a component reports are those of the tick-by-tick
 run; a hang is named at its step deadline; an abrupt crash at a tick at or before it."""
 
+import os
+import signal
+import threading
 import time
 
 import pytest
@@ -136,3 +139,37 @@ def test_batches_refuse_what_runs_on_the_wall_clock(write_scenario, tmp_path):
         Orchestrator(plan, tmp_path / "a", batch_ticks=0)
     with pytest.raises(ValueError, match="wall clock"):
         Orchestrator(plan, tmp_path / "b", batch_ticks=4, realtime_speed=1.0)
+
+
+def test_a_component_stopped_in_a_batch_is_named_and_killed(write_scenario, tmp_path):
+    """SIGSTOP while the components run ahead: the watchdog names the stopped one once the
+    orchestrator waits for its reply (STOPPED_GRACE_S + a watchdog period; the step deadline
+    is 60 s and zenoh's lease 10 s, so nothing else could name it this early)."""
+    text = MULTI_RATE.replace("VICTIM", "{}").replace("TIMEOUT", "60")
+    plan = check(load_scenario(write_scenario(text.replace("stop_time: 0.6", "stop_time: 600"))))
+    detected: list[float] = []
+    orchestrator = Orchestrator(
+        plan, tmp_path / "out", batch_ticks=8, on_fault=lambda f: detected.append(time.monotonic())
+    )
+    errors: list[ComponentFault] = []
+
+    def run_it():
+        try:
+            orchestrator.run()
+        except ComponentFault as fault:
+            errors.append(fault)
+
+    thread = threading.Thread(target=run_it)
+    thread.start()
+    try:
+        while orchestrator.steps.get("victim", 0) < 50 and thread.is_alive():
+            thread.join(timeout=0.05)
+        os.killpg(orchestrator.processes["victim"].pid, signal.SIGSTOP)
+        stopped_at = time.monotonic()
+        thread.join(timeout=60)
+    finally:
+        assert not thread.is_alive()
+    assert len(errors) == 1 and errors[0].component == "victim"
+    assert "is stopped (state T" in str(errors[0])
+    assert detected[0] - stopped_at < 8.0
+    assert_reaped(orchestrator)
