@@ -230,7 +230,9 @@ class Orchestrator(LockstepEngine):
         than its bytes in the reply), the watched signals (stop conditions, the robot's poses
         and contact), and every output while the live view shows them. The large ones
         (images, arrays over :data:`LARGE_BYTES`) go from producer to consumer on their keys
-        only; the recorder subscribes to those it records."""
+        only; the recorder subscribes to those it records. A consumer subscribes to the inputs
+        it may be asked to take from the bus: the large ones, and with batches of ticks every
+        connected input (a small one comes in the step query otherwise)."""
         if not self.data_plane:
             return
         wanted = set(self._watched)
@@ -246,6 +248,8 @@ class Orchestrator(LockstepEngine):
                 source = connection.source
                 if source.component in self.external:
                     continue  # the orchestrator hands those on (their stamps are their own)
+                if (source.component, source.variable) in wanted and self.batch_ticks == 1:
+                    continue  # its bytes come in the step query: no subscription to keep
                 request.input_sources.add(
                     input=connection.target.variable,
                     key=bus.output_key(self.run_id, source.component, source.variable),

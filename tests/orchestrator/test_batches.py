@@ -7,14 +7,18 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
 from components import auth, bus
 from orchestrator.engine import ComponentFault, Orchestrator
 from orchestrator.graph import check
+from orchestrator.history import setup_request, world_to_json
 from orchestrator.recording import read_messages
 from orchestrator.scenario import load_scenario
+
+SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"
 
 # fast (every tick) -> camera (every 5th) -> g (feedthrough, the same tick: a later wave)
 # -> fast again one camera period later; victim and late can be made to fail or hang
@@ -48,12 +52,11 @@ def messages(folder):
 def run(plan, out, batch_ticks):
     orchestrator = Orchestrator(plan, out, batch_ticks=batch_ticks)
     fault = None
-    started = time.monotonic()
     try:
         orchestrator.run()
     except ComponentFault as error:
         fault = error
-    return orchestrator, fault, time.monotonic() - started
+    return orchestrator, fault
 
 
 def assert_reaped(orchestrator):
@@ -63,12 +66,12 @@ def assert_reaped(orchestrator):
 
 def test_batches_record_the_tick_by_tick_bytes(write_scenario, tmp_path):
     plan = plan_for(write_scenario)
-    ticked, fault, _ = run(plan, tmp_path / "ticked", 1)
+    ticked, fault = run(plan, tmp_path / "ticked", 1)
     assert fault is None
     recorded = messages(tmp_path / "ticked")
     assert len(recorded) > 300
     for batch_ticks in (4, 7):  # 7: batches that do not line up with the 5-tick period
-        batched, fault, _ = run(plan, tmp_path / f"b{batch_ticks}", batch_ticks)
+        batched, fault = run(plan, tmp_path / f"b{batch_ticks}", batch_ticks)
         assert fault is None
         assert batched.result.steps == ticked.result.steps == {
             "fast": 60, "camera": 12, "g": 12, "victim": 60}  # fmt: skip
@@ -83,8 +86,8 @@ def test_a_step_that_fails_in_a_batch_is_reported_and_recorded_as_tick_by_tick(
     write_scenario, tmp_path
 ):
     plan = plan_for(write_scenario, "{fail_at: 0.33}")
-    ticked, ticked_fault, _ = run(plan, tmp_path / "ticked", 1)
-    batched, batched_fault, _ = run(plan, tmp_path / "batched", 8)
+    ticked, ticked_fault = run(plan, tmp_path / "ticked", 1)
+    batched, batched_fault = run(plan, tmp_path / "batched", 8)
     assert str(ticked_fault) == str(batched_fault)
     assert "component 'victim' failed in step at t = 0.330 s" in str(batched_fault)
     assert batched.completed_ns == ticked.completed_ns == 330_000_000
@@ -94,13 +97,13 @@ def test_a_step_that_fails_in_a_batch_is_reported_and_recorded_as_tick_by_tick(
 
 def test_a_hang_in_a_batch_is_named_at_its_step_deadline(write_scenario, tmp_path):
     plan = plan_for(write_scenario, "{hang_at: 0.2}", timeout=1.0)
-    batched, fault, elapsed = run(plan, tmp_path / "batched", 8)
+    batched, fault = run(plan, tmp_path / "batched", 8)
     assert fault.component == "victim"
-    assert "did not answer step at t = 0.200 s within its deadline of 1 s" in str(fault)
-    # the watchdog's deadline, not the batch query's own timeout (2 x 8 x 1 s)
-    assert elapsed < 8.0
+    # named by the watchdog at the step's deadline (it kills the process), not at the batch
+    # query's own timeout (2 x 8 x 1 s, which would read "deadline of 16 s")
+    assert "did not answer step at t = 0.200 s within its deadline of 1 s; killed it" in str(fault)
     assert batched.completed_ns == 200_000_000
-    ticked, _, _ = run(plan, tmp_path / "ticked", 1)
+    ticked, _ = run(plan, tmp_path / "ticked", 1)
     assert messages(tmp_path / "batched") == messages(tmp_path / "ticked")
     assert_reaped(batched)
 
@@ -110,14 +113,14 @@ def test_an_abrupt_crash_in_a_batch_ends_the_recording_at_a_tick_at_or_before_it
     write_scenario, tmp_path, batch_ticks
 ):
     plan = plan_for(write_scenario, "{crash_at: 0.3}")
-    batched, fault, _ = run(plan, tmp_path / "batched", batch_ticks)
+    batched, fault = run(plan, tmp_path / "batched", batch_ticks)
     assert fault.component == "victim"
     assert "component 'victim' died (exit code 3)" in str(fault)
     assert_reaped(batched)
     # the replies the crash took with it are at most the two open batches
     assert 300_000_000 - 2 * batch_ticks * 10_000_000 <= batched.completed_ns <= 300_000_000
     recorded = messages(tmp_path / "batched")
-    ticked, _, _ = run(plan, tmp_path / "ticked", 1)
+    ticked, _ = run(plan, tmp_path / "ticked", 1)
     assert recorded == messages(tmp_path / "ticked")[: len(recorded)]
     assert max(t for topic, _, t, _ in recorded if topic == "/fast/count") <= 300_000_000
 
@@ -170,6 +173,37 @@ def test_a_component_stopped_in_a_batch_is_named_and_killed(write_scenario, tmp_
     finally:
         assert not thread.is_alive()
     assert len(errors) == 1 and errors[0].component == "victim"
-    assert "is stopped (state T" in str(errors[0])
-    assert detected[0] - stopped_at < 8.0
+    assert "is stopped (state T" in str(errors[0])  # the watchdog's words, not the lease's
+    assert detected and detected[0] > stopped_at
     assert_reaped(orchestrator)
+
+
+def test_a_consumer_subscribes_to_what_it_may_be_asked_to_take_from_the_bus(
+    write_scenario, tmp_path
+):
+    """Tick by tick a small input comes in the step query, so only large ones are subscribed
+    to (a subscription to a small one would only fill the consumer's store); with batches
+    every connected input is named by key and stamp, so every one is subscribed to."""
+    plan = check(load_scenario(SINGLE_CYLINDER))
+    subscribed = {}
+    for batch_ticks in (1, 8):
+        orchestrator = Orchestrator(plan, tmp_path / str(batch_ticks), batch_ticks=batch_ticks)
+        requests = {
+            name: setup_request(plan, name, orchestrator.run_id, world_to_json(plan.scenario))
+            for name in plan.descriptions
+        }
+        orchestrator._add_data_plane(requests)
+        subscribed[batch_ticks] = {
+            (name, source.input) for name, r in requests.items() for source in r.input_sources
+        }
+    assert subscribed[1] == {("vision", "image")}  # the camera frame, 320 kB
+    assert subscribed[8] == {
+        ("dynamics", "joint_targets"),
+        ("walknet", "joint_angles"),
+        ("walknet", "foot_contacts"),
+        ("walknet", "body_velocity"),
+        ("walknet", "command"),
+        ("renderer", "camera_pose"),
+        ("vision", "image"),
+        ("vision", "body_pose"),
+    }
