@@ -184,6 +184,7 @@ class DataPlane:
         self.store = SampleStore()
         self.publishers: dict[str, zenoh.Publisher] = {}
         self.reply_outputs: set[str] = set()
+        self.input_keys: dict[str, str] = {}  # input -> the key it is subscribed to
         self._declared: list = []  # subscribers and queryables, undeclared at close
         #: output -> its last published samples {stamp: bytes}, for :meth:`_answer_cache`
         self._cache: dict[str, dict[int, bytes]] = {}
@@ -210,7 +211,8 @@ class DataPlane:
                     lambda query, v=variable: self._answer_cache(v, query),
                 )
             )
-        for key in sorted({source.key for source in request.input_sources}):
+        self.input_keys = {source.input: source.key for source in request.input_sources}
+        for key in sorted(set(self.input_keys.values())):
             self._declared.append(
                 self.session.declare_subscriber(
                     key, lambda sample, k=key: bus.keep_published(self.store, k, sample)
@@ -237,9 +239,12 @@ class DataPlane:
             variable = declared[port.name]
             if port.source:
                 payload = self._take(port.source, port.stamp_ns)
-                oldest[port.source] = min(oldest.get(port.source, port.stamp_ns), port.stamp_ns)
-            else:
+                key = port.source
+            else:  # carried; its subscription (batches of ticks) still has to be emptied
                 payload = port.payload
+                key = self.input_keys.get(port.name)
+            if key is not None:
+                oldest[key] = min(oldest.get(key, port.stamp_ns), port.stamp_ns)
             inputs[port.name] = Sample(variable, port.stamp_ns, payload=payload).array()
         for key, stamp in oldest.items():  # stamps only grow: the older ones are not needed
             self.store.forget_before(key, stamp)
@@ -255,13 +260,19 @@ class DataPlane:
                 return reply.ok.payload.to_bytes()
         return self.store.take(key, stamp, INPUT_DEADLINE_S - 2 * INPUT_WAIT_S, False)
 
-    def publish(self, samples: list[Sample]) -> None:
-        """Put every output sample on its key, stamped (data plane: kept in the cache too)."""
+    def publish(self, samples: list[Sample], stamped: bool = True) -> None:
+        """Put every output sample on its key, stamped (data plane: kept in the cache too).
+        ``stamped=False`` (the set-up outputs): without the stamp attachment and not cached,
+        so that no consumer takes one for a step's sample of the same stamp (a feedthrough
+        step at the start time); the orchestrator hands the set-up values on itself."""
         for sample in samples:
             publisher = self.publishers.get(sample.name)
             if publisher is None:
                 continue
             payload = sample.payload()
+            if not stamped:
+                publisher.put(payload)
+                continue
             if self.enabled:
                 with self._cache_lock:
                     cache = self._cache[sample.name]
@@ -326,6 +337,7 @@ def serve(
     token = session.liveliness().declare_token(bus.alive_key(run_id, name))
     data = DataPlane(session, run_id, name)
     last_sequence = 0
+    failed: str | None = None  # why no batch is stepped any more (a step of one failed)
     ignored: dict[str, int] = {}  # operation -> queries without the run's key
     try:
         while True:
@@ -359,11 +371,15 @@ def serve(
 
             if op == "steps":  # a batch: one signed reply per step, in order
                 for request in wire.StepBatch.FromString(payload).steps:
-                    try:
-                        reply = _step(host, data, request)
-                    except Exception as error:  # reported for this step; the batch ends
-                        reply = wire.Reply(ok=False, error=_one_line(error))
-                        traceback.print_exc(file=sys.stderr)
+                    if failed is not None:  # the batch sent ahead: no step after a failure
+                        reply = wire.Reply(ok=False, error=f"not stepped: {failed}")
+                    else:
+                        try:
+                            reply = _step(host, data, request)
+                        except Exception as error:  # reported for this step; no more steps
+                            reply = wire.Reply(ok=False, error=_one_line(error))
+                            failed = f"its step at t = {request.t_ns / 1e9:.3f} s failed"
+                            traceback.print_exc(file=sys.stderr)
                     answer(reply, bus.batch_step_op(request.t_ns))
                     if not reply.ok:
                         break
@@ -377,7 +393,7 @@ def serve(
                     request = wire.SetupRequest.FromString(payload)
                     samples = host.setup_samples(request)
                     data.setup(request, host.description.outputs)
-                    data.publish(samples)
+                    data.publish(samples, stamped=False)
                     reply.outputs.extend(sample.port() for sample in samples)  # all bytes
                 elif op == "describe":
                     given = json.loads(payload.decode() or "{}")

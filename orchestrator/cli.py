@@ -225,8 +225,12 @@ def cmd_run(args) -> int:
         if given and execution != "in_process":
             problems.append(Problem(flag, "only means something in-process", "add --in-process"))
     if args.batch_ticks is not None:
-        if args.batch_ticks < 1:
-            problems.append(Problem("--batch-ticks", "must be at least 1", "give e.g. 8"))
+        from orchestrator.engine import MAX_BATCH_TICKS
+
+        if not 1 <= args.batch_ticks <= MAX_BATCH_TICKS:
+            problems.append(
+                Problem("--batch-ticks", f"must be 1 to {MAX_BATCH_TICKS}", "give e.g. 8")
+            )
         elif execution == "in_process":
             problems.append(
                 Problem(
@@ -239,6 +243,15 @@ def cmd_run(args) -> int:
                     "--batch-ticks",
                     "batches run ahead of the wall clock and of outside blocks",
                     "leave out --realtime and --external, or --batch-ticks",
+                )
+            )
+        elif remote:
+            problems.append(
+                Problem(
+                    "--batch-ticks",
+                    "a step's deadline in a batch is kept by ending the hung process, which "
+                    "a remote component is not",
+                    "leave out --remote or --batch-ticks",
                 )
             )
     if problems:
@@ -723,7 +736,7 @@ def build_parser() -> argparse.ArgumentParser:
         "each other's outputs from the bus and run up to 2 N ticks ahead of the orchestrator "
         "(same recording, ~1.5 x faster on 2 cores; a component that dies abruptly may take "
         "its last replies with it, so the recording can end up to 2 N ticks before its "
-        "crash); default 1 (tick by tick)",
+        "crash); 1 to 16, default 1 (tick by tick)",
     )
     p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock")
     p.add_argument("--speed", type=float, help="with --realtime: simulated s per wall s (1)")

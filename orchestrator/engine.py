@@ -38,7 +38,7 @@ import numpy as np
 import zenoh
 
 from components import auth, bus, wire
-from components.runner import PARENT_PID_ENV
+from components.runner import CACHE_SAMPLES, PARENT_PID_ENV
 from components.samples import Sample, SampleStore
 from orchestrator.control import ControlPlane
 from orchestrator.faults import ComponentFault, _Unanswered  # noqa: F401 - re-exported
@@ -62,6 +62,12 @@ from orchestrator.supervisor import (  # noqa: F401 - re-exported
     Supervisor,
     process_state,
 )
+
+#: the most ticks per batch: a producer runs at most two batches ahead of a consumer, and
+#: keeps :data:`components.runner.CACHE_SAMPLES` samples for one that missed a publication
+MAX_BATCH_TICKS = CACHE_SAMPLES // 2
+#: zenoh's own timeout of a batch query [s] (the steps' deadlines are the watchdog's)
+BATCH_QUERY_TIMEOUT_S = 3600.0
 
 
 class Orchestrator(LockstepEngine):
@@ -116,10 +122,20 @@ class Orchestrator(LockstepEngine):
         self.batch_ticks = int(batch_ticks)
         if self.batch_ticks < 1:
             raise ValueError(f"batch_ticks must be at least 1, got {batch_ticks}")
+        if self.batch_ticks > MAX_BATCH_TICKS:
+            raise ValueError(
+                f"batch_ticks must be at most {MAX_BATCH_TICKS} (a producer keeps the last "
+                f"{CACHE_SAMPLES} samples of each output for a consumer that missed one)"
+            )
         if self.batch_ticks > 1 and (self.external or realtime_speed):
             raise ValueError(
                 "batches of ticks run ahead of the wall clock and of external blocks: "
                 "not with realtime pacing or external components"
+            )
+        if self.batch_ticks > 1 and self.remote:
+            raise ValueError(
+                "batches of ticks need every component's process here (the watchdog keeps "
+                "each step's deadline by ending a hung process): not with remote components"
             )
         #: the ticks sent and not taken yet -> (their waves, each component's reply stream)
         self._planned: dict[int, tuple[list[list[str]], dict[str, tuple]]] = {}
@@ -331,8 +347,10 @@ class Orchestrator(LockstepEngine):
                 port = wire.Port(
                     name=input_name, schema=schema, source=sample.key, stamp_ns=sample.stamp
                 )
-            else:
-                port = wire.Port(name=input_name, schema=schema, payload=sample.payload())
+            else:  # carried, stamped (the consumer then forgets its subscription's older ones)
+                port = wire.Port(
+                    name=input_name, schema=schema, payload=sample.payload(), stamp_ns=sample.stamp
+                )
             request.inputs.append(port)
         return request
 
@@ -400,9 +418,11 @@ class Orchestrator(LockstepEngine):
             t += tick
         if not ticks:
             return
-        # zenoh's own deadline for the whole query (the batch before it included); a step's
-        # own deadline is kept by the watchdog (:meth:`ControlPlane.batch_reply`)
-        timeout = 2 * self.scenario.step_timeout_s * self.batch_ticks
+        # a step's deadline is kept by the watchdog (:meth:`ControlPlane.batch_reply`), from
+        # when the orchestrator waits for it; zenoh's own limit on the open query is only a
+        # last resort (the query stays open while the batch before it is worked through, and
+        # while the orchestrator is paused, e.g. in a debugger)
+        timeout = max(BATCH_QUERY_TIMEOUT_S, 2 * self.scenario.step_timeout_s * self.batch_ticks)
         streams = self.control.send_batches(batches, timeout)
         for tick_ns, waves in ticks.items():
             self._planned[tick_ns] = (waves, streams)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -88,6 +89,40 @@ class Gain(Component):
 
     def step(self, t_ns, dt_ns, inputs):
         return {"y": self.gain * float(inputs["u"]), "step_time": t_ns * 1e-9}
+
+
+class Ramp(Component):
+    """Direct feedthrough: ``y(t) = rate * t + u``, each step ``sleep`` s long (the set-up
+    ``setup_sleep`` s); its set-up output is ``initial``, not the value at t = 0 (so a step
+    at the start time replaces it).
+    For tests of the schedule and of batches of ticks."""
+
+    @classmethod
+    def describe(cls, parameters=None) -> ComponentDescription:
+        return ComponentDescription(
+            "ramp",
+            (
+                Variable("rate", P, unit="1/s", start=1.0),
+                Variable("initial", P, start=-100.0, description="the set-up output"),
+                Variable("sleep", P, unit="s", start=0.0, description="wall time per step"),
+                Variable("setup_sleep", P, unit="s", start=0.0, description="wall time of set-up"),
+                Variable("u", I, start=0.0),
+                Variable("y", O, start=0.0),
+            ),
+            10_000_000,
+            feedthrough=True,
+        )
+
+    def setup(self, parameters, seed, start_ns, world=None):
+        self.rate = float(parameters["rate"])
+        self.sleep = float(parameters["sleep"])
+        time.sleep(float(parameters["setup_sleep"]))  # e.g. the consumers subscribed first
+        return {"y": float(parameters["initial"])}
+
+    def step(self, t_ns, dt_ns, inputs):
+        if self.sleep > 0:
+            time.sleep(self.sleep)
+        return {"y": self.rate * t_ns * 1e-9 + float(inputs["u"])}
 
 
 class Faulty(Component):

@@ -559,7 +559,8 @@ def test_in_process_flags_on_the_bus_are_one_line_and_nothing_starts(hector, tmp
 def test_batch_ticks_out_of_place_are_one_line_and_nothing_starts(hector, tmp_path):
     walk = ["run", "scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet"]
     cases = [
-        (["--batch-ticks", "0"], "must be at least 1"),
+        (["--batch-ticks", "0"], "must be 1 to 16"),
+        (["--batch-ticks", "17"], "must be 1 to 16"),
         (["--batch-ticks", "4", "--in-process"], "only means something on the bus"),
         (["--batch-ticks", "4", "--realtime"], "run ahead of the wall clock"),
     ]

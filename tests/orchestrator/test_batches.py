@@ -9,13 +9,16 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from components import auth, bus
+from components import auth, bus, wire
+from components.examples.component import Counter
+from components.samples import SampleStore
 from orchestrator.engine import ComponentFault, Orchestrator
 from orchestrator.graph import check
 from orchestrator.history import setup_request, world_to_json
-from orchestrator.recording import read_messages
+from orchestrator.recording import read_messages, read_signals
 from orchestrator.scenario import load_scenario
 
 SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"
@@ -136,12 +139,16 @@ def test_a_batch_reply_verifies_only_for_its_own_step():
     assert not key.verify_reply("run", "fast", "step", 3, reply, tag)
 
 
-def test_batches_refuse_what_runs_on_the_wall_clock(write_scenario, tmp_path):
+def test_batches_refuse_what_they_cannot_keep(write_scenario, tmp_path):
     plan = plan_for(write_scenario)
     with pytest.raises(ValueError, match="at least 1"):
         Orchestrator(plan, tmp_path / "a", batch_ticks=0)
     with pytest.raises(ValueError, match="wall clock"):
         Orchestrator(plan, tmp_path / "b", batch_ticks=4, realtime_speed=1.0)
+    with pytest.raises(ValueError, match="at most 16"):
+        Orchestrator(plan, tmp_path / "c", batch_ticks=17)
+    with pytest.raises(ValueError, match="remote components"):
+        Orchestrator(plan, tmp_path / "d", batch_ticks=4, remote=["fast"])
 
 
 def test_a_component_stopped_in_a_batch_is_named_and_killed(write_scenario, tmp_path):
@@ -207,3 +214,105 @@ def test_a_consumer_subscribes_to_what_it_may_be_asked_to_take_from_the_bus(
         ("vision", "image"),
         ("vision", "body_pose"),
     }
+
+
+# ramp (feedthrough, its set-up output -100 replaced by its step at t = 0) -> slow, and
+# slow's count back into ramp: a chain inside each tick
+CHAIN = """
+base_step: 0.01
+stop_time: STOP
+step_timeout: TIMEOUT
+components:
+  ramp:
+    class: components.examples.component:Ramp
+    parameters: {sleep: SLEEP, setup_sleep: SETUP}
+  slow: {class: "components.examples.component:Counter"}
+connections:
+  - {from: ramp.y, to: slow.increment}
+  - {from: slow.count, to: ramp.u}
+"""
+
+
+def chain(write_scenario, stop=0.2, timeout=5.0, sleep=0.0, setup_sleep=0.0):
+    text = CHAIN.replace("STOP", str(stop)).replace("TIMEOUT", str(timeout))
+    text = text.replace("SETUP", str(setup_sleep)).replace("SLEEP", str(sleep))
+    name = f"chain_{stop}_{timeout}_{sleep}_{setup_sleep}.yaml"
+    return check(load_scenario(write_scenario(text, name)))
+
+
+def test_a_feedthrough_step_at_the_start_replaces_its_set_up_output_in_batches(
+    write_scenario, tmp_path
+):
+    """The consumer of a feedthrough producer takes the step's sample at t = 0, not the
+    set-up value of the same stamp (the set-up outputs go out without a stamp). The ramp
+    sets up 1 s late, so that its set-up output is published to a consumer already
+    subscribed, and its steps take 0.2 s, so that the consumer asks before the step's
+    sample is there."""
+    plan = chain(write_scenario, stop=0.05, sleep=0.2, setup_sleep=1.0)
+    run(plan, tmp_path / "ticked", 1)
+    for batch_ticks in (4, 8):
+        _, fault = run(plan, tmp_path / f"b{batch_ticks}", batch_ticks)
+        assert fault is None
+        assert messages(tmp_path / f"b{batch_ticks}") == messages(tmp_path / "ticked")
+    first_seen = read_signals(tmp_path / "b8" / "recording.mcap", ["/slow/seen"])["/slow/seen"]
+    # the step at t = 0 (stamped 0.01 s) saw ramp's y at t = 0: 0 + count 0, not -100
+    assert first_seen[0][0] == 10_000_000
+    assert float(first_seen[0][1]) == pytest.approx(0.0)
+
+
+def test_a_slow_chain_in_batches_keeps_each_steps_deadline_not_the_batchs(write_scenario, tmp_path):
+    """Each tick takes longer than the step deadline (three feedthrough steps of 0.3 s one
+    after the other, and through a counter back to the first: no tick can start before the
+    one before it ends), deadline 0.5 s, while every step keeps it: no fault, as tick by
+    tick. A deadline on the whole batch query (2 N x 0.5 s, open for about 3 ticks of 0.9 s
+    with N = 2) would have ended it."""
+    ramp = '{class: "components.examples.component:Ramp", parameters: {sleep: 0.3}}'
+    text = f"""
+base_step: 0.01
+stop_time: 0.05
+step_timeout: 0.5
+components:
+  first: {ramp}
+  second: {ramp}
+  third: {ramp}
+  back: {{component: counter}}
+connections:
+  - {{from: first.y, to: second.u}}
+  - {{from: second.y, to: third.u}}
+  - {{from: third.y, to: back.increment}}
+  - {{from: back.count, to: first.u}}
+"""
+    plan = check(load_scenario(write_scenario(text, "slow_chain.yaml")))
+    batched, fault = run(plan, tmp_path / "batched", 2)
+    assert fault is None
+    assert batched.result.steps == {"first": 5, "second": 5, "third": 5, "back": 5}
+
+
+def test_after_a_failed_step_the_batch_sent_ahead_is_not_stepped(write_scenario, tmp_path):
+    plan = plan_for(write_scenario, "{fail_at: 0.05}")
+    batched, fault = run(plan, tmp_path / "batched", 8)
+    assert "failed in step at t = 0.050 s" in str(fault)
+    log = (tmp_path / "batched" / "logs" / "victim.log").read_text()
+    assert log.count("RuntimeError: failing on purpose") == 1  # not again at t = 0.08
+    assert_reaped(batched)
+
+
+def test_a_carried_input_is_forgotten_by_the_consumers_subscription(tmp_path):
+    """With batches every connected input is subscribed to; a delayed one whose sample the
+    orchestrator already has comes in the query, stamped, and the consumer forgets the older
+    samples of its subscription, as for the ones it takes from the bus."""
+    from components.runner import DataPlane
+    from components.samples import Sample
+
+    description = Counter.describe()
+    plane = DataPlane.__new__(DataPlane)
+    plane.store = SampleStore()
+    plane.input_keys = {"increment": "hector/r/g/y"}
+    for stamp in range(0, 50_000_000, 10_000_000):
+        plane.store.put("hector/r/g/y", stamp, b"x")
+    sample = Sample(description.inputs["increment"], 30_000_000, array=np.array(2.0))
+    request = wire.StepRequest(t_ns=60_000_000, dt_ns=10_000_000)
+    request.inputs.add(name="increment", payload=sample.payload(), stamp_ns=30_000_000)
+    inputs = plane.inputs(request, description)
+    assert float(inputs["increment"]) == 2.0
+    assert sorted(plane.store._samples["hector/r/g/y"]) == [30_000_000, 40_000_000]
