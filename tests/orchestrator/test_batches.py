@@ -316,3 +316,14 @@ def test_a_carried_input_is_forgotten_by_the_consumers_subscription(tmp_path):
     inputs = plane.inputs(request, description)
     assert float(inputs["increment"]) == 2.0
     assert sorted(plane.store._samples["hector/r/g/y"]) == [30_000_000, 40_000_000]
+
+
+def test_hector_run_with_batch_ticks_records_the_tick_by_tick_run(hector, tmp_path):
+    """The CLI flag end to end, on the walking scenario (dynamics, walknet and a scripted
+    command as processes): exit 0, the same steps and recorded messages as tick by tick."""
+    walk = ["run", "scenarios/walk.yaml", "--set", "stop_time=0.3", "--quiet"]
+    ticked = hector(*walk, "--out", tmp_path / "ticked")
+    batched = hector(*walk, "--out", tmp_path / "batched", "--batch-ticks", "4")
+    assert ticked.returncode == 0 and batched.returncode == 0, batched.stderr
+    assert messages(tmp_path / "batched") == messages(tmp_path / "ticked")
+    assert len(messages(tmp_path / "batched")) > 100
