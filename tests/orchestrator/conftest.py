@@ -1,9 +1,15 @@
-"""Fixtures of the orchestrator tests: a real FMI 2.0 co-simulation FMU built with pythonfmu."""
+"""Fixtures of the orchestrator tests: a real FMI 2.0 co-simulation FMU built with pythonfmu;
+the fault tests' checks that every component process was reaped and their runner of an
+orchestrator on a thread."""
 
+import os
 import subprocess
 import sys
+import threading
 
 import pytest
+
+from orchestrator.engine import ComponentFault, Orchestrator
 
 SCALER = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
@@ -42,3 +48,38 @@ def scaler_fmu(tmp_path_factory):
         timeout=120,
     )
     return folder / "Scaler.fmu"
+
+
+def _assert_all_reaped(orchestrator: Orchestrator) -> None:
+    assert orchestrator.processes, "processes were started"
+    for process in orchestrator.processes.values():
+        assert process.returncode is not None  # waited for: no zombie
+        with pytest.raises(ProcessLookupError):
+            os.killpg(process.pid, 0)  # nothing left in its process group
+
+
+def _start_in_thread(orchestrator: Orchestrator) -> tuple[threading.Thread, list[ComponentFault]]:
+    """Run ``orchestrator`` in a started thread; the list collects the fault it ends with."""
+    errors: list[ComponentFault] = []
+
+    def run():
+        try:
+            orchestrator.run()
+        except ComponentFault as fault:
+            errors.append(fault)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    return thread, errors
+
+
+@pytest.fixture
+def assert_all_reaped():
+    """assert_all_reaped(orchestrator): every component process waited for, its group empty."""
+    return _assert_all_reaped
+
+
+@pytest.fixture
+def start_in_thread():
+    """start_in_thread(orchestrator) -> (the started thread, the faults it ended with)."""
+    return _start_in_thread

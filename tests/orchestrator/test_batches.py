@@ -5,7 +5,6 @@ run; a hang is named at its step deadline; an abrupt crash at a tick at or befor
 
 import os
 import signal
-import threading
 import time
 from pathlib import Path
 
@@ -62,11 +61,6 @@ def run(plan, out, batch_ticks):
     return orchestrator, fault
 
 
-def assert_reaped(orchestrator):
-    for process in orchestrator.processes.values():
-        assert process.returncode is not None
-
-
 def test_batches_record_the_tick_by_tick_bytes(write_scenario, tmp_path):
     plan = plan_for(write_scenario)
     ticked, fault = run(plan, tmp_path / "ticked", 1)
@@ -86,7 +80,7 @@ def test_batches_record_the_tick_by_tick_bytes(write_scenario, tmp_path):
 
 
 def test_a_step_that_fails_in_a_batch_is_reported_and_recorded_as_tick_by_tick(
-    write_scenario, tmp_path
+    write_scenario, tmp_path, assert_all_reaped
 ):
     plan = plan_for(write_scenario, "{fail_at: 0.33}")
     ticked, ticked_fault = run(plan, tmp_path / "ticked", 1)
@@ -95,10 +89,12 @@ def test_a_step_that_fails_in_a_batch_is_reported_and_recorded_as_tick_by_tick(
     assert "component 'victim' failed in step at t = 0.330 s" in str(batched_fault)
     assert batched.completed_ns == ticked.completed_ns == 330_000_000
     assert messages(tmp_path / "batched") == messages(tmp_path / "ticked")
-    assert_reaped(batched)
+    assert_all_reaped(batched)
 
 
-def test_a_hang_in_a_batch_is_named_at_its_step_deadline(write_scenario, tmp_path):
+def test_a_hang_in_a_batch_is_named_at_its_step_deadline(
+    write_scenario, tmp_path, assert_all_reaped
+):
     plan = plan_for(write_scenario, "{hang_at: 0.2}", timeout=1.0)
     batched, fault = run(plan, tmp_path / "batched", 8)
     assert fault.component == "victim"
@@ -108,18 +104,18 @@ def test_a_hang_in_a_batch_is_named_at_its_step_deadline(write_scenario, tmp_pat
     assert batched.completed_ns == 200_000_000
     ticked, _ = run(plan, tmp_path / "ticked", 1)
     assert messages(tmp_path / "batched") == messages(tmp_path / "ticked")
-    assert_reaped(batched)
+    assert_all_reaped(batched)
 
 
 @pytest.mark.parametrize("batch_ticks", [4])
 def test_an_abrupt_crash_in_a_batch_ends_the_recording_at_a_tick_at_or_before_it(
-    write_scenario, tmp_path, batch_ticks
+    write_scenario, tmp_path, batch_ticks, assert_all_reaped
 ):
     plan = plan_for(write_scenario, "{crash_at: 0.3}")
     batched, fault = run(plan, tmp_path / "batched", batch_ticks)
     assert fault.component == "victim"
     assert "component 'victim' died (exit code 3)" in str(fault)
-    assert_reaped(batched)
+    assert_all_reaped(batched)
     # the replies the crash took with it are at most the two open batches
     assert 300_000_000 - 2 * batch_ticks * 10_000_000 <= batched.completed_ns <= 300_000_000
     recorded = messages(tmp_path / "batched")
@@ -151,7 +147,9 @@ def test_batches_refuse_what_they_cannot_keep(write_scenario, tmp_path):
         Orchestrator(plan, tmp_path / "d", batch_ticks=4, remote=["fast"])
 
 
-def test_a_component_stopped_in_a_batch_is_named_and_killed(write_scenario, tmp_path):
+def test_a_component_stopped_in_a_batch_is_named_and_killed(
+    write_scenario, tmp_path, assert_all_reaped, start_in_thread
+):
     """SIGSTOP while the components run ahead: the watchdog names the stopped one once the
     orchestrator waits for its reply (STOPPED_GRACE_S + a watchdog period; the step deadline
     is 60 s and zenoh's lease 10 s, so nothing else could name it this early)."""
@@ -161,16 +159,7 @@ def test_a_component_stopped_in_a_batch_is_named_and_killed(write_scenario, tmp_
     orchestrator = Orchestrator(
         plan, tmp_path / "out", batch_ticks=8, on_fault=lambda f: detected.append(time.monotonic())
     )
-    errors: list[ComponentFault] = []
-
-    def run_it():
-        try:
-            orchestrator.run()
-        except ComponentFault as fault:
-            errors.append(fault)
-
-    thread = threading.Thread(target=run_it)
-    thread.start()
+    thread, errors = start_in_thread(orchestrator)
     try:
         while orchestrator.steps.get("victim", 0) < 50 and thread.is_alive():
             thread.join(timeout=0.05)
@@ -182,7 +171,7 @@ def test_a_component_stopped_in_a_batch_is_named_and_killed(write_scenario, tmp_
     assert len(errors) == 1 and errors[0].component == "victim"
     assert "is stopped (state T" in str(errors[0])  # the watchdog's words, not the lease's
     assert detected and detected[0] > stopped_at
-    assert_reaped(orchestrator)
+    assert_all_reaped(orchestrator)
 
 
 def test_a_consumer_subscribes_to_what_it_may_be_asked_to_take_from_the_bus(
@@ -288,13 +277,15 @@ connections:
     assert batched.result.steps == {"first": 5, "second": 5, "third": 5, "back": 5}
 
 
-def test_after_a_failed_step_the_batch_sent_ahead_is_not_stepped(write_scenario, tmp_path):
+def test_after_a_failed_step_the_batch_sent_ahead_is_not_stepped(
+    write_scenario, tmp_path, assert_all_reaped
+):
     plan = plan_for(write_scenario, "{fail_at: 0.05}")
     batched, fault = run(plan, tmp_path / "batched", 8)
     assert "failed in step at t = 0.050 s" in str(fault)
     log = (tmp_path / "batched" / "logs" / "victim.log").read_text()
     assert log.count("RuntimeError: failing on purpose") == 1  # not again at t = 0.08
-    assert_reaped(batched)
+    assert_all_reaped(batched)
 
 
 def test_a_carried_input_is_forgotten_by_the_consumers_subscription(tmp_path):

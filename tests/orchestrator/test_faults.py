@@ -5,7 +5,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
 
 import pytest
 
@@ -25,35 +24,12 @@ components:
 """
 
 
-def assert_all_reaped(orchestrator: Orchestrator) -> None:
-    assert orchestrator.processes, "processes were started"
-    for process in orchestrator.processes.values():
-        assert process.returncode is not None  # waited for: no zombie
-        with pytest.raises(ProcessLookupError):
-            os.killpg(process.pid, 0)  # nothing left in its process group
-
-
 def run_faulty(write_scenario, tmp_path, parameters: str, timeout: float = 1.0):
     path = write_scenario(SCENARIO.format(parameters=parameters, timeout=timeout))
     orchestrator = Orchestrator(check(load_scenario(path)), tmp_path / "out")
     with pytest.raises(ComponentFault) as caught:
         orchestrator.run()
     return orchestrator, caught.value
-
-
-def start_in_thread(orchestrator: Orchestrator) -> tuple[threading.Thread, list[ComponentFault]]:
-    """Run ``orchestrator`` in a started thread; the list collects the fault it ends with."""
-    errors: list[ComponentFault] = []
-
-    def run():
-        try:
-            orchestrator.run()
-        except ComponentFault as fault:
-            errors.append(fault)
-
-    thread = threading.Thread(target=run)
-    thread.start()
-    return thread, errors
 
 
 def recorded_until(tmp_path) -> int:
@@ -65,7 +41,9 @@ def recorded_until(tmp_path) -> int:
     return max(stamps)
 
 
-def test_crashing_component_is_named_and_everything_reaped(write_scenario, tmp_path):
+def test_crashing_component_is_named_and_everything_reaped(
+    write_scenario, tmp_path, assert_all_reaped
+):
     orchestrator, fault = run_faulty(write_scenario, tmp_path, "{crash_at: 0.3}")
     assert fault.component == "victim"
     assert "component 'victim' died (exit code 3)" in str(fault)
@@ -75,7 +53,7 @@ def test_crashing_component_is_named_and_everything_reaped(write_scenario, tmp_p
     assert recorded_until(tmp_path) == 300_000_000
 
 
-def test_hanging_component_misses_its_deadline(write_scenario, tmp_path):
+def test_hanging_component_misses_its_deadline(write_scenario, tmp_path, assert_all_reaped):
     orchestrator, fault = run_faulty(write_scenario, tmp_path, "{hang_at: 0.2}", timeout=1.0)
     assert fault.component == "victim"
     assert "did not answer step at t = 0.200 s within its deadline of 1 s" in str(fault)
@@ -83,14 +61,18 @@ def test_hanging_component_misses_its_deadline(write_scenario, tmp_path):
     assert recorded_until(tmp_path) == 200_000_000
 
 
-def test_exception_in_a_component_is_reported_with_its_message(write_scenario, tmp_path):
+def test_exception_in_a_component_is_reported_with_its_message(
+    write_scenario, tmp_path, assert_all_reaped
+):
     orchestrator, fault = run_faulty(write_scenario, tmp_path, "{fail_at: 0.1}")
     assert "component 'victim' failed in step at t = 0.100 s" in str(fault)
     assert "RuntimeError: failing on purpose at t=0.100 s" in str(fault)
     assert_all_reaped(orchestrator)
 
 
-def test_component_killed_from_outside_mid_run(write_scenario, tmp_path):
+def test_component_killed_from_outside_mid_run(
+    write_scenario, tmp_path, assert_all_reaped, start_in_thread
+):
     path = write_scenario(
         SCENARIO.format(parameters="{}", timeout=5.0).replace("stop_time: 5.0", "stop_time: 600")
     )
@@ -139,7 +121,7 @@ def test_cli_exits_non_zero_with_one_line(write_scenario, tmp_path):
     assert summary["simulated_time_s"] == pytest.approx(0.05)
 
 
-def test_fault_is_reported_before_the_clean_up(write_scenario, tmp_path):
+def test_fault_is_reported_before_the_clean_up(write_scenario, tmp_path, assert_all_reaped):
     """on_fault runs the moment the fault is detected: the healthy component is still alive
     then (the clean-up, summary and plot come after it)."""
     path = write_scenario(SCENARIO.format(parameters="{fail_at: 0.1}", timeout=5.0))
@@ -228,7 +210,9 @@ def running_run_id() -> str | None:
     return None
 
 
-def test_a_component_paused_shorter_than_the_grace_is_left_alone(write_scenario, tmp_path):
+def test_a_component_paused_shorter_than_the_grace_is_left_alone(
+    write_scenario, tmp_path, start_in_thread
+):
     """SIGSTOP for 0.4 of the watchdog's grace, then SIGCONT (a user pausing a process to look at
     it): the run goes on to its end with the same recording as an undisturbed run."""
     from orchestrator import engine
