@@ -11,7 +11,8 @@ printed separately). Bus: each process's CPU seconds during the loop (from /proc
 In-process: the wall seconds inside each component's calls (with the pipeline the renderer's
 draw calls run on the driver's threads between its two halves, which are not counted). All
 four runs must record the same messages (checked). In-process, each component's in-loop
-cost per simulated second is split into its model's own ``step`` and the adapter around it (outputs checked and made samples).
+cost per simulated second is split into its model's own ``step`` and the adapter around it
+(outputs checked and made samples).
 
     python benchmarks/closed_loop.py     # last lines: RESULT closed_loop_real_time_factor=...
                                          #             RESULT in_process_pipeline_over_serial=...

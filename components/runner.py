@@ -359,16 +359,7 @@ def serve(
                 query.drop()
                 continue
             last_sequence = sequence
-
-            def answer(reply: wire.Reply, signed_op: str, query=query, sequence=sequence) -> None:
-                message = reply.SerializeToString()
-                query.reply(
-                    query.key_expr,
-                    message,
-                    express=True,
-                    attachment=key.sign_reply(run_id, name, signed_op, sequence, message),
-                )
-
+            signed = (key, run_id, name, sequence)  # what every reply to this query is signed with
             if op == "steps":  # a batch: one signed reply per step, in order
                 for request in wire.StepBatch.FromString(payload).steps:
                     if failed is not None:  # the batch sent ahead: no step after a failure
@@ -380,7 +371,7 @@ def serve(
                             reply = wire.Reply(ok=False, error=_one_line(error))
                             failed = f"its step at t = {request.t_ns / 1e9:.3f} s failed"
                             traceback.print_exc(file=sys.stderr)
-                    answer(reply, bus.batch_step_op(request.t_ns))
+                    _answer(query, reply, bus.batch_step_op(request.t_ns), *signed)
                     if not reply.ok:
                         break
                 query.drop()
@@ -405,7 +396,7 @@ def serve(
             except Exception as error:  # reported to the orchestrator, which names us
                 reply = wire.Reply(ok=False, error=_one_line(error))
                 traceback.print_exc(file=sys.stderr)
-            answer(reply, op)
+            _answer(query, reply, op, *signed)
             query.drop()
             if op == "terminate":
                 return 0
@@ -419,6 +410,21 @@ def serve(
         watcher.undeclare()
         control.undeclare()
         session.close()
+
+
+def _answer(
+    query: zenoh.Query,
+    reply: wire.Reply,
+    op: str,
+    key: auth.RunKey,
+    run_id: str,
+    name: str,
+    sequence: int,
+) -> None:
+    """Send ``reply`` to ``query``, signed for ``op`` (a batch's steps: each its own)."""
+    message = reply.SerializeToString()
+    attachment = key.sign_reply(run_id, name, op, sequence, message)
+    query.reply(query.key_expr, message, express=True, attachment=attachment)
 
 
 def _step(host: ComponentHost, data: DataPlane, request: wire.StepRequest) -> wire.Reply:

@@ -116,8 +116,8 @@ class ControlPlane:
         replies come step by step, in order); a fault as for :meth:`call`. Every reply this
         step depends on has been taken before it, so the wait is the step's own: the watchdog
         ends a component process that is not answering after ``step_timeout_s``
-        (:class:`orchestrator.supervisor.Supervisor`); a component served elsewhere has the
-        batch query's own timeout as its deadline."""
+        (:class:`orchestrator.supervisor.Supervisor`); the batch query's own timeout is only
+        a last resort."""
         sequence, replies, sent, batch_timeout_s = stream
         self.outstanding = ("step", t_ns, frozenset((name,)), time.monotonic(), step_timeout_s)
         try:
