@@ -40,6 +40,14 @@ def output_key(run_id: str, component: str, variable: str) -> str:
     return f"hector/{run_id}/{component}/{variable}"
 
 
+def output_component(run_id: str, key: str) -> str | None:
+    """The component whose output ``key`` (:func:`output_key`) is; None for another key."""
+    prefix = run_prefix(run_id) + "/"
+    if not key.startswith(prefix):
+        return None
+    return key[len(prefix) :].split("/", 1)[0]
+
+
 def control_key(run_id: str, component: str, op: str) -> str:
     return f"hector/{run_id}/{component}/_ctl/{op}"
 
@@ -180,11 +188,16 @@ def unreachable(connect: Sequence[str], timeout_s: float, config_file: str | Non
 
 def keep_published(store, key: str, sample: zenoh.Sample) -> None:
     """Subscriber callback of the data plane: put a published sample's bytes into ``store``
-    (a :class:`components.samples.SampleStore`) under its stamp, read from the attachment; a
-    sample without one is not a run's output and is left out."""
-    from components.samples import attachment_stamp
+    (a :class:`components.samples.SampleStore`) under its stamp, read from the attachment; an
+    end notice (the producer's step failed) ends the key from its stamp; a sample with
+    neither is not a run's output and is left out."""
+    from components.samples import attachment_end, attachment_stamp
 
-    attachment = sample.attachment
-    stamp = attachment_stamp(attachment.to_bytes() if attachment is not None else None)
+    attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
+    stamp = attachment_stamp(attachment)
     if stamp is not None:
         store.put(key, stamp, sample.payload.to_bytes())
+        return
+    ended = attachment_end(attachment)
+    if ended is not None:
+        store.end(key, ended, sample.payload.to_bytes().decode("utf-8", "replace"))

@@ -33,7 +33,7 @@ import zenoh
 
 from components import auth, bus, wire
 from components.protocol import Component, ComponentDescription, coerce, resolve_parameters
-from components.samples import Sample, SampleStore, stamp_attachment
+from components.samples import Sample, SampleStore, end_attachment, stamp_attachment
 from components.world import world_from_dict
 
 
@@ -212,12 +212,50 @@ class DataPlane:
                 )
             )
         self.input_keys = {source.input: source.key for source in request.input_sources}
+        producers: dict[str, list[str]] = {}
         for key in sorted(set(self.input_keys.values())):
             self._declared.append(
                 self.session.declare_subscriber(
                     key, lambda sample, k=key: bus.keep_published(self.store, k, sample)
                 )
             )
+            producer = bus.output_component(self.run_id, key)
+            if producer is not None:
+                producers.setdefault(producer, []).append(key)
+        for producer, keys in producers.items():  # a producer gone ends its keys at once
+            self._declared.append(
+                self.session.liveliness().declare_subscriber(
+                    bus.alive_key(self.run_id, producer),
+                    lambda token, p=producer, k=tuple(keys): self._on_token(token, p, k),
+                )
+            )
+
+    def _on_token(self, token: zenoh.Sample, producer: str, keys: tuple[str, ...]) -> None:
+        if token.kind == zenoh.SampleKind.DELETE:  # confirmed off zenoh's callback thread
+            threading.Thread(target=self._end_if_gone, args=(producer, keys), daemon=True).start()
+
+    def _end_if_gone(self, producer: str, keys: tuple[str, ...]) -> None:
+        """End ``producer``'s keys in the store (a step waiting for one of its samples fails
+        at once instead of at :data:`INPUT_DEADLINE_S`) if no token of it answers: a DELETE
+        can also come from an outside session that declared and dropped a token of its key."""
+        try:
+            tokens = self.session.liveliness().get(
+                bus.alive_key(self.run_id, producer), timeout=2.0
+            )
+            if list(tokens):
+                return
+        except Exception:  # the session is closing: nothing waits any more
+            return
+        for key in keys:
+            self.store.end(key, SampleStore.GONE, f"'{producer}' is gone")
+
+    def end_outputs(self, stamp: int, reason: str) -> None:
+        """Tell the consumers that no output at or after ``stamp`` will come (a step failed):
+        an end notice on every output key (:func:`components.samples.end_attachment`)."""
+        if not self.enabled:
+            return
+        for publisher in self.publishers.values():
+            publisher.put(reason.encode(), attachment=end_attachment(stamp))
 
     def _answer_cache(self, variable: str, query: zenoh.Query) -> None:
         try:
@@ -371,6 +409,8 @@ def serve(
                             reply = wire.Reply(ok=False, error=_one_line(error))
                             failed = f"its step at t = {request.t_ns / 1e9:.3f} s failed"
                             traceback.print_exc(file=sys.stderr)
+                            # the consumers stepping ahead in their batches stop waiting
+                            data.end_outputs(request.t_ns, f"'{name}': {failed}")
                     _answer(query, reply, bus.batch_step_op(request.t_ns), *signed)
                     if not reply.ok:
                         break

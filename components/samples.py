@@ -89,13 +89,40 @@ def attachment_stamp(attachment: bytes | None) -> int | None:
     return int.from_bytes(attachment, "little", signed=True)
 
 
+#: what follows the stamp in the attachment of an end notice (:func:`end_attachment`)
+_END = b"end"
+
+
+def end_attachment(stamp: int) -> bytes:
+    """The attachment of an end notice on an output key: no sample at or after ``stamp`` [ns]
+    will be published there (the producer's step at ``stamp`` failed); the notice's payload is
+    the reason, UTF-8. Eleven bytes, so :func:`attachment_stamp` leaves it out."""
+    return stamp_attachment(stamp) + _END
+
+
+def attachment_end(attachment: bytes | None) -> int | None:
+    """The stamp of an end notice's attachment (None if it is not one)."""
+    if attachment is None or len(attachment) != 8 + len(_END) or not attachment.endswith(_END):
+        return None
+    return int.from_bytes(attachment[:8], "little", signed=True)
+
+
+class SampleEnded(RuntimeError):
+    """A sample that will not come: its producer failed before it or is gone."""
+
+
 class SampleStore:
     """Bytes of published samples by (key, stamp), filled by subscriber callbacks (any thread)
     and taken by whoever needs a named sample: a component its inputs, the recorder what it
-    records. :meth:`take` waits (bounded) for a sample that has not arrived yet."""
+    records. :meth:`take` waits (bounded) for a sample that has not arrived yet, and no longer
+    than until the key is ended (:meth:`end`)."""
+
+    #: the stamp from which a key ended when its producer is gone: every one not yet arrived
+    GONE = -(2**63)
 
     def __init__(self) -> None:
         self._samples: dict[str, dict[int, bytes]] = {}
+        self._ended: dict[str, tuple[int, str]] = {}  # key -> (first stamp that won't come, why)
         self._arrived = threading.Condition()
 
     def put(self, key: str, stamp: int, payload: bytes) -> None:
@@ -106,7 +133,8 @@ class SampleStore:
     def take(self, key: str, stamp: int, timeout_s: float, forget_older: bool = True) -> bytes:
         """The bytes of ``key``'s sample at ``stamp``, waiting up to ``timeout_s`` for it;
         ``forget_older`` drops the key's earlier samples (a consumer asks for its inputs' stamps
-        in time order). TimeoutError names the sample if it does not come."""
+        in time order). TimeoutError names the sample if it does not come in time,
+        :class:`SampleEnded` at once if the key has ended before it."""
         deadline = time.monotonic() + timeout_s
         with self._arrived:
             while True:
@@ -117,6 +145,11 @@ class SampleStore:
                         for older in [s for s in samples if s < stamp]:
                             del samples[older]
                     return payload
+                ended = self._ended.get(key)
+                if ended is not None and stamp >= ended[0]:
+                    raise SampleEnded(
+                        f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: {ended[1]}"
+                    )
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise TimeoutError(
@@ -124,6 +157,15 @@ class SampleStore:
                         f"{timeout_s:g} s"
                     )
                 self._arrived.wait(left)
+
+    def end(self, key: str, from_stamp: int, reason: str) -> None:
+        """No sample of ``key`` at or after ``from_stamp`` [ns] will come (:data:`GONE`: none
+        that has not arrived); a waiting :meth:`take` of one raises :class:`SampleEnded` now."""
+        with self._arrived:
+            earlier = self._ended.get(key)
+            if earlier is None or from_stamp < earlier[0]:
+                self._ended[key] = (int(from_stamp), reason)
+            self._arrived.notify_all()
 
     def forget_before(self, key: str, stamp: int) -> None:
         """Drop ``key``'s samples older than ``stamp`` (no one will ask for them)."""

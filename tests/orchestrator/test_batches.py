@@ -124,6 +124,57 @@ def test_an_abrupt_crash_in_a_batch_ends_the_recording_at_a_tick_at_or_before_it
     assert max(t for topic, _, t, _ in recorded if topic == "/fast/count") <= 300_000_000
 
 
+# the victim feeds a chain (g the same tick, a later wave; h after g): in a batch both step
+# ahead of the orchestrator and wait on the bus for the victim's samples
+PRODUCER_FAULT = """
+base_step: 0.01
+stop_time: 0.6
+step_timeout: 1.0
+seed: 2
+components:
+  fast: {component: counter, parameters: {noise: 0.5}}
+  victim: {component: faulty, parameters: VICTIM}
+  g: {component: gain, parameters: {gain: 0.5}}
+  h: {component: gain, parameters: {gain: 2.0}}
+connections:
+  - {from: fast.count, to: victim.u}
+  - {from: victim.steps, to: g.u}
+  - {from: g.y, to: h.u}
+"""
+
+
+@pytest.mark.parametrize(
+    "victim, words",
+    [
+        ("{fail_at: 0.33}", "failed in step at t = 0.330 s"),
+        ("{crash_at: 0.33}", "died (exit code 3)"),
+        ("{hang_at: 0.33}", "did not answer step at t = 0.330 s within its deadline of 1 s"),
+    ],
+)
+def test_consumers_waiting_in_a_batch_for_a_failed_producer_stop_at_once(
+    write_scenario, tmp_path, assert_all_reaped, victim, words
+):
+    """The consumers of a producer whose step fails, that crashes or hangs (killed by the
+    watchdog) give up their wait for its samples at once (its end notice, its liveliness
+    token gone) and so answer the orchestrator's terminate: they exit 0, not by the
+    shutdown's SIGTERM after the polite 2 s + 2 s. The fault named is the producer's."""
+    text = PRODUCER_FAULT.replace("VICTIM", victim)
+    plan = check(load_scenario(write_scenario(text, f"producer_fault_{abs(hash(text))}.yaml")))
+    batched, fault = run(plan, tmp_path / "batched", 8)
+    assert fault.component == "victim" and words in str(fault)
+    exit_codes = {name: process.returncode for name, process in batched.processes.items()}
+    assert exit_codes["g"] == exit_codes["h"] == exit_codes["fast"] == 0, exit_codes
+    assert_all_reaped(batched)
+    if "hang_at" in victim:  # its recording: test_a_hang_in_a_batch_is_named_at_its_step_deadline
+        return
+    recorded = messages(tmp_path / "batched")
+    ticked, _ = run(plan, tmp_path / "ticked", 1)
+    assert recorded == messages(tmp_path / "ticked")[: len(recorded)]
+    if "fail_at" in victim:  # an error reply loses nothing: the same recording as tick by tick
+        assert batched.completed_ns == ticked.completed_ns == 330_000_000
+        assert recorded == messages(tmp_path / "ticked")
+
+
 def test_a_batch_reply_verifies_only_for_its_own_step():
     """Each reply of a batch is signed for its step's time: one cannot stand in for another
     of the same query (a replayed or reordered reply is dropped as foreign)."""

@@ -11,7 +11,7 @@ import pytest
 from components import bus, wire
 from components.examples.component import ImageSum, Signals
 from components.runner import DataPlane
-from components.samples import Sample, SampleStore
+from components.samples import Sample, SampleEnded, SampleStore
 from orchestrator.engine import Orchestrator, Published
 from orchestrator.graph import check
 from orchestrator.in_process import InProcessOrchestrator
@@ -32,6 +32,25 @@ def test_store_waits_for_a_sample_and_names_one_that_does_not_come():
     assert len(store) == 1
     with pytest.raises(TimeoutError, match=r"the sample of k at t = 0\.040 s did not arrive"):
         store.take("k", 40_000_000, timeout_s=0.05)
+
+
+def test_an_ended_key_fails_a_waiting_take_at_once_and_still_gives_what_arrived():
+    store = SampleStore()
+    store.put("k", 10, b"before")
+    threading.Timer(0.05, store.end, ("k", 20, "'p': its step at t = 0.000 s failed")).start()
+    started = time.monotonic()
+    with pytest.raises(SampleEnded, match=r"k at t = 0\.000 s will not come: 'p': its step"):
+        store.take("k", 30, timeout_s=20.0)  # woken by the end, not by its 20 s timeout
+    assert time.monotonic() - started < 10.0
+    assert store.take("k", 10, 0.01) == b"before"  # arrived before the end: still there
+    with pytest.raises(TimeoutError):  # before the ended stamp: still waited for
+        store.take("k", 15, timeout_s=0.05)
+    store.end("k", 40, "later")  # a later end does not move the earlier one
+    with pytest.raises(SampleEnded, match="its step"):
+        store.take("k", 20, 0.01)
+    store.end("other", SampleStore.GONE, "'q' is gone")
+    with pytest.raises(SampleEnded, match="'q' is gone"):
+        store.take("other", -5, 0.01)
 
 
 @pytest.fixture
@@ -78,6 +97,47 @@ def test_a_missed_publication_comes_from_the_producers_cache(two_sessions):
     assert replies[0].payload == b"" and replies[0].stamp_ns == 30_000_000  # by stamp only
     producer.close()
     consumer.close()
+
+
+def test_a_producers_end_notice_and_its_going_end_the_consumers_waits(two_sessions):
+    """A failed step's end notice on the producer's keys, and the producer's liveliness
+    token withdrawn, each end a consumer's wait for its samples at once (batches of ticks: a
+    consumer stepping ahead would otherwise wait its whole input deadline)."""
+    producer_session, consumer_session = two_sessions
+    description = ImageSum.describe()
+    consumers, steps = {}, {}
+    for name in ("failing", "going"):  # two producers, a consumer of each
+        key = bus.output_key("dp", name, "image")
+        consumers[name] = DataPlane(consumer_session, "dp", f"sum_of_{name}")
+        request = wire.SetupRequest(data_plane=True)
+        request.input_sources.add(input="image", key=key)
+        consumers[name].setup(request, ["total"])
+        steps[name] = wire.StepRequest(t_ns=20_000_000, dt_ns=10_000_000)
+        steps[name].inputs.add(name="image", schema=wire.RAW_IMAGE, source=key, stamp_ns=20_000_000)
+    failing = DataPlane(producer_session, "dp", "failing")
+    failing.setup(wire.SetupRequest(data_plane=True), ["image"])
+    token = producer_session.liveliness().declare_token(bus.alive_key("dp", "going"))
+
+    def end_until_seen():  # until the consumer's subscription is known to the producer
+        while not consumers["failing"].store._ended:
+            failing.end_outputs(10_000_000, "'failing': its step at t = 0.010 s failed")
+            time.sleep(0.05)
+
+    threading.Thread(target=end_until_seen, daemon=True).start()
+    started = time.monotonic()
+    with pytest.raises(SampleEnded, match=r"will not come: 'failing': its step at t = 0\.010"):
+        consumers["failing"].inputs(steps["failing"], description)
+    assert time.monotonic() - started < 10.0  # not the 30 s input deadline
+
+    time.sleep(0.3)  # the consumer's liveliness subscription is known to the producer's session
+    threading.Timer(0.2, token.undeclare).start()
+    started = time.monotonic()
+    with pytest.raises(SampleEnded, match="'going' is gone"):
+        consumers["going"].inputs(steps["going"], description)
+    assert time.monotonic() - started < 10.0
+    failing.close()
+    for consumer in consumers.values():
+        consumer.close()
 
 
 IMAGES = """
