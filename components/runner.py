@@ -33,7 +33,13 @@ import zenoh
 
 from components import auth, bus, wire
 from components.protocol import Component, ComponentDescription, coerce, resolve_parameters
-from components.samples import Sample, SampleStore, end_attachment, stamp_attachment
+from components.samples import (
+    Sample,
+    SampleEnded,
+    SampleStore,
+    end_attachment,
+    stamp_attachment,
+)
 from components.world import world_from_dict
 
 
@@ -71,6 +77,12 @@ class ComponentHost:
         recorded or published."""
         return self.submit_samples(t_ns, dt_ns, inputs)()
 
+    def output_stamp(self, t_ns: int, dt_ns: int) -> int:
+        """The stamp [ns] of the outputs of a step at ``t_ns``: t for a feedthrough component,
+        t + dt otherwise (the FMI ``doStep`` convention, :mod:`components.protocol`)."""
+        assert self.description is not None, "setup first"
+        return int(t_ns if self.description.feedthrough else t_ns + dt_ns)
+
     def submit_samples(
         self, t_ns: int, dt_ns: int, inputs: Mapping[str, Any]
     ) -> Callable[[], list[Sample]]:
@@ -80,7 +92,7 @@ class ComponentHost:
         started = time.perf_counter()
         finish_model = self.component.step_async(int(t_ns), int(dt_ns), inputs)
         self.model_seconds += time.perf_counter() - started
-        stamp = int(t_ns if self.description.feedthrough else t_ns + dt_ns)
+        stamp = self.output_stamp(t_ns, dt_ns)
 
         def finish() -> list[Sample]:
             started = time.perf_counter()
@@ -233,6 +245,9 @@ class DataPlane:
     def _on_token(self, token: zenoh.Sample, producer: str, keys: tuple[str, ...]) -> None:
         if token.kind == zenoh.SampleKind.DELETE:  # confirmed off zenoh's callback thread
             threading.Thread(target=self._end_if_gone, args=(producer, keys), daemon=True).start()
+        else:  # (re)declared: its samples may come again
+            for key in keys:
+                self.store.resume(key)
 
     def _end_if_gone(self, producer: str, keys: tuple[str, ...]) -> None:
         """End ``producer``'s keys in the store (a step waiting for one of its samples fails
@@ -250,8 +265,9 @@ class DataPlane:
             self.store.end(key, SampleStore.GONE, f"'{producer}' is gone")
 
     def end_outputs(self, stamp: int, reason: str) -> None:
-        """Tell the consumers that no output at or after ``stamp`` will come (a step failed):
-        an end notice on every output key (:func:`components.samples.end_attachment`)."""
+        """Tell the consumers that no output at or after ``stamp`` [ns] will come (the first
+        output stamp of a step that failed): an end notice on every output key
+        (:func:`components.samples.end_attachment`)."""
         if not self.enabled:
             return
         for publisher in self.publishers.values():
@@ -408,9 +424,14 @@ def serve(
                         except Exception as error:  # reported for this step; no more steps
                             reply = wire.Reply(ok=False, error=_one_line(error))
                             failed = f"its step at t = {request.t_ns / 1e9:.3f} s failed"
-                            traceback.print_exc(file=sys.stderr)
-                            # the consumers stepping ahead in their batches stop waiting
-                            data.end_outputs(request.t_ns, f"'{name}': {failed}")
+                            if isinstance(error, SampleEnded):  # a producer's fault, not ours
+                                print(f"{name}: {error}", file=sys.stderr, flush=True)
+                            else:
+                                traceback.print_exc(file=sys.stderr)
+                            # the consumers stepping ahead in their batches stop waiting for
+                            # this step's outputs and all later ones
+                            first = host.output_stamp(request.t_ns, request.dt_ns)
+                            data.end_outputs(first, f"'{name}': {failed}")
                     _answer(query, reply, bus.batch_step_op(request.t_ns), *signed)
                     if not reply.ok:
                         break

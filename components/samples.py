@@ -167,6 +167,14 @@ class SampleStore:
                 self._ended[key] = (int(from_stamp), reason)
             self._arrived.notify_all()
 
+    def resume(self, key: str) -> None:
+        """Undo an end of ``key`` for its producer's going (:data:`GONE`): it is back (its
+        token answers again). An end from a failed step stays."""
+        with self._arrived:
+            ended = self._ended.get(key)
+            if ended is not None and ended[0] == self.GONE:
+                del self._ended[key]
+
     def forget_before(self, key: str, stamp: int) -> None:
         """Drop ``key``'s samples older than ``stamp`` (no one will ask for them)."""
         with self._arrived:

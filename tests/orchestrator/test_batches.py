@@ -173,6 +173,15 @@ def test_consumers_waiting_in_a_batch_for_a_failed_producer_stop_at_once(
     if "fail_at" in victim:  # an error reply loses nothing: the same recording as tick by tick
         assert batched.completed_ns == ticked.completed_ns == 330_000_000
         assert recorded == messages(tmp_path / "ticked")
+        # g stopped on the victim's end notice (its liveliness token was still up), and says
+        # so in one line; h stopped on g's own end notice in turn
+        g_log = (tmp_path / "batched" / "logs" / "g.log").read_text()
+        assert "victim/steps at t = 0.340 s will not come: 'victim': its step at t = 0.330" in g_log
+        assert "is gone" not in g_log and "Traceback" not in g_log
+        assert (
+            "will not come: 'g': its step at t = 0.340 s failed"
+            in (tmp_path / "batched" / "logs" / "h.log").read_text()
+        )
 
 
 def test_a_batch_reply_verifies_only_for_its_own_step():

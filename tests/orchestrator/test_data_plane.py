@@ -10,7 +10,7 @@ import pytest
 
 from components import bus, wire
 from components.examples.component import ImageSum, Signals
-from components.runner import DataPlane
+from components.runner import ComponentHost, DataPlane
 from components.samples import Sample, SampleEnded, SampleStore
 from orchestrator.engine import Orchestrator, Published
 from orchestrator.graph import check
@@ -51,6 +51,12 @@ def test_an_ended_key_fails_a_waiting_take_at_once_and_still_gives_what_arrived(
     store.end("other", SampleStore.GONE, "'q' is gone")
     with pytest.raises(SampleEnded, match="'q' is gone"):
         store.take("other", -5, 0.01)
+    store.resume("other")  # its producer is back
+    store.resume("k")  # a failed step's end stays
+    with pytest.raises(TimeoutError):
+        store.take("other", -5, 0.01)
+    with pytest.raises(SampleEnded, match="its step"):
+        store.take("k", 20, 0.01)
 
 
 @pytest.fixture
@@ -138,6 +144,73 @@ def test_a_producers_end_notice_and_its_going_end_the_consumers_waits(two_sessio
     failing.close()
     for consumer in consumers.values():
         consumer.close()
+
+
+def test_an_end_notice_leaves_the_samples_before_it_to_the_producers_cache(two_sessions):
+    """A non-feedthrough producer's step at t that fails ends its outputs from t + dt (its
+    first output stamp): the sample at t, published by the step before and missed by the
+    consumer's subscription, still comes from the producer's cache."""
+    producer_session, consumer_session = two_sessions
+    image = Signals.describe().outputs["image"]
+    producer = DataPlane(producer_session, "dp", "signals")
+    producer.setup(wire.SetupRequest(data_plane=True), ["image"])
+    frame = np.full((4, 6), 7, dtype=np.uint16)
+    producer.publish([Sample(image, 20_000_000, array=frame)])  # nobody listens yet
+    host = ComponentHost(Signals, "signals")
+    host.setup_samples(wire.SetupRequest(parameters_json="{}", seed=0))
+    assert not host.description.feedthrough
+    first = host.output_stamp(20_000_000, 10_000_000)  # the failed step's first output
+    assert first == 30_000_000
+    key = bus.output_key("dp", "signals", "image")
+    consumer = DataPlane(consumer_session, "dp", "image_sum")
+    request = wire.SetupRequest(data_plane=True)
+    request.input_sources.add(input="image", key=key)
+    consumer.setup(request, ["total"])
+    deadline = time.monotonic() + 5.0
+    while not consumer.store._ended and time.monotonic() < deadline:
+        producer.end_outputs(first, "'signals': its step at t = 0.020 s failed")
+        time.sleep(0.05)
+    description = ImageSum.describe()
+    step = wire.StepRequest(t_ns=20_000_000, dt_ns=10_000_000)
+    step.inputs.add(name="image", schema=wire.RAW_IMAGE, source=key, stamp_ns=20_000_000)
+    assert np.array_equal(consumer.inputs(step, description)["image"], frame)  # the cache's
+    step.inputs[0].stamp_ns = 30_000_000
+    with pytest.raises(SampleEnded, match=r"at t = 0\.030 s will not come: 'signals'"):
+        consumer.inputs(step, description)
+    producer.close()
+    consumer.close()
+
+
+def test_a_producer_is_gone_only_when_no_token_of_it_answers_and_back_when_one_does(
+    two_sessions,
+):
+    """A withdrawn token ends the producer's keys only once a liveliness get finds no token
+    of it (a DELETE can come from an outside session's token of the same key: zenoh sends it
+    when no other token of the key is left on that route); a producer that declares its
+    token again can be waited for again."""
+    producer_session, consumer_session = two_sessions
+    key = bus.output_key("dp", "p", "image")
+    token = producer_session.liveliness().declare_token(bus.alive_key("dp", "p"))
+    consumer = DataPlane(consumer_session, "dp", "c")
+    request = wire.SetupRequest(data_plane=True)
+    request.input_sources.add(input="image", key=key)
+    consumer.setup(request, ["total"])
+    time.sleep(0.3)  # the token is known to the consumer's session
+    consumer._end_if_gone("p", (key,))  # what a DELETE starts, while the token answers
+    assert not consumer.store._ended
+    token.undeclare()  # now the producer goes: a real DELETE
+    deadline = time.monotonic() + 10.0
+    while not consumer.store._ended and time.monotonic() < deadline:
+        time.sleep(0.05)
+    with pytest.raises(SampleEnded, match="'p' is gone"):
+        consumer.store.take(key, 10_000_000, timeout_s=0.01)
+    token = producer_session.liveliness().declare_token(bus.alive_key("dp", "p"))  # back
+    while consumer.store._ended and time.monotonic() < deadline:
+        time.sleep(0.05)
+    with pytest.raises(TimeoutError):  # waited for again, not ended
+        consumer.store.take(key, 10_000_000, timeout_s=0.05)
+    consumer.close()
+    token.undeclare()
 
 
 IMAGES = """
