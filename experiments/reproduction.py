@@ -705,8 +705,12 @@ def cmd_anatomy(args) -> None:
     print("| candidate | point | seed | obstacle (r) | phase | camera clearance | t | path |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     anatomies = []
+    missing = []  # rows whose run folder is not here (only the csv was kept or copied)
     for row in rows:
         run_dir = study.folder.joinpath(*study.run_key(row["run_dir"]))
+        if not (run_dir / "summary.json").is_file() or not (run_dir / "recording.mcap").is_file():
+            missing.append(row["point"] if row["point"] else row["seed"])
+            continue
         a = collision_anatomy(run_dir)
         anatomies.append(a)
         print(
@@ -720,6 +724,11 @@ def cmd_anatomy(args) -> None:
         f"\n{len(anatomies)} collisions: {rotating} while turning on the spot, "
         f"{thin} with a cylinder of r < 0.5 m"
     )
+    if missing:
+        print(
+            f"left out {len(missing)} collision runs whose run folder is not under "
+            f"{study.folder} (only their csv rows are): {', '.join(missing)}"
+        )
 
 
 def cmd_trajectories(args) -> None:

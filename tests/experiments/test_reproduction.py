@@ -196,3 +196,29 @@ def test_paired_worlds_counts_the_discordant_layouts_and_mcnemar():
     assert (camera["both"], camera["only_first"], camera["only_second"]) == (0, 3, 0)
     assert camera["p"] == 0.25  # 3 vs 0: 2 / 8
     assert reproduction.exact_mcnemar(0, 10) == 2 / 1024
+
+
+def test_anatomy_leaves_out_the_collisions_whose_run_folders_are_not_kept(tmp_path, capsys):
+    """A study resumed from a copied csv has rows without run folders: ``anatomy`` names
+    them instead of failing on the first one."""
+    results = tmp_path / "worlds_x" / "results.csv"
+    results.parent.mkdir(parents=True)
+    keys = list(reproduction.COLUMNS) + list(reproduction.FIELDS) + ["run_dir", "error"]
+    with open(results, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=keys)
+        writer.writeheader()
+        for point in ("world3", "world7"):
+            writer.writerow(
+                {
+                    "study": "worlds_x",
+                    "point": point,
+                    "outcome": "collision",
+                    "run_dir": f"/elsewhere/runs/reproduction/worlds_x/c/{point}",
+                }
+            )
+    args = type("Args", (), {"out": tmp_path, "study": "worlds_x"})()
+    reproduction.cmd_anatomy(args)
+    printed = capsys.readouterr().out
+    assert "0 collisions" in printed
+    assert "left out 2 collision runs whose run folder is not under" in printed
+    assert "world3, world7" in printed
