@@ -123,6 +123,7 @@ class SampleStore:
     def __init__(self) -> None:
         self._samples: dict[str, dict[int, bytes]] = {}
         self._ended: dict[str, tuple[int, str]] = {}  # key -> (first stamp that won't come, why)
+        self._gone: dict[str, str] = {}  # key -> why: its producer is gone (until it is back)
         self._arrived = threading.Condition()
 
     def put(self, key: str, stamp: int, payload: bytes) -> None:
@@ -145,10 +146,13 @@ class SampleStore:
                         for older in [s for s in samples if s < stamp]:
                             del samples[older]
                     return payload
+                reason = self._gone.get(key)
                 ended = self._ended.get(key)
-                if ended is not None and stamp >= ended[0]:
+                if reason is None and ended is not None and stamp >= ended[0]:
+                    reason = ended[1]
+                if reason is not None:
                     raise SampleEnded(
-                        f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: {ended[1]}"
+                        f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: {reason}"
                     )
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -162,18 +166,27 @@ class SampleStore:
         """No sample of ``key`` at or after ``from_stamp`` [ns] will come (:data:`GONE`: none
         that has not arrived); a waiting :meth:`take` of one raises :class:`SampleEnded` now."""
         with self._arrived:
-            earlier = self._ended.get(key)
-            if earlier is None or from_stamp < earlier[0]:
-                self._ended[key] = (int(from_stamp), reason)
+            if from_stamp == self.GONE:
+                self._gone[key] = reason
+            else:
+                earlier = self._ended.get(key)
+                if earlier is None or from_stamp < earlier[0]:
+                    self._ended[key] = (int(from_stamp), reason)
             self._arrived.notify_all()
 
     def resume(self, key: str) -> None:
         """Undo an end of ``key`` for its producer's going (:data:`GONE`): it is back (its
         token answers again). An end from a failed step stays."""
         with self._arrived:
+            self._gone.pop(key, None)
+
+    def ended(self, key: str) -> str | None:
+        """Why ``key`` has ended (its producer gone, or a failed step), None if it has not."""
+        with self._arrived:
+            if key in self._gone:
+                return self._gone[key]
             ended = self._ended.get(key)
-            if ended is not None and ended[0] == self.GONE:
-                del self._ended[key]
+            return ended[1] if ended is not None else None
 
     def forget_before(self, key: str, stamp: int) -> None:
         """Drop ``key``'s samples older than ``stamp`` (no one will ask for them)."""

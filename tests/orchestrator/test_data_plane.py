@@ -52,7 +52,10 @@ def test_an_ended_key_fails_a_waiting_take_at_once_and_still_gives_what_arrived(
     with pytest.raises(SampleEnded, match="'q' is gone"):
         store.take("other", -5, 0.01)
     store.resume("other")  # its producer is back
-    store.resume("k")  # a failed step's end stays
+    store.end("k", SampleStore.GONE, "'p' is gone")  # the failed producer goes ...
+    assert store.ended("k") == "'p' is gone"
+    store.resume("k")  # ... and comes back: the failed step's end stays
+    assert store.ended("k") == "'p': its step at t = 0.000 s failed"
     with pytest.raises(TimeoutError):
         store.take("other", -5, 0.01)
     with pytest.raises(SampleEnded, match="its step"):
@@ -125,7 +128,7 @@ def test_a_producers_end_notice_and_its_going_end_the_consumers_waits(two_sessio
     token = producer_session.liveliness().declare_token(bus.alive_key("dp", "going"))
 
     def end_until_seen():  # until the consumer's subscription is known to the producer
-        while not consumers["failing"].store._ended:
+        while not consumers["failing"].store.ended(bus.output_key("dp", "failing", "image")):
             failing.end_outputs(10_000_000, "'failing': its step at t = 0.010 s failed")
             time.sleep(0.05)
 
@@ -167,7 +170,7 @@ def test_an_end_notice_leaves_the_samples_before_it_to_the_producers_cache(two_s
     request.input_sources.add(input="image", key=key)
     consumer.setup(request, ["total"])
     deadline = time.monotonic() + 5.0
-    while not consumer.store._ended and time.monotonic() < deadline:
+    while not consumer.store.ended(key) and time.monotonic() < deadline:
         producer.end_outputs(first, "'signals': its step at t = 0.020 s failed")
         time.sleep(0.05)
     description = ImageSum.describe()
@@ -197,15 +200,15 @@ def test_a_producer_is_gone_only_when_no_token_of_it_answers_and_back_when_one_d
     consumer.setup(request, ["total"])
     time.sleep(0.3)  # the token is known to the consumer's session
     consumer._end_if_gone("p", (key,))  # what a DELETE starts, while the token answers
-    assert not consumer.store._ended
+    assert consumer.store.ended(key) is None
     token.undeclare()  # now the producer goes: a real DELETE
     deadline = time.monotonic() + 10.0
-    while not consumer.store._ended and time.monotonic() < deadline:
+    while not consumer.store.ended(key) and time.monotonic() < deadline:
         time.sleep(0.05)
     with pytest.raises(SampleEnded, match="'p' is gone"):
         consumer.store.take(key, 10_000_000, timeout_s=0.01)
     token = producer_session.liveliness().declare_token(bus.alive_key("dp", "p"))  # back
-    while consumer.store._ended and time.monotonic() < deadline:
+    while consumer.store.ended(key) and time.monotonic() < deadline:
         time.sleep(0.05)
     with pytest.raises(TimeoutError):  # waited for again, not ended
         consumer.store.take(key, 10_000_000, timeout_s=0.05)
