@@ -48,6 +48,13 @@ def output_component(run_id: str, key: str) -> str | None:
     return key[len(prefix) :].split("/", 1)[0]
 
 
+def token_answers(session, key: str, timeout_s: float) -> bool:
+    """Whether a liveliness token of ``key`` answers a liveliness get within ``timeout_s``.
+    The check behind every liveliness DELETE acted on: a DELETE can also come from an outside
+    session that declared and dropped a token of the same key."""
+    return bool(list(session.liveliness().get(key, timeout=timeout_s)))
+
+
 def control_key(run_id: str, component: str, op: str) -> str:
     return f"hector/{run_id}/{component}/_ctl/{op}"
 

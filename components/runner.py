@@ -251,18 +251,15 @@ class DataPlane:
 
     def _end_if_gone(self, producer: str, keys: tuple[str, ...]) -> None:
         """End ``producer``'s keys in the store (a step waiting for one of its samples fails
-        at once instead of at :data:`INPUT_DEADLINE_S`) if no token of it answers: a DELETE
-        can also come from an outside session that declared and dropped a token of its key."""
+        at once instead of at :data:`INPUT_DEADLINE_S`) if no token of it answers
+        (:func:`components.bus.token_answers`)."""
         try:
-            tokens = self.session.liveliness().get(
-                bus.alive_key(self.run_id, producer), timeout=2.0
-            )
-            if list(tokens):
+            if bus.token_answers(self.session, bus.alive_key(self.run_id, producer), 2.0):
                 return
         except Exception:  # the session is closing: nothing waits any more
             return
         for key in keys:
-            self.store.end(key, SampleStore.GONE, f"'{producer}' is gone")
+            self.store.gone(key, f"'{producer}' is gone")
 
     def end_outputs(self, stamp: int, reason: str) -> None:
         """Tell the consumers that no output at or after ``stamp`` [ns] will come (the first
@@ -377,10 +374,8 @@ def serve(
     # every life-cycle call runs on this thread, in order (OpenGL contexts are thread-bound).
     control = session.declare_queryable(f"hector/{run_id}/{name}/_ctl/*")
 
-    def orchestrator_gone() -> None:
-        # a DELETE can also come from an outside session that declared and dropped a token of
-        # the same key: exit only if no orchestrator token answers any more
-        if not list(session.liveliness().get(bus.orchestrator_key(run_id), timeout=2.0)):
+    def orchestrator_gone() -> None:  # exit only if no orchestrator token answers any more
+        if not bus.token_answers(session, bus.orchestrator_key(run_id), 2.0):
             os.kill(os.getpid(), signal.SIGTERM)
 
     def on_orchestrator(sample: zenoh.Sample) -> None:

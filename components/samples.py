@@ -104,7 +104,7 @@ def attachment_end(attachment: bytes | None) -> int | None:
     """The stamp of an end notice's attachment (None if it is not one)."""
     if attachment is None or len(attachment) != 8 + len(_END) or not attachment.endswith(_END):
         return None
-    return int.from_bytes(attachment[:8], "little", signed=True)
+    return attachment_stamp(attachment[:8])
 
 
 class SampleEnded(RuntimeError):
@@ -115,10 +115,7 @@ class SampleStore:
     """Bytes of published samples by (key, stamp), filled by subscriber callbacks (any thread)
     and taken by whoever needs a named sample: a component its inputs, the recorder what it
     records. :meth:`take` waits (bounded) for a sample that has not arrived yet, and no longer
-    than until the key is ended (:meth:`end`)."""
-
-    #: the stamp from which a key ended when its producer is gone: every one not yet arrived
-    GONE = -(2**63)
+    than until the key is ended (:meth:`end`, :meth:`gone`)."""
 
     def __init__(self) -> None:
         self._samples: dict[str, dict[int, bytes]] = {}
@@ -163,20 +160,24 @@ class SampleStore:
                 self._arrived.wait(left)
 
     def end(self, key: str, from_stamp: int, reason: str) -> None:
-        """No sample of ``key`` at or after ``from_stamp`` [ns] will come (:data:`GONE`: none
-        that has not arrived); a waiting :meth:`take` of one raises :class:`SampleEnded` now."""
+        """No sample of ``key`` at or after ``from_stamp`` [ns] will come (its producer's step
+        failed); a waiting :meth:`take` of one raises :class:`SampleEnded` now."""
         with self._arrived:
-            if from_stamp == self.GONE:
-                self._gone[key] = reason
-            else:
-                earlier = self._ended.get(key)
-                if earlier is None or from_stamp < earlier[0]:
-                    self._ended[key] = (int(from_stamp), reason)
+            earlier = self._ended.get(key)
+            if earlier is None or from_stamp < earlier[0]:
+                self._ended[key] = (int(from_stamp), reason)
+            self._arrived.notify_all()
+
+    def gone(self, key: str, reason: str) -> None:
+        """``key``'s producer is gone: no sample that has not arrived will come (until
+        :meth:`resume`); a waiting :meth:`take` raises :class:`SampleEnded` now."""
+        with self._arrived:
+            self._gone[key] = reason
             self._arrived.notify_all()
 
     def resume(self, key: str) -> None:
-        """Undo an end of ``key`` for its producer's going (:data:`GONE`): it is back (its
-        token answers again). An end from a failed step stays."""
+        """Undo :meth:`gone`: the producer is back (its token answers again). An end from a
+        failed step stays."""
         with self._arrived:
             self._gone.pop(key, None)
 

@@ -201,8 +201,7 @@ class Supervisor:
         outside session that declared and dropped a token of the same key)."""
         if self.session is None:
             return False
-        key = bus.alive_key(self.run_id, name)
-        if list(self.session.liveliness().get(key, timeout=0.5)):
+        if bus.token_answers(self.session, bus.alive_key(self.run_id, name), 0.5):
             self._dead.discard(name)
             return True
         return False

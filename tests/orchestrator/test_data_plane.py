@@ -48,11 +48,11 @@ def test_an_ended_key_fails_a_waiting_take_at_once_and_still_gives_what_arrived(
     store.end("k", 40, "later")  # a later end does not move the earlier one
     with pytest.raises(SampleEnded, match="its step"):
         store.take("k", 20, 0.01)
-    store.end("other", SampleStore.GONE, "'q' is gone")
+    store.gone("other", "'q' is gone")
     with pytest.raises(SampleEnded, match="'q' is gone"):
         store.take("other", -5, 0.01)
     store.resume("other")  # its producer is back
-    store.end("k", SampleStore.GONE, "'p' is gone")  # the failed producer goes ...
+    store.gone("k", "'p' is gone")  # the failed producer goes ...
     assert store.ended("k") == "'p' is gone"
     store.resume("k")  # ... and comes back: the failed step's end stays
     assert store.ended("k") == "'p': its step at t = 0.000 s failed"
