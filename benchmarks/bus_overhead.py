@@ -20,6 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.cpu import thread_cpu_seconds  # noqa: E402
 from components import bus  # noqa: E402
 from orchestrator.engine import Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
@@ -80,7 +81,11 @@ def bare_round_trip_us() -> float:
         session.close()
 
 
-def lockstep_us_per_component_step(batch_ticks: int = 1) -> tuple[float, float]:
+def lockstep_us_per_component_step(
+    batch_ticks: int = 1,
+) -> tuple[float, float, dict[str, dict[str, float]]]:
+    """(wall us per component step, wall us per tick, CPU us per tick of each process by
+    thread kind: the orchestrator's and the components' Python and Zenoh threads)."""
     scenario = parse_scenario(
         {
             "base_step": 0.01,
@@ -95,19 +100,42 @@ def lockstep_us_per_component_step(batch_ticks: int = 1) -> tuple[float, float]:
             orchestrator.start()
             for t in range(50):  # warm-up ticks before the measured loop
                 orchestrator.step_tick(-(50 - t) * 10_000_000)
+            pids = {n: p.pid for n, p in orchestrator.processes.items()}
+            pids["orchestrator"] = os.getpid()
+            before = {n: thread_cpu_seconds(pid) for n, pid in pids.items()}
             start = time.perf_counter()
             orchestrator.run_loop(lambda t: None)
             elapsed = time.perf_counter() - start
+            cpu = {}
+            for n, pid in pids.items():
+                after = thread_cpu_seconds(pid)
+                cpu[n] = {k: (v - before[n].get(k, 0.0)) / K_STEPS * 1e6 for k, v in after.items()}
         finally:
             orchestrator.shutdown()
     per_tick = elapsed / K_STEPS * 1e6
-    return per_tick / N_COMPONENTS, per_tick
+    return per_tick / N_COMPONENTS, per_tick, cpu
+
+
+def cpu_line(cpu: dict[str, dict[str, float]]) -> str:
+    """CPU us per tick: the orchestrator's and the mean component's, Python and Zenoh threads."""
+    components = [kinds for name, kinds in cpu.items() if name != "orchestrator"]
+
+    def split(kinds_list) -> str:
+        python = sum(k.get("python", 0.0) for k in kinds_list) / len(kinds_list)
+        zenoh = sum(k.get("zenoh", 0.0) for k in kinds_list) / len(kinds_list)
+        return f"{python + zenoh:.0f} (Python {python:.0f}, Zenoh's threads {zenoh:.0f})"
+
+    total = sum(sum(kinds.values()) for kinds in cpu.values())
+    return (
+        f"CPU us per tick: {total:.0f} in all = orchestrator {split([cpu['orchestrator']])}"
+        f" + {len(components)} x component {split(components)}"
+    )
 
 
 def main() -> None:
     round_trip = bare_round_trip_us()
-    per_component, per_tick = lockstep_us_per_component_step()
-    _, per_tick_batched = lockstep_us_per_component_step(BATCH_TICKS)
+    per_component, per_tick, cpu = lockstep_us_per_component_step()
+    _, per_tick_batched, cpu_batched = lockstep_us_per_component_step(BATCH_TICKS)
     print(f"machine: {os.cpu_count()} cores; {N_COMPONENTS} null components x {K_STEPS} steps")
     print(f"bare zenoh query round trip (median): {round_trip:.1f} us")
     print(f"lockstep tick (all {N_COMPONENTS} components, parallel): {per_tick:.1f} us")
@@ -118,10 +146,12 @@ def main() -> None:
         f"lockstep tick = {per_tick / round_trip:.2f} x bare round trip "
         "(1 = the parallel steps cost one round trip)"
     )
+    print(f"  {cpu_line(cpu)}")
     print(
         f"lockstep tick in batches of {BATCH_TICKS} ticks (--batch-ticks): {per_tick_batched:.1f} us"
         f" = {per_tick_batched / round_trip:.2f} x bare round trip"
     )
+    print(f"  {cpu_line(cpu_batched)}")
     print(f"RESULT lockstep_tick_over_round_trip_batched={per_tick_batched / round_trip:.2f}")
     print(f"RESULT bus_overhead_us_per_component_step={per_component:.1f}")
     print(f"RESULT lockstep_tick_over_round_trip={per_tick / round_trip:.2f}")

@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks import dynamics as dynamics_benchmark  # noqa: E402
+from benchmarks.cpu import process_cpu_seconds, thread_cpu_seconds  # noqa: E402
 from components.runner import ComponentHost, load_class  # noqa: E402
 from orchestrator.engine import Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
@@ -46,13 +47,8 @@ from orchestrator.scenario import load_scenario  # noqa: E402
 SIM_SECONDS = 12.0
 BATCH_TICKS = 8  # the batched bus run: ticks per query
 SCENARIO = ROOT / "scenarios" / "single_cylinder.yaml"
-CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def process_cpu_seconds(pid: int) -> float:
-    """utime + stime of a process [s] (threads included), from /proc/<pid>/stat."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+RUNS_WITHOUT_LOOP = ("alone", "alone_cpu", "interleaved", "interleaved_cpu")
+ORDER = "(order)"  # captured inputs: the components in the order the loop stepped them
 
 
 def own_cpu_seconds() -> float:
@@ -61,35 +57,70 @@ def own_cpu_seconds() -> float:
 
 
 def capture_inputs(orchestrator: InProcessOrchestrator) -> dict[str, list]:
-    """Keep every step's (t_ns, dt_ns, inputs) of each in-process component, as it is made."""
-    captured: dict[str, list] = {}
+    """Keep every step's (t_ns, dt_ns, inputs) of each in-process component, as it is made,
+    and the order in which the loop made them (``captured[ORDER]``: component names); count
+    each call's CPU seconds on the calling thread in ``orchestrator.call_cpu_seconds``."""
+    captured: dict[str, list] = {ORDER: []}
     for name, host in orchestrator.hosts.items():
         steps = captured[name] = []
 
-        def submit(t_ns, dt_ns, inputs, _submit=host.submit_samples, _steps=steps):
+        def submit(t_ns, dt_ns, inputs, _submit=host.submit_samples, _steps=steps, _name=name):
             _steps.append((t_ns, dt_ns, inputs))
+            captured[ORDER].append(_name)
             return _submit(t_ns, dt_ns, inputs)
 
         host.submit_samples = submit  # step_samples goes through it too
+    cpu = orchestrator.call_cpu_seconds = dict.fromkeys(orchestrator.hosts, 0.0)
+    timed = orchestrator._timed
+
+    def timed_on_cpu(name, function, arguments):
+        started = time.thread_time()
+        try:
+            return timed(name, function, arguments)
+        finally:
+            cpu[name] += time.thread_time() - started
+
+    orchestrator._timed = timed_on_cpu
     return captured
 
 
-def standalone_on_loop_inputs(plan, captured: dict[str, list]) -> dict[str, float]:
-    """Each component alone (a fresh instance, the run's parameters, seed and world), stepped
-    on the very inputs it was given in the loop, in order: the wall seconds of its ``step``
-    calls. The same inputs give the same outputs, so each model does the loop's work without
-    the loop around it."""
+def standalone_on_loop_inputs(plan, captured: dict[str, list]) -> dict[str, dict[str, float]]:
+    """Each component without the loop around it (a fresh instance, the run's parameters,
+    seed and world), stepped on the very inputs it was given in the loop: the wall seconds of
+    its ``step`` calls, ``alone`` (all of one component's steps, then the next one's) and
+    ``interleaved`` (the four models' steps in the loop's order, nothing else in between).
+    The same inputs give the same outputs, so each model does the loop's work; alone against
+    interleaved is what the models cost each other by taking turns on the machine (caches),
+    interleaved against the loop what the engine and the recorder around them add. With
+    ``_cpu``: the process's CPU seconds in the same calls (all threads: OpenCV's ``remap``
+    runs on every core when it can, llvmpipe rasterises on its own threads)."""
     world_json = world_to_json(plan.scenario)
-    seconds = {}
-    for name, steps in captured.items():
-        host = ComponentHost(load_class(plan.scenario.components[name].class_spec), name)
-        host.setup_samples(setup_request(plan, name, "standalone", world_json))
-        model = host.component
-        started = time.perf_counter()
-        for t_ns, dt_ns, inputs in steps:
+    names = [name for name in captured if name != ORDER]
+
+    def fresh_hosts() -> dict[str, ComponentHost]:
+        hosts = {}
+        for name in names:
+            host = ComponentHost(load_class(plan.scenario.components[name].class_spec), name)
+            host.setup_samples(setup_request(plan, name, "standalone", world_json))
+            hosts[name] = host
+        return hosts
+
+    seconds = {kind: dict.fromkeys(names, 0.0) for kind in RUNS_WITHOUT_LOOP}
+    for kind in ("alone", "interleaved"):
+        hosts = fresh_hosts()
+        if kind == "alone":
+            order = [name for name in names for _ in captured[name]]
+        else:
+            order = captured[ORDER]
+        steps = {name: iter(captured[name]) for name in names}
+        for name in order:
+            model, (t_ns, dt_ns, inputs) = hosts[name].component, next(steps[name])
+            started, started_cpu = time.perf_counter(), time.process_time()
             model.step(t_ns, dt_ns, inputs)
-        seconds[name] = time.perf_counter() - started
-        host.terminate()
+            seconds[kind][name] += time.perf_counter() - started
+            seconds[kind + "_cpu"][name] += time.process_time() - started_cpu
+        for host in hosts.values():
+            host.terminate()
     return seconds
 
 
@@ -112,6 +143,9 @@ def run(
         calls_before = dict(getattr(orchestrator, "call_seconds", {}))  # less the set-up calls
         cpu_before = {n: process_cpu_seconds(p.pid) for n, p in orchestrator.processes.items()}
         own_before = own_cpu_seconds()
+        pids = {n: p.pid for n, p in orchestrator.processes.items()}
+        pids["orchestrator" if execution == "bus" else "this process"] = os.getpid()
+        threads_before = {n: thread_cpu_seconds(pid) for n, pid in pids.items()}
         outcome, _, end_ns = orchestrator.run_loop(lambda t: metrics.verdict(orchestrator.latest))
         loop_s = time.perf_counter() - ready
         cpu = {
@@ -120,6 +154,10 @@ def run(
         cpu["orchestrator" if execution == "bus" else "this process"] = (
             own_cpu_seconds() - own_before
         )
+        threads = {}
+        for n, pid in pids.items():
+            after, before = thread_cpu_seconds(pid), threads_before[n]
+            threads[n] = {k: after[k] - before.get(k, 0.0) for k in after}
     finally:
         orchestrator.shutdown()
     return {
@@ -128,6 +166,8 @@ def run(
         "startup_s": ready - started,
         "loop_s": loop_s,
         "cpu": cpu,
+        "threads": threads,
+        "call_cpu": dict(getattr(orchestrator, "call_cpu_seconds", {})),  # set up after start
         "calls": {
             n: s - calls_before.get(n, 0.0)
             for n, s in getattr(orchestrator, "call_seconds", {}).items()
@@ -149,6 +189,14 @@ def report(name: str, result: dict) -> float:
         for n, s in sorted(result["cpu"].items(), key=lambda item: -item[1])
     )
     print(f"  CPU seconds in the loop: {total:.2f} = {shares}")
+    print(
+        "  by thread: "
+        + "; ".join(
+            f"{n} "
+            + ", ".join(f"{k} {v:.2f}" for k, v in sorted(kinds.items(), key=lambda i: -i[1]))
+            for n, kinds in result["threads"].items()
+        )
+    )
     if result["calls"]:
         calls = ", ".join(
             f"{n} {s:.2f} s" for n, s in sorted(result["calls"].items(), key=lambda i: -i[1])
@@ -164,21 +212,38 @@ def report(name: str, result: dict) -> float:
             )
     if result["standalone"]:
         print(
-            "  the same per simulated second, each component alone on the inputs it had in the "
-            "loop (in-loop call / standalone step):"
+            "  the same per simulated second, each component without the loop around it, on "
+            "the inputs it had in the loop\n  (in-loop call / alone / interleaved: the four "
+            "models in the loop's order, nothing in between; wall and CPU):"
         )
-        for name, alone in sorted(result["standalone"].items(), key=lambda i: -i[1]):
-            seconds = result["calls"][name]
+        without = result["standalone"]
+        for name in sorted(without["alone"], key=lambda n: -result["calls"][n]):
+            ms = {
+                kind: seconds[name] / result["sim_s"] * 1e3
+                for kind, seconds in (
+                    ("loop", result["calls"]),
+                    ("loop_cpu", result["call_cpu"]),
+                    *without.items(),
+                )
+            }
             print(
-                f"    {name:10s} {seconds / result['sim_s'] * 1e3:7.1f} ms / "
-                f"{alone / result['sim_s'] * 1e3:7.1f} ms  (x {seconds / max(alone, 1e-9):.2f})"
+                f"    {name:10s} {ms['loop']:6.1f} ms (CPU {ms['loop_cpu']:5.1f}) / "
+                f"{ms['alone']:5.1f} ms (CPU {ms['alone_cpu']:5.1f}) / {ms['interleaved']:5.1f} ms "
+                f"(CPU {ms['interleaved_cpu']:5.1f})  loop / alone x {ms['loop'] / ms['alone']:.2f},"
+                f" interleaved / alone x {ms['interleaved'] / ms['alone']:.2f}"
             )
+        print(
+            "    (CPU: in the loop the calling thread's, alone and interleaved the whole "
+            "process's: OpenCV's remap and llvmpipe's rasteriser run on threads of their own)"
+        )
     return factor
 
 
-def worst_in_loop_over_standalone(result: dict) -> float:
-    """The largest in-loop call / standalone ratio of the components (see :func:`report`)."""
-    return max(result["calls"][n] / max(s, 1e-9) for n, s in result["standalone"].items())
+def worst_in_loop_over(result: dict, baseline: str) -> float:
+    """The largest in-loop call / standalone (``alone`` or ``interleaved``) ratio of the
+    components (see :func:`report`)."""
+    standalone = result["standalone"][baseline]
+    return max(result["calls"][n] / max(s, 1e-9) for n, s in standalone.items())
 
 
 def main() -> None:
@@ -214,8 +279,8 @@ def main() -> None:
         "benchmarks/walknet.py, vision.py, renderer.py (other inputs than the loop's)"
     )
     print(f"RESULT closed_loop_real_time_factor={bus_factor:.2f}")
-    worst = worst_in_loop_over_standalone(serial)
-    print(f"RESULT in_loop_over_standalone_worst={worst:.2f}")
+    print(f"RESULT in_loop_over_standalone_worst={worst_in_loop_over(serial, 'alone'):.2f}")
+    print(f"RESULT in_loop_over_interleaved_worst={worst_in_loop_over(serial, 'interleaved'):.2f}")
     print(f"RESULT in_process_pipeline_over_serial={local_factor / serial_factor:.2f}")
     print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
     print(f"RESULT bus_batched_over_tick_by_tick={batched_factor / bus_factor:.2f}")

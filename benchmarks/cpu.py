@@ -1,0 +1,41 @@
+"""CPU seconds of processes and of their threads, from /proc (Linux), for the benchmarks that
+say where a loop's time goes."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def process_cpu_seconds(pid: int) -> float:
+    """utime + stime of a process [s] (threads included), from /proc/<pid>/stat."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+#: OS thread names -> what the thread is: Zenoh's runtimes (rx-0, tx-0, net-0, acc-0, app-0),
+#: Mesa's rasteriser (llvmpipe-0, ...); every other thread counts as Python (the interpreter's
+#: threads keep the process's name)
+THREAD_KINDS = (
+    ("zenoh", re.compile(r"(rx|tx|net|acc|app)-\d+$")),
+    ("llvmpipe", re.compile(r"llvmpipe")),
+)
+
+
+def thread_cpu_seconds(pid: int) -> dict[str, float]:
+    """utime + stime of a process's threads [s] by kind (:data:`THREAD_KINDS`, else
+    ``python``), from /proc/<pid>/task; threads that have ended are not counted."""
+    seconds: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            stat = (task / "stat").read_text()
+        except OSError:  # the thread ended meanwhile
+            continue
+        name = stat.split("(", 1)[1].rsplit(")", 1)[0]
+        fields = stat.rsplit(")", 1)[1].split()
+        kind = next((k for k, pattern in THREAD_KINDS if pattern.match(name)), "python")
+        seconds[kind] = seconds.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+    return seconds
