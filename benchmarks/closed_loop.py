@@ -2,20 +2,23 @@
 
 Runs ``scenarios/single_cylinder.yaml`` with its default record settings for ``SIM_SECONDS`` of
 simulated time (before the robot reaches the cylinder), twice with every component its own
-process over Zenoh (tick by tick, the default, and in batches of ``BATCH_TICKS`` ticks per
-query, ``--batch-ticks``), once with every component in this process (``--in-process``, with the
-pipeline: the camera chain finished when walknet needs its command) and once in-process
-serial (``--no-pipeline``, the baseline of the pipeline's gain). The real-time factor is
-simulated time / wall time of the stepping loop (start-up and the summary are left out and
-printed separately). Bus: each process's CPU seconds during the loop (from /proc).
-In-process: the wall seconds inside each component's calls (with the pipeline the renderer's
-draw calls run on the driver's threads between its two halves, which are not counted). All
-four runs must record the same messages (checked). In-process, each component's in-loop
-cost per simulated second is split into its model's own ``step`` and the adapter around it
-(outputs checked and made samples).
+process over Zenoh (in batches of ``BATCH_TICKS`` ticks per query, as ``hector run`` steps the
+bus, and tick by tick, ``--batch-ticks 1``), once with every component in this process
+(``--in-process``, with the pipeline: the camera chain finished when walknet needs its
+command) and once in-process serial (``--no-pipeline``, the baseline of the pipeline's gain).
+The real-time factor is simulated time / wall time of the stepping loop (start-up and the
+summary are left out and printed separately). Each process's CPU seconds during the loop,
+by thread kind (Python, Zenoh's runtimes, llvmpipe), from /proc. In-process: the wall seconds
+inside each component's calls (with the pipeline the renderer's draw calls run on the
+driver's threads between its two halves, which are not counted). All four runs must record
+the same messages (checked). In-process, each component's in-loop cost per simulated second
+is split into its model's own ``step`` and the adapter around it (outputs checked and made
+samples), and set against the same model stepped without the loop on the same inputs, alone
+and interleaved with the others (:func:`standalone_on_loop_inputs`).
 
     python benchmarks/closed_loop.py     # last lines: RESULT closed_loop_real_time_factor=...
-                                         #             RESULT in_process_pipeline_over_serial=...
+                                         #             (the bus as hector run steps it)
+                                         #             RESULT in_loop_over_standalone_worst=...
                                          #             RESULT in_process_real_time_factor=...
                                          #             RESULT bus_batched_over_tick_by_tick=...
                                          #             RESULT bus_over_in_process=...
@@ -36,7 +39,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks import dynamics as dynamics_benchmark  # noqa: E402
 from benchmarks.cpu import process_cpu_seconds, thread_cpu_seconds  # noqa: E402
 from components.runner import ComponentHost, load_class  # noqa: E402
-from orchestrator.engine import Orchestrator  # noqa: E402
+from orchestrator.engine import DEFAULT_BATCH_TICKS, Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
 from orchestrator.history import setup_request, world_to_json  # noqa: E402
 from orchestrator.in_process import InProcessOrchestrator  # noqa: E402
@@ -45,7 +48,7 @@ from orchestrator.recording import read_messages  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 
 SIM_SECONDS = 12.0
-BATCH_TICKS = 8  # the batched bus run: ticks per query
+BATCH_TICKS = DEFAULT_BATCH_TICKS  # the bus as `hector run` steps it: ticks per query
 SCENARIO = ROOT / "scenarios" / "single_cylinder.yaml"
 RUNS_WITHOUT_LOOP = ("alone", "alone_cpu", "interleaved", "interleaved_cpu")
 ORDER = "(order)"  # captured inputs: the components in the order the loop stepped them
@@ -253,7 +256,7 @@ def main() -> None:
         # after it, and would slow whatever runs next
         serial = run("in_process", out / "serial", pipeline=False, capture=True)
         local = run("in_process", out / "local")
-        bus = run("bus", out / "bus")
+        bus = run("bus", out / "bus")  # tick by tick
         batched = run("bus", out / "batched", batch_ticks=BATCH_TICKS)
         recorded = [
             list(read_messages(out / name / "recording.mcap"))
@@ -261,12 +264,12 @@ def main() -> None:
         ]
         same = all(r == recorded[0] for r in recorded[1:])
     print(f"machine: {os.cpu_count()} cores; scenario {SCENARIO.name}, default record settings")
-    bus_factor = report("bus", bus)
-    batched_factor = report(f"bus, batches of {BATCH_TICKS} ticks (--batch-ticks)", batched)
+    bus_factor = report("bus, tick by tick (--batch-ticks 1)", bus)
+    batched_factor = report(f"bus, batches of {BATCH_TICKS} ticks (hector run's default)", batched)
     local_factor = report("in-process (pipeline, the default)", local)
     serial_factor = report("in-process serial (--no-pipeline, the baseline)", serial)
     print(
-        f"in-process / bus speed: {local_factor / bus_factor:.2f}; pipeline / serial: "
+        f"in-process / bus speed: {local_factor / batched_factor:.2f}; pipeline / serial: "
         f"{local_factor / serial_factor:.2f}; bus batched / tick by tick: "
         f"{batched_factor / bus_factor:.2f}; same messages in all four: {same}"
     )
@@ -278,14 +281,14 @@ def main() -> None:
         f"{1e3 / walking:.1f} ms per simulated second; walknet, vision and the renderer: "
         "benchmarks/walknet.py, vision.py, renderer.py (other inputs than the loop's)"
     )
-    print(f"RESULT closed_loop_real_time_factor={bus_factor:.2f}")
+    print(f"RESULT closed_loop_real_time_factor={batched_factor:.2f}")
     print(f"RESULT in_loop_over_standalone_worst={worst_in_loop_over(serial, 'alone'):.2f}")
     print(f"RESULT in_loop_over_interleaved_worst={worst_in_loop_over(serial, 'interleaved'):.2f}")
     print(f"RESULT in_process_pipeline_over_serial={local_factor / serial_factor:.2f}")
     print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
     print(f"RESULT bus_batched_over_tick_by_tick={batched_factor / bus_factor:.2f}")
-    print(f"RESULT bus_batched_over_in_process={batched_factor / local_factor:.2f}")
-    print(f"RESULT bus_over_in_process={bus_factor / local_factor:.2f}")
+    print(f"RESULT bus_tick_by_tick_over_in_process={bus_factor / local_factor:.2f}")
+    print(f"RESULT bus_over_in_process={batched_factor / local_factor:.2f}")
 
 
 if __name__ == "__main__":

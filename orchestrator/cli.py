@@ -256,6 +256,12 @@ def cmd_run(args) -> int:
             )
     if problems:
         raise ProblemsError(problems)
+    if execution == "bus":
+        from orchestrator.engine import default_batch_ticks
+
+        batch_ticks_default = default_batch_ticks(speed, external, remote)
+    else:
+        batch_ticks_default = 1
     _check_out(args.out)  # after every check of the command line: nothing made before
     run_id = args.run_id
     if external or remote:
@@ -342,7 +348,7 @@ def cmd_run(args) -> int:
             live=live,
             parallel=args.parallel,
             pipeline=args.pipeline,
-            batch_ticks=args.batch_ticks or 1,
+            batch_ticks=args.batch_ticks or batch_ticks_default,
         )
         if bar is not None:
             bar.n = summary["simulated_time_s"]  # where the run ended (goal, collision, limit)
@@ -734,9 +740,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="on the bus: send each component N ticks of steps per query; the components take "
         "each other's outputs from the bus and run up to 2 N ticks ahead of the orchestrator "
-        "(same recording, 1.15-1.4 x faster on 2 cores; a component that dies abruptly may take "
-        "its last replies with it, so the recording can end up to 2 N ticks before its "
-        "crash); 1 to 16, default 1 (tick by tick)",
+        "(same recording, 1.4 x faster than tick by tick on 2 cores; a component that dies "
+        "abruptly may take its last replies with it, so the recording can end up to 2 N "
+        "ticks before its crash); 1 to 16; default 8, and 1 (tick by tick) with --realtime, "
+        "--external or --remote",
     )
     p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock")
     p.add_argument("--speed", type=float, help="with --realtime: simulated s per wall s (1)")

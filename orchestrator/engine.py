@@ -68,6 +68,22 @@ from orchestrator.supervisor import (  # noqa: F401 - re-exported
 MAX_BATCH_TICKS = CACHE_SAMPLES // 2
 #: zenoh's own timeout of a batch query [s] (the steps' deadlines are the watchdog's)
 BATCH_QUERY_TIMEOUT_S = 3600.0
+#: ticks per query of ``hector run`` on the bus where nothing rules batches out
+#: (:func:`default_batch_ticks`): 1.4 x the tick-by-tick speed of the single-cylinder loop
+#: on 2 cores (``benchmarks/closed_loop.py``), the same recording
+DEFAULT_BATCH_TICKS = 8
+
+
+def default_batch_ticks(
+    realtime_speed: float | None, external: list[str] | None, remote: list[str] | None
+) -> int:
+    """``hector run``'s ticks per query on the bus when none are given: 1 (tick by tick) with
+    realtime pacing, external or remote components, which batches cannot keep (they run ahead
+    of the wall clock and of outside blocks; a step's deadline in a batch is kept by ending
+    the hung process), else :data:`DEFAULT_BATCH_TICKS`."""
+    if realtime_speed is not None or external or remote:
+        return 1
+    return DEFAULT_BATCH_TICKS
 
 
 class Orchestrator(LockstepEngine):

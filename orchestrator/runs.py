@@ -87,6 +87,10 @@ def run_scenario(
         result = getattr(orchestrator, "result", None)
         if result is not None:
             summary = metrics.summary(result)
+            # how the run was stepped: its wall time and real-time factor depend on it
+            summary["execution"] = execution
+            if execution == "bus":
+                summary["batch_ticks"] = orchestrator.batch_ticks
             write_summary(out_dir / "summary.json", summary)
             if plan.scenario.robot.body_pose is not None:
                 write_trajectory(out_dir / "trajectory.csv", metrics)

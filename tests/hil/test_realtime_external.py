@@ -47,6 +47,7 @@ def test_realtime_pacing_reports_its_worst_lag(write_scenario, tmp_path, reap):
     assert summary["simulated_time_s"] == pytest.approx(0.6)
     assert summary["wall_time_s"] >= 0.3  # paced: 0.6 simulated s at 2x take >= 0.3 s
     assert summary["realtime_worst_lag_s"] >= 0.0
+    assert summary["batch_ticks"] == 1  # paced: tick by tick, not hector run's batches
 
 
 def test_an_external_free_running_block_closes_the_loop(write_scenario, tmp_path, reap):
@@ -85,6 +86,7 @@ def test_an_external_free_running_block_closes_the_loop(write_scenario, tmp_path
     assert echoed & {float(v) for _, v in y}
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["steps"]["g"] == 0 and summary["realtime_worst_lag_s"] >= 0.0
+    assert summary["batch_ticks"] == 1  # an outside block: tick by tick
 
 
 def test_free_running_vision_drives_the_simulated_robot(tmp_path, reap):

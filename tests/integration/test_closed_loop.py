@@ -90,6 +90,9 @@ def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path, mcap_rec
     assert local_summary["steps"] == bus_summary["steps"] == threads_summary["steps"]
     assert batched_summary["steps"] == bus_summary["steps"]
     assert serial_summary["steps"] == local_summary["steps"]
+    stepped = [(s["execution"], s.get("batch_ticks")) for s in (bus_summary, batched_summary)]
+    assert stepped == [("bus", 1), ("bus", 8)]  # as asked (run_scenario does not pick)
+    assert (local_summary["execution"], local_summary.get("batch_ticks")) == ("in_process", None)
     bus_records = mcap_records(tmp_path / "bus" / "recording.mcap")
     local_records = mcap_records(tmp_path / "local" / "recording.mcap")
     assert mcap_records(tmp_path / "threads" / "recording.mcap") == local_records

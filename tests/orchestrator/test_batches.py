@@ -3,6 +3,7 @@ one query per component for N ticks, the components taking each other's outputs 
 The recording, the steps and every fault a component reports are those of the tick-by-tick
 run; a hang is named at its step deadline; an abrupt crash at a tick at or before it."""
 
+import json
 import os
 import signal
 import time
@@ -14,7 +15,12 @@ import pytest
 from components import auth, bus, wire
 from components.examples.component import Counter
 from components.samples import SampleStore
-from orchestrator.engine import ComponentFault, Orchestrator
+from orchestrator.engine import (
+    DEFAULT_BATCH_TICKS,
+    ComponentFault,
+    Orchestrator,
+    default_batch_ticks,
+)
 from orchestrator.graph import check
 from orchestrator.history import setup_request, world_to_json
 from orchestrator.recording import read_messages, read_signals
@@ -369,12 +375,38 @@ def test_a_carried_input_is_forgotten_by_the_consumers_subscription(tmp_path):
     assert sorted(plane.store._samples["hector/r/g/y"]) == [30_000_000, 40_000_000]
 
 
-def test_hector_run_with_batch_ticks_records_the_tick_by_tick_run(hector, tmp_path):
-    """The CLI flag end to end, on the walking scenario (dynamics, walknet and a scripted
-    command as processes): exit 0, the same steps and recorded messages as tick by tick."""
+def test_hector_run_steps_in_batches_by_default_and_records_the_tick_by_tick_run(hector, tmp_path):
+    """The CLI end to end, on the walking scenario (dynamics, walknet and a scripted command
+    as processes): without the flag the bus steps in batches of DEFAULT_BATCH_TICKS ticks,
+    ``--batch-ticks 1`` tick by tick; exit 0 and the same recorded messages in all three, and
+    the summary says how each was stepped."""
     walk = ["run", "scenarios/walk.yaml", "--set", "stop_time=0.3", "--quiet"]
-    ticked = hector(*walk, "--out", tmp_path / "ticked")
+    ticked = hector(*walk, "--out", tmp_path / "ticked", "--batch-ticks", "1")
     batched = hector(*walk, "--out", tmp_path / "batched", "--batch-ticks", "4")
-    assert ticked.returncode == 0 and batched.returncode == 0, batched.stderr
+    default = hector(*walk, "--out", tmp_path / "default")
+    for done in (ticked, batched, default):
+        assert done.returncode == 0, done.stderr
     assert messages(tmp_path / "batched") == messages(tmp_path / "ticked")
+    assert messages(tmp_path / "default") == messages(tmp_path / "ticked")
     assert len(messages(tmp_path / "batched")) > 100
+    stepped = {
+        name: json.loads((tmp_path / name / "summary.json").read_text())
+        for name in ("ticked", "batched", "default")
+    }
+    assert {name: s["batch_ticks"] for name, s in stepped.items()} == {
+        "ticked": 1,
+        "batched": 4,
+        "default": DEFAULT_BATCH_TICKS,
+    }
+    assert {s["execution"] for s in stepped.values()} == {"bus"}
+
+
+def test_batches_are_the_default_only_where_they_can_keep_the_run():
+    """hector run's default: tick by tick with realtime pacing, external or remote
+    components (what a batch cannot keep, as test_batches_refuse_what_they_cannot_keep),
+    batches of DEFAULT_BATCH_TICKS ticks otherwise."""
+    assert DEFAULT_BATCH_TICKS > 1
+    assert default_batch_ticks(None, [], []) == DEFAULT_BATCH_TICKS
+    assert default_batch_ticks(1.0, [], []) == 1
+    assert default_batch_ticks(None, ["vision"], []) == 1
+    assert default_batch_ticks(None, [], ["walknet"]) == 1
