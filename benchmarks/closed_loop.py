@@ -16,12 +16,10 @@ is split into its model's own ``step`` and the adapter around it (outputs checke
 samples), and set against the same model stepped without the loop on the same inputs, alone
 and interleaved with the others (:func:`standalone_on_loop_inputs`).
 
-    python benchmarks/closed_loop.py     # last lines: RESULT closed_loop_real_time_factor=...
-                                         #             (the bus as hector run steps it)
-                                         #             RESULT in_loop_over_standalone_worst=...
-                                         #             RESULT in_process_real_time_factor=...
-                                         #             RESULT bus_batched_over_tick_by_tick=...
-                                         #             RESULT bus_over_in_process=...
+    python benchmarks/closed_loop.py     # last lines, in this order: RESULT
+        closed_loop_real_time_factor (the bus as hector run steps it), in_loop_over_standalone_worst,
+        in_loop_over_interleaved_worst, in_process_pipeline_over_serial, in_process_real_time_factor,
+        bus_batched_over_tick_by_tick, bus_tick_by_tick_over_in_process, bus_over_in_process
 """
 
 from __future__ import annotations

@@ -17,12 +17,18 @@ def process_cpu_seconds(pid: int) -> float:
 
 
 #: OS thread names -> what the thread is: Zenoh's runtimes (rx-0, tx-0, net-0, acc-0, app-0),
-#: Mesa's rasteriser (llvmpipe-0, ...); every other thread counts as Python (the interpreter's
-#: threads keep the process's name)
+#: Mesa's rasteriser (llvmpipe-0, ...). Every other thread counts as ``python``: the
+#: interpreter's threads keep the process's name, and so do native threads nobody names
+#: (OpenCV's workers, zenoh-python's own), so that kind is "the process's other threads"
 THREAD_KINDS = (
     ("zenoh", re.compile(r"(rx|tx|net|acc|app)-\d+$")),
     ("llvmpipe", re.compile(r"llvmpipe")),
 )
+
+
+def thread_kind(name: str) -> str:
+    """What an OS thread of this name is (:data:`THREAD_KINDS`, else ``python``)."""
+    return next((kind for kind, pattern in THREAD_KINDS if pattern.match(name)), "python")
 
 
 def thread_cpu_seconds(pid: int) -> dict[str, float]:
@@ -36,6 +42,6 @@ def thread_cpu_seconds(pid: int) -> dict[str, float]:
             continue
         name = stat.split("(", 1)[1].rsplit(")", 1)[0]
         fields = stat.rsplit(")", 1)[1].split()
-        kind = next((k for k, pattern in THREAD_KINDS if pattern.match(name)), "python")
+        kind = thread_kind(name)
         seconds[kind] = seconds.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
     return seconds

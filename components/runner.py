@@ -2,7 +2,8 @@
 
 ``python -m components.<name> --run-id R --name N --connect tcp/127.0.0.1:PORT`` (what the
 orchestrator starts) opens a peer session, declares a liveliness token, and answers the
-orchestrator's life-cycle queries (describe, setup, step, terminate) in order on its main thread.
+orchestrator's life-cycle queries (describe, setup, step, a batch of ``steps``, terminate) in
+order on its main thread.
 Each output of each step is published on ``hector/<run_id>/<name>/<variable>`` (before the
 reply, stamped in the attachment): consumers take large samples from there (the data plane,
 :class:`DataPlane`), and live observers (a viewer, a real robot's bridge) may subscribe. The process exits after ``terminate``, when the

@@ -231,6 +231,8 @@ def cmd_run(args) -> int:
             problems.append(
                 Problem("--batch-ticks", f"must be 1 to {MAX_BATCH_TICKS}", "give e.g. 8")
             )
+        elif args.batch_ticks == 1:  # tick by tick: goes with everything
+            pass
         elif execution == "in_process":
             problems.append(
                 Problem(

@@ -1,5 +1,6 @@
 """The bus execution of the lockstep loop: every component its own OS process, stepped over
-Zenoh, synchronised tick by tick.
+Zenoh, tick by tick or in batches of ticks (``batch_ticks``; ``hector run``'s default:
+:func:`default_batch_ticks`), the same steps and recording either way.
 
 The roles, each in a module of its own:
 

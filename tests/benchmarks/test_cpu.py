@@ -10,7 +10,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from benchmarks.cpu import process_cpu_seconds, thread_cpu_seconds  # noqa: E402
+from benchmarks.cpu import process_cpu_seconds, thread_cpu_seconds, thread_kind  # noqa: E402
 from components import bus  # noqa: E402
 
 
@@ -30,12 +30,27 @@ def test_python_work_counts_as_python_and_the_kinds_add_up_to_the_process():
     assert sum(after.values()) <= process_cpu_seconds(os.getpid()) + 0.05
 
 
-def test_zenoh_runtime_threads_count_as_zenoh():
+def test_thread_names_give_their_kinds():
+    for name in ("rx-0", "tx-1", "net-0", "acc-0", "app-0", "rx-12"):
+        assert thread_kind(name) == "zenoh", name
+    for name in ("llvmpipe-0", "llvmpipe-15"):
+        assert thread_kind(name) == "llvmpipe", name
+    for name in ("python", "python3.11", "ThreadPoolExecutor-0_0", "tx", "prefix-rx-0"):
+        assert thread_kind(name) == "python", name
+
+
+def test_a_zenoh_sessions_runtime_threads_count_as_zenoh():
+    def names() -> set[str]:
+        return {(task / "comm").read_text().strip() for task in Path("/proc/self/task").iterdir()}
+
     session = bus.open_session(listen=[f"tcp/127.0.0.1:{bus.free_loopback_port()}"])
     try:
-        kinds = thread_cpu_seconds(os.getpid())
-        assert "zenoh" in kinds  # its runtime threads (app-0, net-0, acc-0, ...) are there
-        names = {(task / "comm").read_text().strip() for task in Path("/proc/self/task").iterdir()}
-        assert {"app-0", "net-0"} <= names
+        # the runtime threads take their names when they first run: wait for them (bounded)
+        deadline = time.monotonic() + 10.0
+        while not {"app-0", "net-0"} <= names() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        runtime = {name for name in names() if thread_kind(name) == "zenoh"}
+        assert {"app-0", "net-0"} <= runtime  # the session's runtimes are there, as zenoh
+        assert "zenoh" in thread_cpu_seconds(os.getpid())
     finally:
         session.close()

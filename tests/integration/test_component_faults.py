@@ -1,6 +1,7 @@
 """Kill -9 or SIGSTOP each component of the paper's closed loop mid-run, through the CLI.
 
-Every case: exit code 1, one error line naming the component and what happened (a stopped
+The runs of two victims step tick by tick, the others' in hector run's default batches of
+ticks. Every case: exit code 1, one error line naming the component and what happened (a stopped
 process is named as stopped, found by the orchestrator's process watchdog, not by the step
 deadline or the zenoh lease), no process of the run left, a readable recording up to the last
 complete tick, and a summary that gives that tick, the outcome, the component and the reason.
@@ -22,6 +23,7 @@ import pytest
 from mcap.reader import make_reader
 
 from components import bus
+from orchestrator.engine import DEFAULT_BATCH_TICKS
 from orchestrator.recording import read_messages
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -44,12 +46,15 @@ def component_pids(run_id: str) -> dict[str, int]:
     return pids
 
 
-def start_run(out: Path, run_id: str, endpoint: str, text: bool = True) -> subprocess.Popen:
+def start_run(
+    out: Path, run_id: str, endpoint: str, text: bool = True, batch_ticks: int | None = None
+) -> subprocess.Popen:
     # step_timeout 60 s: far beyond the zenoh lease (10 s), so only the watchdog can name a
-    # stopped process within the run's first seconds
+    # stopped process within the run's first seconds; batch_ticks None: hector run's default
+    stepping = [] if batch_ticks is None else ["--batch-ticks", str(batch_ticks)]
     return subprocess.Popen(
         [sys.executable, "-m", "orchestrator.cli", "run", str(SINGLE_CYLINDER), "--out", str(out),
-         "--quiet", "--run-id", run_id, "--listen", endpoint,
+         "--quiet", "--run-id", run_id, "--listen", endpoint, *stepping,
          "--set", "stop_time=120", "--set", "record.images=false", "--set", "step_timeout=60"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -75,13 +80,18 @@ def wait_until_stepping(run_id: str, endpoint: str, samples_wanted: int = 40) ->
     assert len(samples) >= samples_wanted, "the closed loop did not step"
 
 
+#: the victims whose runs step tick by tick (``--batch-ticks 1``); the others' runs step in
+#: hector run's default batches, so that both ways meet a kill and a stop of real processes
+TICK_BY_TICK = ("renderer", "walknet")
+
+
 @pytest.mark.parametrize("how", ["kill", "stop"])
 @pytest.mark.parametrize("victim", COMPONENTS)
 def test_a_killed_or_stopped_component_is_named_and_the_run_ends_cleanly(tmp_path, victim, how):
     run_id = f"fault{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
     out = tmp_path / "run"
-    process = start_run(out, run_id, endpoint)
+    process = start_run(out, run_id, endpoint, batch_ticks=1 if victim in TICK_BY_TICK else None)
     try:
         wait_until_stepping(run_id, endpoint)
         pids = component_pids(run_id)
@@ -105,6 +115,7 @@ def test_a_killed_or_stopped_component_is_named_and_the_run_ends_cleanly(tmp_pat
     assert component_pids(run_id) == {}, "a component process outlived the run"
 
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["batch_ticks"] == (1 if victim in TICK_BY_TICK else DEFAULT_BATCH_TICKS)
     assert summary["outcome"] == "fault"
     assert summary["failed_component"] == victim
     assert summary["reason"] == line.removeprefix("error: ")

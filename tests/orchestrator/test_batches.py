@@ -401,6 +401,20 @@ def test_hector_run_steps_in_batches_by_default_and_records_the_tick_by_tick_run
     assert {s["execution"] for s in stepped.values()} == {"bus"}
 
 
+def test_batch_ticks_1_goes_with_what_batches_cannot_keep(hector, tmp_path):
+    """``--batch-ticks 1`` (tick by tick) is accepted wherever batches are refused: a script
+    may always pass it."""
+    walk = ["run", "scenarios/walk.yaml", "--set", "stop_time=0.1", "--quiet", "--batch-ticks"]
+    paced = hector(*walk, "1", "--realtime", "--speed", "20", "--out", tmp_path / "paced")
+    local = hector(*walk, "1", "--in-process", "--out", tmp_path / "local")
+    assert paced.returncode == 0 and local.returncode == 0, paced.stderr + local.stderr
+    summary = json.loads((tmp_path / "paced" / "summary.json").read_text())
+    assert summary["batch_ticks"] == 1 and summary["realtime_worst_lag_s"] >= 0.0
+    assert json.loads((tmp_path / "local" / "summary.json").read_text())["execution"] == (
+        "in_process"
+    )
+
+
 def test_batches_are_the_default_only_where_they_can_keep_the_run():
     """hector run's default: tick by tick with realtime pacing, external or remote
     components (what a batch cannot keep, as test_batches_refuse_what_they_cannot_keep),
