@@ -742,7 +742,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="on the bus: send each component N ticks of steps per query; the components take "
         "each other's outputs from the bus and run up to 2 N ticks ahead of the orchestrator "
-        "(same recording, 1.4 x faster than tick by tick on 2 cores; a component that dies "
+        "(same recording, 1.3-1.4 x faster than tick by tick on 2 cores; a component that dies "
         "abruptly may take its last replies with it, so the recording can end up to 2 N "
         "ticks before its crash); 1 to 16; default 8, and 1 (tick by tick) with --realtime, "
         "--external or --remote",

@@ -70,7 +70,7 @@ MAX_BATCH_TICKS = CACHE_SAMPLES // 2
 #: zenoh's own timeout of a batch query [s] (the steps' deadlines are the watchdog's)
 BATCH_QUERY_TIMEOUT_S = 3600.0
 #: ticks per query of ``hector run`` on the bus where nothing rules batches out
-#: (:func:`default_batch_ticks`): 1.4 x the tick-by-tick speed of the single-cylinder loop
+#: (:func:`default_batch_ticks`): 1.3-1.4 x the tick-by-tick speed of the single-cylinder loop
 #: on 2 cores (``benchmarks/closed_loop.py``), the same recording
 DEFAULT_BATCH_TICKS = 8
 
