@@ -3,10 +3,11 @@
 The paper's closed loop runs through the CLI (images not recorded, step_timeout 60 s so the
 deadline cannot be what reports a stop); once it steps, one component is sent SIGKILL or
 SIGSTOP while two busy-looping processes load the CPUs, and the time from the signal to the
-error line on the CLI's stderr is measured. Four runs: each component once, kill and stop
-alternating. Target (issue 13): <= 2 s for each.
+error line on the CLI's stderr is measured. Four runs per stepping: each component once, kill
+and stop alternating; in batches of ticks (`hector run`'s default) and tick by tick
+(`--batch-ticks 1`). Target (issue 13): <= 2 s for each.
 
-    python benchmarks/fault_report.py     # last line: RESULT fault_report_latency_s=<worst>
+    python benchmarks/fault_report.py     # RESULT fault_report_latency_s=<worst of all eight>
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from test_component_faults import component_pids, start_run, wait_until_stepping
 from components import bus  # noqa: E402
 
 CASES = (("vision", "kill"), ("walknet", "stop"), ("dynamics", "kill"), ("renderer", "stop"))
+#: (label, --batch-ticks): None = hector run's default (batches of ticks)
+STEPPINGS = (("batched", None), ("tick by tick", 1))
 
 
 def burn() -> None:
@@ -54,10 +57,11 @@ def first_stderr_line(process, timeout_s: float) -> tuple[str, float]:
     return buffer.decode(), float("nan")
 
 
-def measure(victim: str, how: str, folder: Path) -> tuple[float, str]:
+def measure(victim: str, how: str, folder: Path, batch_ticks: int | None) -> tuple[float, str]:
     run_id = f"bench{uuid.uuid4().hex[:8]}"
     endpoint = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
-    process = start_run(folder / f"{victim}_{how}", run_id, endpoint, text=False)
+    out = folder / f"{victim}_{how}_{batch_ticks or 'default'}"
+    process = start_run(out, run_id, endpoint, text=False, batch_ticks=batch_ticks)
     hogs = []
     try:
         wait_until_stepping(run_id, endpoint)
@@ -83,13 +87,18 @@ def measure(victim: str, how: str, folder: Path) -> tuple[float, str]:
 
 
 def main() -> None:
-    latencies = []
+    worst: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as folder:
-        for victim, how in CASES:
-            latency, line = measure(victim, how, Path(folder))
-            latencies.append(latency)
-            print(f"{how:4s} {victim:8s}: error line after {latency:.2f} s: {line[:110]}")
-    print(f"RESULT fault_report_latency_s={max(latencies):.2f}")
+        for label, batch_ticks in STEPPINGS:
+            for victim, how in CASES:
+                latency, line = measure(victim, how, Path(folder), batch_ticks)
+                worst[label] = max(worst.get(label, 0.0), latency)
+                print(
+                    f"{label:12s} {how:4s} {victim:8s}: error line after {latency:.2f} s: "
+                    f"{line[:100]}"
+                )
+    print("worst: " + ", ".join(f"{label} {seconds:.2f} s" for label, seconds in worst.items()))
+    print(f"RESULT fault_report_latency_s={max(worst.values()):.2f}")
 
 
 if __name__ == "__main__":
