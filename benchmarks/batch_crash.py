@@ -19,6 +19,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests" / "orchestrator"))
+
+from test_batches import MULTI_RATE  # noqa: E402
 
 from orchestrator.engine import ComponentFault, Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
@@ -32,9 +35,7 @@ TICK_NS = 10_000_000
 
 def scenario_text() -> str:
     """The tests' multi-rate chain (fast -> camera -> g -> fast, and g -> victim)."""
-    source = (ROOT / "tests" / "orchestrator" / "test_batches.py").read_text()
-    text = source.split('MULTI_RATE = """', 1)[1].split('"""', 1)[0]
-    return text.replace("VICTIM", f"{{crash_at: {CRASH_AT_S}}}").replace("TIMEOUT", "5.0")
+    return MULTI_RATE.replace("VICTIM", f"{{crash_at: {CRASH_AT_S}}}").replace("TIMEOUT", "5.0")
 
 
 def completed_ns(plan, out: Path, batch_ticks: int) -> int:
