@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import re
 import socket
+import threading
 import time
 from collections.abc import Sequence
 
@@ -208,3 +209,114 @@ def keep_published(store, key: str, sample: zenoh.Sample) -> None:
     ended = attachment_end(attachment)
     if ended is not None:
         store.end(key, ended, sample.payload.to_bytes().decode("utf-8", "replace"))
+
+
+#: samples one key's subscription holds until a step takes them; past it, zenoh's network
+#: thread waits for the consumer (back-pressure: nothing is dropped). A consumer drains a key
+#: whenever it takes one of its inputs, so it holds one consumer period of samples (plus the
+#: ticks a batch runs ahead): 4096 is 40 s of a 100 Hz output
+INPUT_CHANNEL_CAPACITY = 4096
+#: how often a take blocked in a channel checks its deadline [s]
+WAKE_PERIOD_S = 0.1
+
+
+class InputChannels:
+    """A consumer's subscriptions to its producers' output keys, read on the thread that
+    steps it. Zenoh's network thread queues each sample in its key's channel without running
+    Python; :meth:`take` moves the queued samples into ``store`` (a
+    :class:`components.samples.SampleStore`, by :func:`keep_published`) when a step asks for
+    a stamp, and waits in the channel itself (the GIL released) for one that has not come.
+    A Python callback per sample would wake a thread of its own for every sample and then the
+    waiting one: 1.09 x the single-cylinder loop's speed in batches on two cores without it
+    (README, "Where the closed loop's time goes").
+
+    A take blocked in the channel is woken by an empty sample this session puts on the key
+    for itself alone (:meth:`wake`; :func:`keep_published` leaves it out): at its deadline
+    (a watchdog thread looks every :data:`WAKE_PERIOD_S`) and when the key ends from another
+    thread (its producer gone, :meth:`components.samples.SampleStore.gone`). One thread takes
+    at a time (a component's main thread; a lock keeps it so)."""
+
+    def __init__(self, session: zenoh.Session, store, capacity: int = INPUT_CHANNEL_CAPACITY):
+        self.session = session
+        self.store = store
+        self.capacity = capacity
+        self._channels: dict[str, zenoh.Subscriber] = {}
+        self._taking = threading.Lock()
+        self._waiting: tuple[str, float] | None = None  # (key, deadline) of the blocked take
+        self._closed = threading.Event()
+        self._watchdog: threading.Thread | None = None
+
+    def subscribe(self, key: str) -> zenoh.Subscriber:
+        """Subscribe to ``key`` (the subscriber, for the caller to undeclare)."""
+        subscriber = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(self.capacity))
+        self._channels[key] = subscriber
+        return subscriber
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._channels
+
+    def drain(self, key: str) -> None:
+        """Move ``key``'s queued samples into the store."""
+        channel = self._channels[key]
+        while (sample := channel.try_recv()) is not None:
+            keep_published(self.store, key, sample)
+
+    def drain_all(self) -> None:
+        for key in self._channels:
+            self.drain(key)
+
+    def take(self, key: str, stamp: int, timeout_s: float) -> bytes:
+        """The bytes of ``key``'s sample at ``stamp`` [ns], waiting up to ``timeout_s`` for
+        it; the key's older samples stay (``forget_older=False``: a consumer forgets them
+        itself once a step has taken all its inputs). TimeoutError and
+        :class:`components.samples.SampleEnded` as for the store's ``take``."""
+        from components.samples import SampleEnded, sample_timeout
+
+        deadline = time.monotonic() + timeout_s
+        channel = self._channels[key]
+        with self._taking:
+            while True:
+                self.drain(key)
+                payload = self.store.poll(key, stamp, forget_older=False)
+                if payload is not None:
+                    return payload
+                if time.monotonic() >= deadline:
+                    raise sample_timeout(key, stamp, timeout_s)
+                self._waiting = (key, deadline)
+                self._start_watchdog()
+                try:
+                    sample = channel.recv()
+                except zenoh.ZError:  # the session closed under the wait
+                    raise SampleEnded(
+                        f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: "
+                        "the bus session is closed"
+                    ) from None
+                finally:
+                    self._waiting = None
+                keep_published(self.store, key, sample)
+
+    def wake(self, key: str) -> None:
+        """Wake a take blocked in ``key``'s channel (it looks at the store again)."""
+        if key in self._channels and not self._closed.is_set():
+            try:
+                self.session.put(key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+            except zenoh.ZError:  # the session is closing: the take ends with it
+                pass
+
+    def _start_watchdog(self) -> None:
+        if self._watchdog is None:
+            self._watchdog = threading.Thread(
+                target=self._watch, name="input-deadlines", daemon=True
+            )
+            self._watchdog.start()
+
+    def _watch(self) -> None:
+        while not self._closed.wait(WAKE_PERIOD_S):
+            waiting = self._waiting
+            if waiting is not None and time.monotonic() >= waiting[1]:
+                self.wake(waiting[0])
+
+    def close(self) -> None:
+        """Stop the watchdog (the subscribers are the caller's to undeclare)."""
+        self._closed.set()
+        self._channels.clear()

@@ -195,6 +195,8 @@ class DataPlane:
         self.name = name
         self.enabled = False
         self.store = SampleStore()
+        #: the input subscriptions, read on the main thread (:class:`bus.InputChannels`)
+        self.channels = bus.InputChannels(session, self.store)
         self.publishers: dict[str, zenoh.Publisher] = {}
         self.reply_outputs: set[str] = set()
         self.input_keys: dict[str, str] = {}  # input -> the key it is subscribed to
@@ -227,11 +229,7 @@ class DataPlane:
         self.input_keys = {source.input: source.key for source in request.input_sources}
         producers: dict[str, list[str]] = {}
         for key in sorted(set(self.input_keys.values())):
-            self._declared.append(
-                self.session.declare_subscriber(
-                    key, lambda sample, k=key: bus.keep_published(self.store, k, sample)
-                )
-            )
+            self._declared.append(self.channels.subscribe(key))
             producer = bus.output_component(self.run_id, key)
             if producer is not None:
                 producers.setdefault(producer, []).append(key)
@@ -261,6 +259,7 @@ class DataPlane:
             return
         for key in keys:
             self.store.gone(key, f"'{producer}' is gone")
+            self.channels.wake(key)  # a step waiting for one of its samples looks again
 
     def end_outputs(self, stamp: int, reason: str) -> None:
         """Tell the consumers that no output at or after ``stamp`` [ns] will come (the first
@@ -296,6 +295,8 @@ class DataPlane:
                 payload = port.payload
                 key = self.input_keys.get(port.name)
             if key is not None:
+                if not port.source and key in self.channels:  # what it queued meanwhile
+                    self.channels.drain(key)
                 oldest[key] = min(oldest.get(key, port.stamp_ns), port.stamp_ns)
             inputs[port.name] = Sample(variable, port.stamp_ns, payload=payload).array()
         for key, stamp in oldest.items():  # stamps only grow: the older ones are not needed
@@ -303,14 +304,19 @@ class DataPlane:
         return inputs
 
     def _take(self, key: str, stamp: int) -> bytes:
-        try:
-            return self.store.take(key, stamp, INPUT_WAIT_S, forget_older=False)
-        except TimeoutError:
-            pass
+        subscribed = key in self.channels
+        if subscribed:
+            try:
+                return self.channels.take(key, stamp, INPUT_WAIT_S)
+            except TimeoutError:
+                pass
         for reply in self.session.get(f"{key}/_cache?stamp={stamp}", timeout=INPUT_WAIT_S):
             if reply.ok is not None:
                 return reply.ok.payload.to_bytes()
-        return self.store.take(key, stamp, INPUT_DEADLINE_S - 2 * INPUT_WAIT_S, False)
+        left = INPUT_DEADLINE_S - 2 * INPUT_WAIT_S
+        if subscribed:
+            return self.channels.take(key, stamp, left)
+        return self.store.take(key, stamp, left, False)  # not subscribed: only an end comes
 
     def publish(self, samples: list[Sample], stamped: bool = True) -> None:
         """Put every output sample on its key, stamped (data plane: kept in the cache too).
@@ -347,6 +353,7 @@ class DataPlane:
         return ports
 
     def close(self) -> None:
+        self.channels.close()
         for declared in self._declared + list(self.publishers.values()):
             try:
                 declared.undeclare()

@@ -111,6 +111,13 @@ class SampleEnded(RuntimeError):
     """A sample that will not come: its producer failed before it or is gone."""
 
 
+def sample_timeout(key: str, stamp: int, timeout_s: float) -> TimeoutError:
+    """The error of a wait for ``key``'s sample at ``stamp`` [ns] that did not end in time."""
+    return TimeoutError(
+        f"the sample of {key} at t = {stamp / 1e9:.3f} s did not arrive within {timeout_s:g} s"
+    )
+
+
 class SampleStore:
     """Bytes of published samples by (key, stamp), filled by subscriber callbacks (any thread)
     and taken by whoever needs a named sample: a component its inputs, the recorder what it
@@ -136,28 +143,37 @@ class SampleStore:
         deadline = time.monotonic() + timeout_s
         with self._arrived:
             while True:
-                samples = self._samples.get(key)
-                if samples is not None and stamp in samples:
-                    payload = samples[stamp]
-                    if forget_older:
-                        for older in [s for s in samples if s < stamp]:
-                            del samples[older]
+                payload = self._find(key, stamp, forget_older)
+                if payload is not None:
                     return payload
-                reason = self._gone.get(key)
-                ended = self._ended.get(key)
-                if reason is None and ended is not None and stamp >= ended[0]:
-                    reason = ended[1]
-                if reason is not None:
-                    raise SampleEnded(
-                        f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: {reason}"
-                    )
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise TimeoutError(
-                        f"the sample of {key} at t = {stamp / 1e9:.3f} s did not arrive within "
-                        f"{timeout_s:g} s"
-                    )
+                    raise sample_timeout(key, stamp, timeout_s)
                 self._arrived.wait(left)
+
+    def poll(self, key: str, stamp: int, forget_older: bool = True) -> bytes | None:
+        """:meth:`take` without waiting: the bytes if the sample is here, else None
+        (:class:`SampleEnded` if it will not come)."""
+        with self._arrived:
+            return self._find(key, stamp, forget_older)
+
+    def _find(self, key: str, stamp: int, forget_older: bool) -> bytes | None:
+        samples = self._samples.get(key)
+        if samples is not None and stamp in samples:
+            payload = samples[stamp]
+            if forget_older:
+                for older in [s for s in samples if s < stamp]:
+                    del samples[older]
+            return payload
+        reason = self._gone.get(key)
+        ended = self._ended.get(key)
+        if reason is None and ended is not None and stamp >= ended[0]:
+            reason = ended[1]
+        if reason is not None:
+            raise SampleEnded(
+                f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: {reason}"
+            )
+        return None
 
     def end(self, key: str, from_stamp: int, reason: str) -> None:
         """No sample of ``key`` at or after ``from_stamp`` [ns] will come (its producer's step

@@ -14,7 +14,6 @@ import pytest
 
 from components import auth, bus, wire
 from components.examples.component import Counter
-from components.samples import SampleStore
 from orchestrator.engine import (
     DEFAULT_BATCH_TICKS,
     ComponentFault,
@@ -359,20 +358,28 @@ def test_a_carried_input_is_forgotten_by_the_consumers_subscription(tmp_path):
     orchestrator already has comes in the query, stamped, and the consumer forgets the older
     samples of its subscription, as for the ones it takes from the bus."""
     from components.runner import DataPlane
-    from components.samples import Sample
+    from components.samples import Sample, stamp_attachment
 
     description = Counter.describe()
-    plane = DataPlane.__new__(DataPlane)
-    plane.store = SampleStore()
-    plane.input_keys = {"increment": "hector/r/g/y"}
-    for stamp in range(0, 50_000_000, 10_000_000):
-        plane.store.put("hector/r/g/y", stamp, b"x")
-    sample = Sample(description.inputs["increment"], 30_000_000, array=np.array(2.0))
-    request = wire.StepRequest(t_ns=60_000_000, dt_ns=10_000_000)
-    request.inputs.add(name="increment", payload=sample.payload(), stamp_ns=30_000_000)
-    inputs = plane.inputs(request, description)
-    assert float(inputs["increment"]) == 2.0
-    assert sorted(plane.store._samples["hector/r/g/y"]) == [30_000_000, 40_000_000]
+    session = bus.open_session(listen=[f"tcp/127.0.0.1:{bus.free_loopback_port()}"])
+    try:
+        plane = DataPlane(session, "r", "counter")
+        setup = wire.SetupRequest(data_plane=True)
+        setup.input_sources.add(input="increment", key="hector/r/g/y")
+        plane.setup(setup, [])
+        for stamp in range(0, 30_000_000, 10_000_000):  # taken into the store before
+            plane.store.put("hector/r/g/y", stamp, b"x")
+        for stamp in range(30_000_000, 50_000_000, 10_000_000):  # still queued in the channel
+            session.put("hector/r/g/y", b"x", attachment=stamp_attachment(stamp))
+        sample = Sample(description.inputs["increment"], 30_000_000, array=np.array(2.0))
+        request = wire.StepRequest(t_ns=60_000_000, dt_ns=10_000_000)
+        request.inputs.add(name="increment", payload=sample.payload(), stamp_ns=30_000_000)
+        inputs = plane.inputs(request, description)
+        assert float(inputs["increment"]) == 2.0
+        assert sorted(plane.store._samples["hector/r/g/y"]) == [30_000_000, 40_000_000]
+        plane.close()
+    finally:
+        session.close()
 
 
 def test_hector_run_steps_in_batches_by_default_and_records_the_tick_by_tick_run(hector, tmp_path):

@@ -11,7 +11,7 @@ import pytest
 from components import bus, wire
 from components.examples.component import ImageSum, Signals
 from components.runner import ComponentHost, DataPlane
-from components.samples import Sample, SampleEnded, SampleStore
+from components.samples import Sample, SampleEnded, SampleStore, stamp_attachment
 from orchestrator.engine import Orchestrator, Published
 from orchestrator.graph import check
 from orchestrator.in_process import InProcessOrchestrator
@@ -95,6 +95,7 @@ def test_a_missed_publication_comes_from_the_producers_cache(two_sessions):
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline:  # the subscription is known to the producer by now
         producer.publish([Sample(image, 20_000_000, array=frames[20_000_000])])
+        consumer.channels.drain_all()  # what the subscription queued, into the store
         if len(consumer.store):
             break
         time.sleep(0.05)
@@ -173,6 +174,7 @@ def test_an_end_notice_leaves_the_samples_before_it_to_the_producers_cache(two_s
     while not consumer.store.ended(key) and time.monotonic() < deadline:
         producer.end_outputs(first, "'signals': its step at t = 0.020 s failed")
         time.sleep(0.05)
+        consumer.channels.drain_all()
     description = ImageSum.describe()
     step = wire.StepRequest(t_ns=20_000_000, dt_ns=10_000_000)
     step.inputs.add(name="image", schema=wire.RAW_IMAGE, source=key, stamp_ns=20_000_000)
@@ -214,6 +216,71 @@ def test_a_producer_is_gone_only_when_no_token_of_it_answers_and_back_when_one_d
         consumer.store.take(key, 10_000_000, timeout_s=0.05)
     consumer.close()
     token.undeclare()
+
+
+def test_a_take_waits_in_its_channel_and_names_a_sample_that_does_not_come(two_sessions):
+    """The consumer's subscription queues samples in zenoh's channel; a take moves them into
+    the store and waits in the channel for the one it needs; with nothing on the key, only
+    the watchdog ends the wait, at its deadline; the empty sample that wakes it is no
+    output."""
+    producer_session, consumer_session = two_sessions
+    key = bus.output_key("dp", "p", "y")
+    store = SampleStore()
+    channels = bus.InputChannels(consumer_session, store)
+    subscriber = channels.subscribe(key)
+    stop = threading.Event()
+
+    def publish_until_stopped():  # until the subscription is known to the producer
+        while not stop.is_set():
+            producer_session.put(key, b"ten", attachment=stamp_attachment(10_000_000))
+            time.sleep(0.05)
+
+    threading.Thread(target=publish_until_stopped, daemon=True).start()
+    try:
+        assert channels.take(key, 10_000_000, timeout_s=10.0) == b"ten"
+    finally:
+        stop.set()
+    time.sleep(0.2)  # the last publications are in
+    producer_session.put(key, b"twenty", attachment=stamp_attachment(20_000_000))
+    assert channels.take(key, 20_000_000, timeout_s=10.0) == b"twenty"
+    assert channels.take(key, 10_000_000, timeout_s=0.0) == b"ten"  # older ones stay
+    channels.drain_all()
+    held = len(store)
+    started = time.monotonic()
+    with pytest.raises(
+        TimeoutError,
+        match=r"the sample of hector/dp/p/y at t = 0\.030 s did not arrive within 0\.3 s",
+    ):
+        channels.take(key, 30_000_000, timeout_s=0.3)
+    waited = time.monotonic() - started
+    assert 0.3 <= waited < 0.3 + bus.WAKE_PERIOD_S + 1.0
+    channels.drain_all()
+    assert len(store) == held  # the watchdog's wake-up sample is not kept
+    channels.close()
+    subscriber.undeclare()
+
+
+def test_a_take_blocked_in_its_channel_ends_when_its_producer_goes(two_sessions):
+    """The producer's going is decided on another thread (the liveliness subscriber's):
+    :meth:`bus.InputChannels.wake` makes the blocked take look at the store again, which
+    ends it with the reason at once, not at its deadline."""
+    _, consumer_session = two_sessions
+    key = bus.output_key("dp", "p", "y")
+    store = SampleStore()
+    channels = bus.InputChannels(consumer_session, store)
+    subscriber = channels.subscribe(key)
+
+    def go():
+        store.gone(key, "'p' is gone")
+        channels.wake(key)
+
+    threading.Timer(0.2, go).start()
+    started = time.monotonic()
+    with pytest.raises(SampleEnded, match=r"at t = 0\.010 s will not come: 'p' is gone"):
+        channels.take(key, 10_000_000, timeout_s=20.0)
+    assert time.monotonic() - started < 5.0
+    channels.close()
+    subscriber.undeclare()
 
 
 IMAGES = """
