@@ -227,8 +227,8 @@ class InputChannels:
     :class:`components.samples.SampleStore`, by :func:`keep_published`) when a step asks for
     a stamp, and waits in the channel itself (the GIL released) for one that has not come.
     A Python callback per sample would wake a thread of its own for every sample and then the
-    waiting one: 1.09 x the single-cylinder loop's speed in batches on two cores without it
-    (README, "Where the closed loop's time goes").
+    waiting one: the single-cylinder loop in batches runs 1.06-1.18 x faster without (medians
+    of alternating pairs on two cores; README, "Inputs read on the stepping thread").
 
     A take blocked in the channel is woken by an empty sample this session puts on the key
     for itself alone (:meth:`wake`; :func:`keep_published` leaves it out): at its deadline
