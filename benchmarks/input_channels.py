@@ -6,7 +6,7 @@ Two processes play a producer-consumer ping-pong the way two components exchange
 batch (dynamics' joint angles, walknet's targets): each publishes its sample at stamp k (a
 200 B payload, stamped in the attachment) and then takes the other's sample at stamp k from
 its subscription. The round trip and each side's CPU time per round trip are measured for
-both ways of taking, in alternating rounds (the VM's speed drifts).
+both ways of taking, in rounds ordered A B B A A B ... (the VM's speed drifts).
 
     python benchmarks/input_channels.py  # last line: RESULT input_channels_over_callback_round_trip=<ratio>
 """
@@ -30,7 +30,7 @@ from components import bus  # noqa: E402
 from components.samples import SampleStore, stamp_attachment  # noqa: E402
 
 MODES = ("callback", "channels")
-ROUNDS = 5  # per mode, alternating
+ROUNDS = 5  # per mode
 TRIPS = 2000  # round trips per round
 WARMUP = 200
 PAYLOAD = bytes(200)
@@ -62,9 +62,7 @@ class Taker:
             return self.channels.take(self.key, stamp, timeout_s)
         return self.store.take(self.key, stamp, timeout_s, forget_older=False)
 
-    def forget_before(self, stamp: int) -> None:
-        if self.channels is not None:
-            self.channels.drain(self.key)
+    def forget_before(self, stamp: int) -> None:  # the take emptied the channel up to stamp
         self.store.forget_before(self.key, stamp)
 
     def close(self) -> None:
@@ -137,7 +135,7 @@ def main() -> None:
         if child.stdout.readline().strip() != "ready":
             raise RuntimeError("the second process did not start")
         for index in range(ROUNDS * len(MODES)):
-            mode = MODES[index % len(MODES)]
+            mode = MODES[(index + index // 2) % 2]  # A B B A A B ...: drift cancels
             child.stdin.write(f"{mode} {index}\n")
             child.stdin.flush()
             wall, cpu = play(session, mode, f"bench/a/{index}", f"bench/b/{index}", True)
@@ -152,7 +150,7 @@ def main() -> None:
         session.close()
     print(
         f"machine: {os.cpu_count()} cores; {TRIPS} round trips of a {len(PAYLOAD)} B stamped "
-        f"sample per round, {ROUNDS} rounds per mode, alternating"
+        f"sample per round, {ROUNDS} rounds per mode, A B B A ..."
     )
     medians = {}
     for mode in MODES:

@@ -195,10 +195,12 @@ def unreachable(connect: Sequence[str], timeout_s: float, config_file: str | Non
 
 
 def keep_published(store, key: str, sample: zenoh.Sample) -> None:
-    """Subscriber callback of the data plane: put a published sample's bytes into ``store``
-    (a :class:`components.samples.SampleStore`) under its stamp, read from the attachment; an
-    end notice (the producer's step failed) ends the key from its stamp; a sample with
-    neither is not a run's output and is left out."""
+    """A data-plane sample into ``store`` (a :class:`components.samples.SampleStore`): a
+    published sample's bytes under its stamp, read from the attachment; an end notice (the
+    producer's step failed) ends the key from its stamp; a sample with neither (the empty one
+    :meth:`InputChannels.wake` puts) is not a run's output and is left out. The orchestrator's
+    recorder subscriptions call it as their callback, a component's :class:`InputChannels`
+    on the thread that empties the channel."""
     from components.samples import attachment_end, attachment_stamp
 
     attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
@@ -211,12 +213,15 @@ def keep_published(store, key: str, sample: zenoh.Sample) -> None:
         store.end(key, ended, sample.payload.to_bytes().decode("utf-8", "replace"))
 
 
-#: samples one key's subscription holds until a step takes them; past it, zenoh's network
-#: thread waits for the consumer (back-pressure: nothing is dropped). A consumer drains a key
-#: whenever it takes one of its inputs, so it holds one consumer period of samples (plus the
-#: ticks a batch runs ahead): 4096 is 40 s of a 100 Hz output
+#: samples one key's channel holds; past it, Zenoh's network thread waits until the channel
+#: has room (back-pressure: nothing is dropped, but the link from that producer stalls
+#: meanwhile, for every key). A take empties its key's channel, and the watchdog empties
+#: every channel no take is using every :data:`WAKE_PERIOD_S`, so a channel holds at most
+#: what arrives in that time, or while its consumer waits for another key: 4096 is 0.4 s of
+#: a 10 kHz output
 INPUT_CHANNEL_CAPACITY = 4096
-#: how often a take blocked in a channel checks its deadline [s]
+#: how often the watchdog empties the idle channels and looks at the blocked takes'
+#: deadlines [s]
 WAKE_PERIOD_S = 0.1
 
 
@@ -227,29 +232,42 @@ class InputChannels:
     :class:`components.samples.SampleStore`, by :func:`keep_published`) when a step asks for
     a stamp, and waits in the channel itself (the GIL released) for one that has not come.
     A Python callback per sample would wake a thread of its own for every sample and then the
-    waiting one: the single-cylinder loop in batches runs 1.06-1.18 x faster without (medians
-    of alternating pairs on two cores; README, "Inputs read on the stepping thread").
+    waiting one: the single-cylinder loop in batches runs about 1.1 x faster without (the
+    median of 12 alternating pairs on two cores; README, "Inputs read on the stepping
+    thread").
 
-    A take blocked in the channel is woken by an empty sample this session puts on the key
-    for itself alone (:meth:`wake`; :func:`keep_published` leaves it out): at its deadline
-    (a watchdog thread looks every :data:`WAKE_PERIOD_S`) and when the key ends from another
-    thread (its producer gone, :meth:`components.samples.SampleStore.gone`). One thread takes
-    at a time (a component's main thread; a lock keeps it so)."""
+    A watchdog thread, every :data:`WAKE_PERIOD_S`, empties the channels no take is using
+    (a consumer that steps less often than its producer publishes, or waits for another key,
+    never lets a channel fill) and wakes a blocked take whose deadline has passed. A take
+    blocked in its channel is woken by an empty sample this session puts on the key for
+    itself alone (:meth:`wake`; :func:`keep_published` leaves it out): at its deadline, and
+    when the key ends from another thread (its producer gone,
+    :meth:`components.samples.SampleStore.gone`). Each channel is read by one thread at a
+    time (its lock)."""
 
     def __init__(self, session: zenoh.Session, store, capacity: int = INPUT_CHANNEL_CAPACITY):
         self.session = session
         self.store = store
         self.capacity = capacity
         self._channels: dict[str, zenoh.Subscriber] = {}
-        self._taking = threading.Lock()
-        self._waiting: tuple[str, float] | None = None  # (key, deadline) of the blocked take
+        self._locks: dict[str, threading.Lock] = {}  # key -> held while its channel is read
+        self._waiting: dict[str, float] = {}  # key -> deadline of the take blocked on it
         self._closed = threading.Event()
         self._watchdog: threading.Thread | None = None
 
     def subscribe(self, key: str) -> zenoh.Subscriber:
-        """Subscribe to ``key`` (the subscriber, for the caller to undeclare)."""
+        """Subscribe to ``key`` (the subscriber, for the caller to undeclare; the same one
+        again for a key subscribed to before)."""
+        if key in self._channels:
+            return self._channels[key]
         subscriber = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(self.capacity))
+        self._locks[key] = threading.Lock()
         self._channels[key] = subscriber
+        if self._watchdog is None:
+            self._watchdog = threading.Thread(
+                target=self._watch, name="input-channels", daemon=True
+            )
+            self._watchdog.start()
         return subscriber
 
     def __contains__(self, key: str) -> bool:
@@ -257,13 +275,17 @@ class InputChannels:
 
     def drain(self, key: str) -> None:
         """Move ``key``'s queued samples into the store."""
+        with self._locks[key]:
+            self._drain(key)
+
+    def drain_all(self) -> None:
+        for key in list(self._channels):
+            self.drain(key)
+
+    def _drain(self, key: str) -> None:  # with the key's lock held
         channel = self._channels[key]
         while (sample := channel.try_recv()) is not None:
             keep_published(self.store, key, sample)
-
-    def drain_all(self) -> None:
-        for key in self._channels:
-            self.drain(key)
 
     def take(self, key: str, stamp: int, timeout_s: float) -> bytes:
         """The bytes of ``key``'s sample at ``stamp`` [ns], waiting up to ``timeout_s`` for
@@ -274,16 +296,15 @@ class InputChannels:
 
         deadline = time.monotonic() + timeout_s
         channel = self._channels[key]
-        with self._taking:
+        with self._locks[key]:
             while True:
-                self.drain(key)
+                self._drain(key)
                 payload = self.store.poll(key, stamp, forget_older=False)
                 if payload is not None:
                     return payload
                 if time.monotonic() >= deadline:
                     raise sample_timeout(key, stamp, timeout_s)
-                self._waiting = (key, deadline)
-                self._start_watchdog()
+                self._waiting[key] = deadline
                 try:
                     sample = channel.recv()
                 except zenoh.ZError:  # the session closed under the wait
@@ -292,7 +313,7 @@ class InputChannels:
                         "the bus session is closed"
                     ) from None
                 finally:
-                    self._waiting = None
+                    self._waiting.pop(key, None)
                 keep_published(self.store, key, sample)
 
     def wake(self, key: str) -> None:
@@ -303,20 +324,27 @@ class InputChannels:
             except zenoh.ZError:  # the session is closing: the take ends with it
                 pass
 
-    def _start_watchdog(self) -> None:
-        if self._watchdog is None:
-            self._watchdog = threading.Thread(
-                target=self._watch, name="input-deadlines", daemon=True
-            )
-            self._watchdog.start()
-
     def _watch(self) -> None:
         while not self._closed.wait(WAKE_PERIOD_S):
-            waiting = self._waiting
-            if waiting is not None and time.monotonic() >= waiting[1]:
-                self.wake(waiting[0])
+            try:
+                now = time.monotonic()
+                for key, deadline in list(self._waiting.items()):
+                    if now >= deadline:
+                        self.wake(key)
+                for key, lock in list(self._locks.items()):
+                    if lock.acquire(blocking=False):  # not being read: empty it
+                        try:
+                            if key in self._channels:
+                                self._drain(key)
+                        finally:
+                            lock.release()
+            except zenoh.ZError:  # the session closed: nothing more will come
+                return
 
     def close(self) -> None:
         """Stop the watchdog (the subscribers are the caller's to undeclare)."""
         self._closed.set()
+        if self._watchdog is not None and self._watchdog is not threading.current_thread():
+            self._watchdog.join(timeout=2 * WAKE_PERIOD_S + 1.0)
         self._channels.clear()
+        self._locks.clear()

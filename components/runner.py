@@ -259,7 +259,8 @@ class DataPlane:
             return
         for key in keys:
             self.store.gone(key, f"'{producer}' is gone")
-            self.channels.wake(key)  # a step waiting for one of its samples looks again
+        for key in keys:  # a step waiting for one of its samples looks again
+            self.channels.wake(key)
 
     def end_outputs(self, stamp: int, reason: str) -> None:
         """Tell the consumers that no output at or after ``stamp`` [ns] will come (the first
@@ -316,7 +317,9 @@ class DataPlane:
         left = INPUT_DEADLINE_S - 2 * INPUT_WAIT_S
         if subscribed:
             return self.channels.take(key, stamp, left)
-        return self.store.take(key, stamp, left, False)  # not subscribed: only an end comes
+        # not subscribed (the orchestrator named a key it did not give at set-up): no sample
+        # will come; the wait ends at the deadline as for one that did not arrive
+        return self.store.take(key, stamp, left, False)
 
     def publish(self, samples: list[Sample], stamped: bool = True) -> None:
         """Put every output sample on its key, stamped (data plane: kept in the cache too).

@@ -119,9 +119,9 @@ def sample_timeout(key: str, stamp: int, timeout_s: float) -> TimeoutError:
 
 
 class SampleStore:
-    """Bytes of published samples by (key, stamp), filled by subscriber callbacks (any thread)
-    and taken by whoever needs a named sample: a component its inputs, the recorder what it
-    records. :meth:`take` waits (bounded) for a sample that has not arrived yet, and no longer
+    """Bytes of published samples by (key, stamp), filled from the subscriptions (any thread:
+    the recorder's callbacks, a component's :class:`components.bus.InputChannels`) and taken
+    by whoever needs a named sample: a component its inputs, the recorder what it records. :meth:`take` waits (bounded) for a sample that has not arrived yet, and no longer
     than until the key is ended (:meth:`end`, :meth:`gone`)."""
 
     def __init__(self) -> None:

@@ -367,9 +367,9 @@ def test_a_carried_input_is_forgotten_by_the_consumers_subscription(tmp_path):
         setup = wire.SetupRequest(data_plane=True)
         setup.input_sources.add(input="increment", key="hector/r/g/y")
         plane.setup(setup, [])
-        for stamp in range(0, 30_000_000, 10_000_000):  # taken into the store before
+        for stamp in range(0, 20_000_000, 10_000_000):  # taken into the store before
             plane.store.put("hector/r/g/y", stamp, b"x")
-        for stamp in range(30_000_000, 50_000_000, 10_000_000):  # still queued in the channel
+        for stamp in range(20_000_000, 50_000_000, 10_000_000):  # still queued in the channel
             session.put("hector/r/g/y", b"x", attachment=stamp_attachment(stamp))
         sample = Sample(description.inputs["increment"], 30_000_000, array=np.array(2.0))
         request = wire.StepRequest(t_ns=60_000_000, dt_ns=10_000_000)

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
 from components import bus, wire
 from components.examples.component import ImageSum, Signals
@@ -218,11 +219,11 @@ def test_a_producer_is_gone_only_when_no_token_of_it_answers_and_back_when_one_d
     token.undeclare()
 
 
+@pytest.mark.timeout(60)
 def test_a_take_waits_in_its_channel_and_names_a_sample_that_does_not_come(two_sessions):
     """The consumer's subscription queues samples in zenoh's channel; a take moves them into
     the store and waits in the channel for the one it needs; with nothing on the key, only
-    the watchdog ends the wait, at its deadline; the empty sample that wakes it is no
-    output."""
+    the watchdog ends the wait, at its deadline."""
     producer_session, consumer_session = two_sessions
     key = bus.output_key("dp", "p", "y")
     store = SampleStore()
@@ -244,8 +245,6 @@ def test_a_take_waits_in_its_channel_and_names_a_sample_that_does_not_come(two_s
     producer_session.put(key, b"twenty", attachment=stamp_attachment(20_000_000))
     assert channels.take(key, 20_000_000, timeout_s=10.0) == b"twenty"
     assert channels.take(key, 10_000_000, timeout_s=0.0) == b"ten"  # older ones stay
-    channels.drain_all()
-    held = len(store)
     started = time.monotonic()
     with pytest.raises(
         TimeoutError,
@@ -254,16 +253,16 @@ def test_a_take_waits_in_its_channel_and_names_a_sample_that_does_not_come(two_s
         channels.take(key, 30_000_000, timeout_s=0.3)
     waited = time.monotonic() - started
     assert 0.3 <= waited < 0.3 + bus.WAKE_PERIOD_S + 1.0
-    channels.drain_all()
-    assert len(store) == held  # the watchdog's wake-up sample is not kept
     channels.close()
     subscriber.undeclare()
 
 
+@pytest.mark.timeout(60)
 def test_a_take_blocked_in_its_channel_ends_when_its_producer_goes(two_sessions):
     """The producer's going is decided on another thread (the liveliness subscriber's):
     :meth:`bus.InputChannels.wake` makes the blocked take look at the store again, which
-    ends it with the reason at once, not at its deadline."""
+    ends it with the reason at once, not at its deadline; so does the consumer's own check
+    that no token of the producer answers (:meth:`DataPlane._end_if_gone`)."""
     _, consumer_session = two_sessions
     key = bus.output_key("dp", "p", "y")
     store = SampleStore()
@@ -281,6 +280,63 @@ def test_a_take_blocked_in_its_channel_ends_when_its_producer_goes(two_sessions)
     assert time.monotonic() - started < 5.0
     channels.close()
     subscriber.undeclare()
+
+    consumer = DataPlane(consumer_session, "dp", "c")
+    request = wire.SetupRequest(data_plane=True)
+    request.input_sources.add(input="image", key=bus.output_key("dp", "q", "image"))
+    consumer.setup(request, ["total"])
+    key = bus.output_key("dp", "q", "image")  # no token of 'q' answers: it is gone
+    threading.Timer(0.2, consumer._end_if_gone, ("q", (key,))).start()
+    started = time.monotonic()
+    with pytest.raises(SampleEnded, match=r"will not come: 'q' is gone"):
+        consumer.channels.take(key, 10_000_000, timeout_s=20.0)
+    assert time.monotonic() - started < 10.0  # the liveliness get's 2 s, not the 20 s
+    consumer.close()
+
+
+@pytest.mark.timeout(60)
+def test_a_channel_no_step_reads_is_emptied_and_does_not_hold_up_the_link(two_sessions):
+    """A consumer that does not take one key (it steps less often than its producer
+    publishes, or waits for another key) never lets that key's channel fill: the watchdog
+    empties it into the store, nothing is dropped, and the producer's other key still comes
+    through (a full channel would stall the whole link from that producer)."""
+    producer_session, consumer_session = two_sessions
+    fast, slow = bus.output_key("dp", "p", "fast"), bus.output_key("dp", "p", "slow")
+    store = SampleStore()
+    channels = bus.InputChannels(consumer_session, store, capacity=8)
+    subscribers = [channels.subscribe(fast), channels.subscribe(slow)]
+    publishers = {
+        key: producer_session.declare_publisher(
+            key, congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        for key in (fast, slow)
+    }
+    deadline = time.monotonic() + 10.0
+    while not len(store):  # until the subscriptions are known to the producer
+        publishers[fast].put(b"first", attachment=stamp_attachment(0))
+        time.sleep(0.05)
+        channels.drain_all()
+        assert time.monotonic() < deadline, "the subscription never came through"
+    published = list(range(10_000_000, 2_010_000_000, 10_000_000))  # 200, 25 x the channel
+    done = threading.Event()
+
+    def publish():
+        for stamp in published:
+            publishers[fast].put(b"f", attachment=stamp_attachment(stamp))
+        publishers[slow].put(b"s", attachment=stamp_attachment(10_000_000))
+        done.set()
+
+    threading.Thread(target=publish, daemon=True).start()
+    assert channels.take(slow, 10_000_000, timeout_s=10.0) == b"s"  # fast is never taken
+    assert done.wait(10.0)
+    deadline = time.monotonic() + 5.0
+    while store.poll(fast, published[-1], forget_older=False) is None:
+        assert time.monotonic() < deadline, "the fast key's last sample did not come"
+        time.sleep(0.05)
+    assert all(store.poll(fast, stamp, forget_older=False) == b"f" for stamp in published)
+    channels.close()
+    for subscriber in subscribers:
+        subscriber.undeclare()
 
 
 IMAGES = """
