@@ -11,7 +11,11 @@ summary are left out and printed separately). Each process's CPU seconds during 
 by thread kind (Python, Zenoh's runtimes, llvmpipe), from /proc. In-process: the wall seconds
 inside each component's calls (with the pipeline the renderer's draw calls run on the
 driver's threads between its two halves, which are not counted). All four runs must record
-the same messages (checked). In-process, each component's in-loop cost per simulated second
+the same messages (checked). The VM this runs on changes speed by up to 2 x within minutes, so a
+ratio of two runs a minute apart says little: the bus in batches and the in-process pipeline
+are run ``PAIRS`` times, each pair back to back in the order A B, B A, ..., and the RESULTs of
+those two executions are the medians (each pair's own ratio for ``bus_over_in_process``).
+In-process, each component's in-loop cost per simulated second
 is split into its model's own ``step`` and the adapter around it (outputs checked and made
 samples), and set against the same model stepped without the loop on the same inputs, alone
 and interleaved with the others (:func:`standalone_on_loop_inputs`).
@@ -20,12 +24,17 @@ and interleaved with the others (:func:`standalone_on_loop_inputs`).
         closed_loop_real_time_factor (the bus as hector run steps it), in_loop_over_standalone_worst,
         in_loop_over_interleaved_worst, in_process_pipeline_over_serial, in_process_real_time_factor,
         bus_batched_over_tick_by_tick, bus_tick_by_tick_over_in_process, bus_over_in_process
+        (the tick-by-tick, serial and standalone figures from one run each, set against the
+        first pair's runs)
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import resource
+import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -46,6 +55,8 @@ from orchestrator.recording import read_messages  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 
 SIM_SECONDS = 12.0
+#: runs of the bus in batches and of the in-process pipeline, back to back in pairs
+PAIRS = 3
 BATCH_TICKS = DEFAULT_BATCH_TICKS  # the bus as `hector run` steps it: ticks per query
 SCENARIO = ROOT / "scenarios" / "single_cylinder.yaml"
 RUNS_WITHOUT_LOOP = ("alone", "alone_cpu", "interleaved", "interleaved_cpu")
@@ -179,10 +190,10 @@ def run(
 
 
 def report(name: str, result: dict) -> float:
-    factor = result["sim_s"] / result["loop_s"]
+    real_time = factor(result)
     print(
         f"{name}: {result['sim_s']:g} s simulated ({result['outcome']}) in {result['loop_s']:.2f} s"
-        f" of loop wall time = {factor:.2f} x real time (start-up {result['startup_s']:.1f} s)"
+        f" of loop wall time = {real_time:.2f} x real time (start-up {result['startup_s']:.1f} s)"
     )
     total = sum(result["cpu"].values())
     shares = ", ".join(
@@ -237,7 +248,20 @@ def report(name: str, result: dict) -> float:
             "    (CPU: in the loop the calling thread's, alone and interleaved the whole "
             "process's: OpenCV's remap and llvmpipe's rasteriser run on threads of their own)"
         )
-    return factor
+    return real_time
+
+
+def recording_digest(path: Path) -> str:
+    """A digest of a recording's messages (topic, schema, log time, bytes), in log-time order."""
+    digest = hashlib.sha256()
+    for topic, schema, log_time, data in read_messages(path):
+        digest.update(f"{topic}\0{schema}\0{log_time}\0{len(data)}\0".encode())
+        digest.update(data)
+    return digest.hexdigest()
+
+
+def factor(result: dict) -> float:
+    return result["sim_s"] / result["loop_s"]
 
 
 def worst_in_loop_over(result: dict, baseline: str) -> float:
@@ -248,28 +272,50 @@ def worst_in_loop_over(result: dict, baseline: str) -> float:
 
 
 def main() -> None:
+    digests = {}
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
+
+        def run_and_digest(name: str, *args, **kwargs) -> dict:
+            result = run(*args, out / name, **kwargs)
+            digests[name] = recording_digest(out / name / "recording.mcap")
+            shutil.rmtree(out / name)
+            return result
+
         # in-process first: a bus run's processes and threads may still be winding down
         # after it, and would slow whatever runs next
-        serial = run("in_process", out / "serial", pipeline=False, capture=True)
-        local = run("in_process", out / "local")
-        bus = run("bus", out / "bus")  # tick by tick
-        batched = run("bus", out / "batched", batch_ticks=BATCH_TICKS)
-        recorded = [
-            list(read_messages(out / name / "recording.mcap"))
-            for name in ("bus", "batched", "local", "serial")
-        ]
-        same = all(r == recorded[0] for r in recorded[1:])
+        serial = run_and_digest("serial", "in_process", pipeline=False, capture=True)
+        local = run_and_digest("local", "in_process")
+        bus = run_and_digest("bus", "bus")  # tick by tick
+        batched = run_and_digest("batched", "bus", batch_ticks=BATCH_TICKS)
+        pairs = [(batched, local)]
+        for k in range(1, PAIRS):  # B A, then A B, ...: the VM's drift falls on both
+            order = ("bus", "in_process") if k % 2 else ("in_process", "bus")
+            runs = {}
+            for execution in order:
+                options = {"batch_ticks": BATCH_TICKS} if execution == "bus" else {}
+                runs[execution] = run_and_digest(f"{execution}_{k}", execution, **options)
+            pairs.append((runs["bus"], runs["in_process"]))
+    same = len(set(digests.values())) == 1
     print(f"machine: {os.cpu_count()} cores; scenario {SCENARIO.name}, default record settings")
     bus_factor = report("bus, tick by tick (--batch-ticks 1)", bus)
-    batched_factor = report(f"bus, batches of {BATCH_TICKS} ticks (hector run's default)", batched)
-    local_factor = report("in-process (pipeline, the default)", local)
+    report(f"bus, batches of {BATCH_TICKS} ticks (hector run's default)", batched)
+    report("in-process (pipeline, the default)", local)
     serial_factor = report("in-process serial (--no-pipeline, the baseline)", serial)
+    for k, (bus_run, local_run) in enumerate(pairs, 1):
+        print(
+            f"pair {k}: bus in batches {factor(bus_run):.2f} x real time, in-process pipeline "
+            f"{factor(local_run):.2f} x; bus / in-process {factor(bus_run) / factor(local_run):.2f}"
+        )
+    batched_factor = statistics.median(factor(b) for b, _ in pairs)
+    local_factor = statistics.median(factor(p) for _, p in pairs)
+    bus_over_local = statistics.median(factor(b) / factor(p) for b, p in pairs)
     print(
-        f"in-process / bus speed: {local_factor / batched_factor:.2f}; pipeline / serial: "
-        f"{local_factor / serial_factor:.2f}; bus batched / tick by tick: "
-        f"{batched_factor / bus_factor:.2f}; same messages in all four: {same}"
+        f"medians of the {len(pairs)} pairs: bus in batches {batched_factor:.2f}, in-process "
+        f"{local_factor:.2f}, bus / in-process {bus_over_local:.2f}; pipeline / serial: "
+        f"{factor(local) / serial_factor:.2f}; bus batched / tick by tick: "
+        f"{factor(batched) / bus_factor:.2f} (first pair); same messages in all "
+        f"{len(digests)} runs: {same}"
     )
     if not same:
         raise SystemExit("the runs recorded different messages")
@@ -282,11 +328,11 @@ def main() -> None:
     print(f"RESULT closed_loop_real_time_factor={batched_factor:.2f}")
     print(f"RESULT in_loop_over_standalone_worst={worst_in_loop_over(serial, 'alone'):.2f}")
     print(f"RESULT in_loop_over_interleaved_worst={worst_in_loop_over(serial, 'interleaved'):.2f}")
-    print(f"RESULT in_process_pipeline_over_serial={local_factor / serial_factor:.2f}")
+    print(f"RESULT in_process_pipeline_over_serial={factor(local) / serial_factor:.2f}")
     print(f"RESULT in_process_real_time_factor={local_factor:.2f}")
-    print(f"RESULT bus_batched_over_tick_by_tick={batched_factor / bus_factor:.2f}")
-    print(f"RESULT bus_tick_by_tick_over_in_process={bus_factor / local_factor:.2f}")
-    print(f"RESULT bus_over_in_process={batched_factor / local_factor:.2f}")
+    print(f"RESULT bus_batched_over_tick_by_tick={factor(batched) / bus_factor:.2f}")
+    print(f"RESULT bus_tick_by_tick_over_in_process={bus_factor / factor(local):.2f}")
+    print(f"RESULT bus_over_in_process={bus_over_local:.2f}")
 
 
 if __name__ == "__main__":
