@@ -10,12 +10,13 @@ The real-time factor is simulated time / wall time of the stepping loop (start-u
 summary are left out and printed separately). Each process's CPU seconds during the loop,
 by thread kind (Python, Zenoh's runtimes, llvmpipe), from /proc. In-process: the wall seconds
 inside each component's calls (with the pipeline the renderer's draw calls run on the
-driver's threads between its two halves, which are not counted). All four runs must record
-the same messages (checked). The VM this runs on changes speed by up to 2 x within minutes, so a
-ratio of two runs a minute apart says little: the bus in batches and the in-process pipeline
-are run ``PAIRS`` times, each pair back to back in the order A B, B A, ..., and the RESULTs of
-those two executions are the medians (each pair's own ratio for ``bus_over_in_process``).
-In-process, each component's in-loop cost per simulated second
+driver's threads between its two halves, which are not counted). Every run must record the
+same messages (checked by digest). The VM this runs on changes speed by up to 2 x within
+minutes, so a ratio of two runs a minute apart says little: the bus in batches and the
+in-process pipeline run ``PAIRS`` times in all, each pair back to back (the first pair in the
+sequence above, then B A, A B, ...), and the RESULTs of those two executions are medians
+(``bus_over_in_process`` the median of the pairs' own ratios). In-process, each component's
+in-loop cost per simulated second
 is split into its model's own ``step`` and the adapter around it (outputs checked and made
 samples), and set against the same model stepped without the loop on the same inputs, alone
 and interleaved with the others (:func:`standalone_on_loop_inputs`).
