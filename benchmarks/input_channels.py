@@ -111,9 +111,7 @@ def answer(port: int) -> None:
         print("ready", flush=True)
         for line in sys.stdin:
             mode, round_index = line.split()
-            wall, cpu = play(
-                session, mode, f"bench/b/{round_index}", f"bench/a/{round_index}", False
-            )
+            _, cpu = play(session, mode, f"bench/b/{round_index}", f"bench/a/{round_index}", False)
             print(f"{cpu}", flush=True)
     finally:
         session.close()

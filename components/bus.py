@@ -292,7 +292,7 @@ class InputChannels:
         it; the key's older samples stay (``forget_older=False``: a consumer forgets them
         itself once a step has taken all its inputs). TimeoutError and
         :class:`components.samples.SampleEnded` as for the store's ``take``."""
-        from components.samples import SampleEnded, sample_timeout
+        from components.samples import sample_ended, sample_timeout
 
         deadline = time.monotonic() + timeout_s
         channel = self._channels[key]
@@ -308,10 +308,7 @@ class InputChannels:
                 try:
                     sample = channel.recv()
                 except zenoh.ZError:  # the session closed under the wait
-                    raise SampleEnded(
-                        f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: "
-                        "the bus session is closed"
-                    ) from None
+                    raise sample_ended(key, stamp, "the bus session is closed") from None
                 finally:
                     self._waiting.pop(key, None)
                 keep_published(self.store, key, sample)

@@ -111,6 +111,11 @@ class SampleEnded(RuntimeError):
     """A sample that will not come: its producer failed before it or is gone."""
 
 
+def sample_ended(key: str, stamp: int, reason: str) -> SampleEnded:
+    """The error of a wait for ``key``'s sample at ``stamp`` [ns] that will not come."""
+    return SampleEnded(f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: {reason}")
+
+
 def sample_timeout(key: str, stamp: int, timeout_s: float) -> TimeoutError:
     """The error of a wait for ``key``'s sample at ``stamp`` [ns] that did not end in time."""
     return TimeoutError(
@@ -121,8 +126,9 @@ def sample_timeout(key: str, stamp: int, timeout_s: float) -> TimeoutError:
 class SampleStore:
     """Bytes of published samples by (key, stamp), filled from the subscriptions (any thread:
     the recorder's callbacks, a component's :class:`components.bus.InputChannels`) and taken
-    by whoever needs a named sample: a component its inputs, the recorder what it records. :meth:`take` waits (bounded) for a sample that has not arrived yet, and no longer
-    than until the key is ended (:meth:`end`, :meth:`gone`)."""
+    by whoever needs a named sample: a component its inputs, the recorder what it records.
+    :meth:`take` waits (bounded) for a sample that has not arrived yet, and no longer than
+    until the key is ended (:meth:`end`, :meth:`gone`)."""
 
     def __init__(self) -> None:
         self._samples: dict[str, dict[int, bytes]] = {}
@@ -170,9 +176,7 @@ class SampleStore:
         if reason is None and ended is not None and stamp >= ended[0]:
             reason = ended[1]
         if reason is not None:
-            raise SampleEnded(
-                f"the sample of {key} at t = {stamp / 1e9:.3f} s will not come: {reason}"
-            )
+            raise sample_ended(key, stamp, reason)
         return None
 
     def end(self, key: str, from_stamp: int, reason: str) -> None:
