@@ -171,10 +171,14 @@ class SampleStore:
                 for older in [s for s in samples if s < stamp]:
                     del samples[older]
             return payload
-        reason = self._gone.get(key)
+        # a failed step's end notice names the reason for the stamps it covers, also once its
+        # producer has gone (which follows it; which of the two a consumer sees first depends
+        # on when it empties its channel); earlier stamps end with the producer's going
         ended = self._ended.get(key)
-        if reason is None and ended is not None and stamp >= ended[0]:
+        if ended is not None and stamp >= ended[0]:
             reason = ended[1]
+        else:
+            reason = self._gone.get(key)
         if reason is not None:
             raise sample_ended(key, stamp, reason)
         return None

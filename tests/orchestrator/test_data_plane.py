@@ -63,6 +63,23 @@ def test_an_ended_key_fails_a_waiting_take_at_once_and_still_gives_what_arrived(
         store.take("k", 20, 0.01)
 
 
+def test_a_failed_step_is_the_reason_for_its_samples_when_its_producer_has_gone_too():
+    """A producer whose step fails sends its end notice and then exits; a consumer may learn
+    of its going before it has taken the end notice from its channel. For the stamps the
+    notice covers, the failed step is the reason given, whichever came first; for earlier
+    ones, the producer's going."""
+    end_first, gone_first = SampleStore(), SampleStore()
+    end_first.end("k", 20, "'p': its step at t = 0.000 s failed")
+    end_first.gone("k", "'p' is gone")
+    gone_first.gone("k", "'p' is gone")
+    gone_first.end("k", 20, "'p': its step at t = 0.000 s failed")
+    for store in (end_first, gone_first):
+        with pytest.raises(SampleEnded, match=r"at t = 0\.000 s will not come: 'p': its step"):
+            store.take("k", 20, 0.01)
+        with pytest.raises(SampleEnded, match="will not come: 'p' is gone"):
+            store.take("k", 10, 0.01)
+
+
 @pytest.fixture
 def two_sessions():
     port = bus.free_loopback_port()
