@@ -125,7 +125,10 @@ class LockstepEngine:
         (self.out_dir / "logs").mkdir(exist_ok=True)
         if self.record:
             self.recorder = Recorder(
-                self.out_dir / "recording.mcap", self.plan.descriptions, set(self._recorded)
+                self.out_dir / "recording.mcap",
+                self.plan.descriptions,
+                set(self._recorded),
+                zstd_level=self.scenario.record.zstd_level,
             )
             self._record_metadata()
 

@@ -9,7 +9,10 @@ Foxglove opens the file as it is.
 
 Writing (encoding a sample that came as an array, and zstd compression) happens on a background
 thread fed in call order, so the file is the same as if written inline while the lockstep loop
-does not wait for the compressor.
+does not wait for the compressor. The chunks are compressed at zstd level :data:`ZSTD_LEVEL`
+(``record.zstd_level`` in a scenario), not at zstd's default 3: the same messages, a file
+about 9 % larger, and a third of the compressor's time (README, "Where the closed loop's time
+goes").
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import BinaryIO
 
+import mcap.writer
 import numpy as np
+import zstandard
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
@@ -32,6 +37,42 @@ from components.samples import Sample
 
 def topic(component: str, variable: str) -> str:
     return f"/{component}/{variable}"
+
+
+#: zstd level of a recording's chunks. Measured on the single-cylinder run's camera chunks
+#: (2026-12-22, this project's 2-core VM): the fisheye image compresses to 0.30 of its size at
+#: level 1 and at level 3, at 535 against 146 MB/s; the float32 distance image to 0.60 against
+#: 0.53, at 279 against 93 MB/s. Level 3 (zstd's default, the only one ``mcap``'s writer uses)
+#: costs 2.2 CPU s per 12 s simulated with images recorded, level 1 0.7.
+ZSTD_LEVEL = 1
+#: the levels a recording may use (zstd's standard levels; 20-22 need far more memory)
+ZSTD_LEVELS = range(1, 20)
+
+
+class _LevelledZstd:
+    """Stands in for the ``zstandard`` module inside ``mcap.writer``, whose ``Writer``
+    compresses every chunk with ``zstandard.compress(data)`` (zstd level 3) and takes no level
+    (mcap 1.6). On a :class:`Recorder`'s writer thread, which sets :attr:`local.compressor`,
+    a chunk is compressed at that recorder's level; on any other thread exactly as
+    ``zstandard.compress`` does. Everything else is the module's own."""
+
+    def __init__(self, module):
+        self._module = module
+        self.local = threading.local()
+
+    def __getattr__(self, name: str):
+        return getattr(self._module, name)
+
+    def compress(self, data, *args, **kwargs) -> bytes:
+        compressor = getattr(self.local, "compressor", None)
+        if compressor is None or args or kwargs:
+            return self._module.compress(data, *args, **kwargs)
+        return compressor.compress(data)
+
+
+if not isinstance(mcap.writer.zstandard, _LevelledZstd):
+    mcap.writer.zstandard = _LevelledZstd(zstandard)
+_ZSTD: _LevelledZstd = mcap.writer.zstandard
 
 
 class Recorder:
@@ -47,8 +88,20 @@ class Recorder:
         path: str | Path,
         descriptions: dict[str, ComponentDescription],
         recorded: set[tuple[str, str]] | None = None,
+        zstd_level: int = ZSTD_LEVEL,
     ):
-        """``recorded``: the (component, output) channels to create; None = every output."""
+        """``recorded``: the (component, output) channels to create; None = every output.
+        ``zstd_level``: the chunks' compression level, one of :data:`ZSTD_LEVELS`."""
+        if (
+            isinstance(zstd_level, bool)
+            or not isinstance(zstd_level, int)
+            or zstd_level not in ZSTD_LEVELS
+        ):
+            raise ValueError(
+                f"zstd level must be an integer from {ZSTD_LEVELS[0]} to {ZSTD_LEVELS[-1]}, "
+                f"got {zstd_level!r}"
+            )
+        self.zstd_level = int(zstd_level)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
@@ -82,9 +135,15 @@ class Recorder:
         self._thread.start()
 
     def _drain(self) -> None:
+        # every chunk is compressed here, the last one in finish() too: at this recorder's level
+        _ZSTD.local.compressor = zstandard.ZstdCompressor(level=self.zstd_level)
         while True:
             item = self._pending.get()
-            if item is None:
+            if item is None:  # close(): finish the file (index, summary), also after an error
+                try:
+                    self._writer.finish()
+                except BaseException as error:  # raised by close, see _check
+                    self._error = self._error or error
                 return
             if self._error is not None:
                 continue  # keep draining so producers never block on a dead writer
@@ -148,12 +207,9 @@ class Recorder:
         """Write everything still queued, finish the file (index, summary) and close it."""
         if not self._closed:
             self._closed = True
-            self._pending.put(None)
+            self._pending.put(None)  # the writer thread finishes the file (index, summary)
             self._thread.join()
-            try:
-                self._writer.finish()
-            finally:
-                self._stream.close()
+            self._stream.close()
             self._check()
 
 

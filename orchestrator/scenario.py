@@ -36,6 +36,7 @@ Scenario YAML::
       images: true                  # false: leave out image outputs (frames, distances, maps)
       exclude: [renderer.distance]  # outputs not written
       every: {vision.nearness: 4}   # write every n-th sample of an output
+      zstd_level: 1                 # chunk compression, 1 (fast, the default) to 19 (small)
     robot:                          # what the run metrics (summary, plot) read
       body_pose: dyn.body_pose
       camera_pose: dyn.camera_pose
@@ -66,6 +67,7 @@ from components.problems import (
     number_fix,
 )
 from components.world import WORLD_FIELDS, World, parse_world
+from orchestrator.recording import ZSTD_LEVEL, ZSTD_LEVELS
 
 #: Built-in components: instance type name -> (module run with ``python -m``, class spec).
 BUILTIN_COMPONENTS: dict[str, str] = {
@@ -148,6 +150,14 @@ RECORD_FIELDS: dict[str, Field] = {
     "images": Field("boolean", "false: leave out image outputs (frames, distances, maps)", True),
     "exclude": Field("signals", "outputs not written", nullable=True),
     "every": Field("counts", "write every n-th sample of these outputs", nullable=True),
+    "zstd_level": Field(
+        "integer",
+        "zstd level of the file's chunks: 1 is about 3x faster to write than zstd's default 3, "
+        "for a file about 9 % larger (the same messages)",
+        ZSTD_LEVEL,
+        minimum=ZSTD_LEVELS[0],
+        maximum=ZSTD_LEVELS[-1],
+    ),
 }
 TOP_LEVEL_FIELDS: dict[str, Field] = {
     "name": Field("name", "the scenario's name (default: the file name without .yaml)"),
@@ -276,6 +286,7 @@ class RecordSettings:
     images: bool = True
     exclude: tuple[SignalRef, ...] = ()
     every: dict[SignalRef, int] = field(default_factory=dict)
+    zstd_level: int = ZSTD_LEVEL  # of the chunks (orchestrator.recording.ZSTD_LEVELS)
 
 
 @dataclass(frozen=True)
@@ -792,7 +803,20 @@ def parse_scenario(
                     report(f"record.every.{text}", f"must be an integer >= 1, got {n!r}")
                 elif ref is not None:
                     every[ref] = n
-            record = RecordSettings(images, tuple(r for r in exclude if r), every)
+            zstd_level = raw_record.get("zstd_level", RECORD_FIELDS["zstd_level"].default)
+            if (
+                isinstance(zstd_level, bool)
+                or not isinstance(zstd_level, int)
+                or zstd_level not in ZSTD_LEVELS
+            ):
+                report(
+                    "record.zstd_level",
+                    f"must be an integer from {ZSTD_LEVELS[0]} to {ZSTD_LEVELS[-1]}, "
+                    f"got {zstd_level!r}",
+                    "write 1 (fast, the default) or up to 19 (a smaller file, slower to write)",
+                )
+                zstd_level = ZSTD_LEVEL
+            record = RecordSettings(images, tuple(r for r in exclude if r), every, zstd_level)
 
     reported = {p.field for p in problems}
     for where, value in _not_json(data):

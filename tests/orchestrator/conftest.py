@@ -1,6 +1,6 @@
 """Fixtures of the orchestrator tests: a real FMI 2.0 co-simulation FMU built with pythonfmu;
 the fault tests' checks that every component process was reaped and their runner of an
-orchestrator on a thread."""
+orchestrator on a thread; the check of a recording's chunk compression."""
 
 import os
 import subprocess
@@ -8,6 +8,9 @@ import sys
 import threading
 
 import pytest
+import zstandard
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 
 from orchestrator.engine import ComponentFault, Orchestrator
 
@@ -83,3 +86,31 @@ def assert_all_reaped():
 def start_in_thread():
     """start_in_thread(orchestrator) -> (the started thread, the faults it ended with)."""
     return _start_in_thread
+
+
+def recording_chunks(path) -> list[Chunk]:
+    """The chunk records of an MCAP file, as written (compressed)."""
+    with open(path, "rb") as stream:
+        return [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+
+
+def _assert_compressed_at(path, level: int) -> None:
+    found = recording_chunks(path)
+    assert found, "no chunk written"
+    for chunk in found:
+        assert chunk.compression == "zstd"
+        plain = zstandard.ZstdDecompressor().decompress(chunk.data)
+        assert len(plain) == chunk.uncompressed_size
+        assert chunk.data == zstandard.ZstdCompressor(level=level).compress(plain)
+
+
+@pytest.fixture
+def assert_compressed_at():
+    """``assert_compressed_at(path, level)``: every chunk of the MCAP file at ``path`` is the
+    zstd frame that ``level`` makes of its contents."""
+    return _assert_compressed_at
+
+
+@pytest.fixture
+def chunks_of():
+    return recording_chunks

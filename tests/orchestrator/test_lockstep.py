@@ -144,7 +144,7 @@ def test_overrides_reach_the_running_components(
 
 
 def test_record_settings_choose_what_the_recording_holds(
-    write_scenario, run_scenario_file, read_recording, tmp_path
+    write_scenario, run_scenario_file, read_recording, tmp_path, assert_compressed_at
 ):
     path = write_scenario(
         """
@@ -157,9 +157,11 @@ def test_record_settings_choose_what_the_recording_holds(
           images: false
           exclude: [s.flags]
           every: {c.count: 3}
+          zstd_level: 7
         """
     )
     orchestrator, _ = run_scenario_file(path, tmp_path / "out")
+    assert_compressed_at(tmp_path / "out" / "recording.mcap", 7)
     values = read_recording(tmp_path / "out" / "recording.mcap")
     assert "/s/image" not in values and "/s/depth" not in values  # images left out
     assert "/s/flags" not in values  # excluded

@@ -90,6 +90,8 @@ MALFORMED = [
     (GOOD + "record: {exclude: [a.nothing]}\n", "record.exclude[0]: a has no output 'nothing'"),
     (GOOD + "record: {every: {a.count: 0}}\n", "record.every.a.count: must be an integer >= 1"),
     (GOOD + "record: {keep: all}\n", "record.keep: unknown field"),
+    (GOOD + "record: {zstd_level: 0}\n", "record.zstd_level: must be an integer from 1 to 19"),
+    (GOOD + "record: {zstd_level: 3.0}\n", "record.zstd_level: must be an integer from 1 to 19"),
     (
         GOOD + "world: {cylinders: [{center: [0, 0], radius: -1}]}\n",
         "world.cylinders[0].radius: must be > 0",
