@@ -243,6 +243,57 @@ def test_world_geometry_helpers_and_seeded_clutter():
     assert parse_world(simple.to_dict())[0] == simple  # the form sent to components reads back
 
 
+def test_clearance_is_the_norm_to_every_cylinder_wall_and_mesh_vertex_bit_for_bit(tmp_path):
+    """clearance's own arithmetic (made once, squares before the root) against the plain
+    np.linalg.norm over every obstacle: the same floats, the same names."""
+    import numpy as np
+
+    from components.world import WALL_NAMES, mesh_vertices_world, parse_world
+
+    rng = np.random.default_rng(5)
+    vertices = rng.uniform(-1.0, 1.0, (500, 3))
+    obj = tmp_path / "rock.obj"
+    obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in vertices) + "f 1 2 3\n")
+    world, problems = parse_world(
+        {
+            "room": {"size": [12, 10, 3], "center": [0.5, -0.25]},
+            "cylinders": [
+                {"center": [2, 1], "radius": 0.5},
+                {"center": [-3, -2], "radius": 1.25},
+                {"center": [0, 3.5], "radius": 0.3},
+            ],
+            "meshes": [{"path": str(obj), "position": [-2, 2, 0], "yaw": 0.7, "scale": 1.5}],
+        }
+    )
+    assert problems == []
+    points = rng.uniform(-6.5, 6.5, (400, 2))
+    placed = mesh_vertices_world(world.meshes[0])[:, :2]
+    centres, radii = world.cylinder_arrays()
+    hx, hy = 6.0, 5.0
+    walls = np.stack(
+        [
+            0.5 + hx - points[:, 0],
+            points[:, 0] - (0.5 - hx),
+            -0.25 + hy - points[:, 1],
+            points[:, 1] - (-0.25 - hy),
+        ],
+        axis=1,
+    )
+    mesh = np.min(np.linalg.norm(points[:, None, :] - placed[None], axis=2), axis=1)
+    expected = np.concatenate(
+        [np.linalg.norm(points[:, None, :] - centres[None], axis=2) - radii, walls, mesh[:, None]],
+        axis=1,
+    )
+    labels = ["cylinder_0", "cylinder_1", "cylinder_2", *WALL_NAMES, world.meshes[0].name]
+    for _ in range(2):  # the second call uses the geometry made by the first
+        distance, names = world.clearance(points)
+        assert np.array_equal(distance, np.min(expected, axis=1))
+        assert names == [labels[i] for i in np.argmin(expected, axis=1)]
+    assert {n for n in names} >= {"cylinder_0", world.meshes[0].name, "wall_+x"}
+    single, name = world.clearance(points[7])  # one point, as the run metrics ask
+    assert single[0] == distance[7] and name == [names[7]]
+
+
 def test_every_shipped_scenario_validates():
     from pathlib import Path
 
