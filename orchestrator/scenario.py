@@ -152,8 +152,8 @@ RECORD_FIELDS: dict[str, Field] = {
     "every": Field("counts", "write every n-th sample of these outputs", nullable=True),
     "zstd_level": Field(
         "integer",
-        "zstd level of the file's chunks: 1 is about 3x faster to write than zstd's default 3, "
-        "for a file about 9 % larger (the same messages)",
+        "zstd level of the file's chunks: 1 takes about half the writing CPU of zstd's "
+        "default 3, for a file about 9 % larger (the same messages)",
         ZSTD_LEVEL,
         minimum=ZSTD_LEVELS[0],
         maximum=ZSTD_LEVELS[-1],
