@@ -239,23 +239,12 @@ def cmd_run(args) -> int:
                     "--batch-ticks", "only means something on the bus", "leave out --in-process"
                 )
             )
-        elif external or speed is not None:
-            problems.append(
-                Problem(
-                    "--batch-ticks",
-                    "batches run ahead of the wall clock and of outside blocks",
-                    "leave out --realtime and --external, or --batch-ticks",
-                )
-            )
-        elif remote:
-            problems.append(
-                Problem(
-                    "--batch-ticks",
-                    "a step's deadline in a batch is kept by ending the hung process, which "
-                    "a remote component is not",
-                    "leave out --remote or --batch-ticks",
-                )
-            )
+        else:
+            from orchestrator.engine import batches_refused
+
+            refused = batches_refused(speed, external, remote)
+            if refused:
+                problems.append(Problem("--batch-ticks", *refused))
     if problems:
         raise ProblemsError(problems)
     if execution == "bus":

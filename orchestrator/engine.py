@@ -75,14 +75,33 @@ BATCH_QUERY_TIMEOUT_S = 3600.0
 DEFAULT_BATCH_TICKS = 8
 
 
+def batches_refused(
+    realtime_speed: float | None, external: list[str] | None, remote: list[str] | None
+) -> tuple[str, str] | None:
+    """Why a run on the bus cannot step in batches of more than one tick, and what to leave
+    out; None when it can. The one place of the rule: :func:`default_batch_ticks`, the
+    :class:`Orchestrator` and ``hector run``'s checks all ask here."""
+    if realtime_speed is not None or external:
+        return (
+            "batches run ahead of the wall clock and of outside blocks: not with realtime "
+            "pacing or external components",
+            "leave out --realtime and --external, or --batch-ticks",
+        )
+    if remote:
+        return (
+            "a step's deadline in a batch is kept by ending the hung process, which a remote "
+            "component is not: not with remote components",
+            "leave out --remote or --batch-ticks",
+        )
+    return None
+
+
 def default_batch_ticks(
     realtime_speed: float | None, external: list[str] | None, remote: list[str] | None
 ) -> int:
-    """``hector run``'s ticks per query on the bus when none are given: 1 (tick by tick) with
-    realtime pacing, external or remote components, which batches cannot keep (they run ahead
-    of the wall clock and of outside blocks; a step's deadline in a batch is kept by ending
-    the hung process), else :data:`DEFAULT_BATCH_TICKS`."""
-    if realtime_speed is not None or external or remote:
+    """``hector run``'s ticks per query on the bus when none are given: 1 (tick by tick) where
+    batches cannot be kept (:func:`batches_refused`), else :data:`DEFAULT_BATCH_TICKS`."""
+    if batches_refused(realtime_speed, external, remote):
         return 1
     return DEFAULT_BATCH_TICKS
 
@@ -144,16 +163,9 @@ class Orchestrator(LockstepEngine):
                 f"batch_ticks must be at most {MAX_BATCH_TICKS} (a producer keeps the last "
                 f"{CACHE_SAMPLES} samples of each output for a consumer that missed one)"
             )
-        if self.batch_ticks > 1 and (self.external or realtime_speed):
-            raise ValueError(
-                "batches of ticks run ahead of the wall clock and of external blocks: "
-                "not with realtime pacing or external components"
-            )
-        if self.batch_ticks > 1 and self.remote:
-            raise ValueError(
-                "batches of ticks need every component's process here (the watchdog keeps "
-                "each step's deadline by ending a hung process): not with remote components"
-            )
+        refused = batches_refused(realtime_speed, self.external, self.remote)
+        if self.batch_ticks > 1 and refused:
+            raise ValueError(f"batch_ticks {self.batch_ticks}: {refused[0]}")
         #: the ticks sent and not taken yet -> (their waves, each component's reply stream)
         self._planned: dict[int, tuple[list[list[str]], dict[str, tuple]]] = {}
         unknown = sorted(set(self.remote) - set(plan.descriptions))

@@ -18,6 +18,7 @@ from orchestrator.engine import (
     DEFAULT_BATCH_TICKS,
     ComponentFault,
     Orchestrator,
+    batches_refused,
     default_batch_ticks,
 )
 from orchestrator.graph import check
@@ -431,3 +432,11 @@ def test_batches_are_the_default_only_where_they_can_keep_the_run():
     assert default_batch_ticks(1.0, [], []) == 1
     assert default_batch_ticks(None, ["vision"], []) == 1
     assert default_batch_ticks(None, [], ["walknet"]) == 1
+    # the one rule behind the default, the Orchestrator's refusal and hector run's check
+    assert batches_refused(None, [], []) is None
+    for refused, why in (
+        (batches_refused(1.0, [], []), "wall clock"),
+        (batches_refused(None, ["vision"], []), "outside blocks"),
+        (batches_refused(None, [], ["walknet"]), "remote component"),
+    ):
+        assert refused is not None and why in refused[0] and "--batch-ticks" in refused[1]
