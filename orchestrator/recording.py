@@ -43,7 +43,8 @@ def topic(component: str, variable: str) -> str:
 #: (2026-12-22, this project's 2-core VM): the fisheye image compresses to 0.30 of its size at
 #: level 1 and at level 3, at 535 against 146 MB/s; the float32 distance image to 0.60 against
 #: 0.53, at 279 against 93 MB/s. Level 3 (zstd's default, the only one ``mcap``'s writer uses)
-#: costs 2.2 CPU s per 12 s simulated with images recorded, level 1 0.7.
+#: costs 2.2 CPU s of compression per 12 s simulated with images recorded, level 1 0.7; the
+#: recorder as a whole takes 0.50-0.53 x the CPU for a 1.09 x file (benchmarks/recording.py).
 ZSTD_LEVEL = 1
 #: the levels a recording may use (zstd's standard levels; 20-22 need far more memory)
 ZSTD_LEVELS = range(1, 20)
