@@ -17,6 +17,7 @@ goes").
 
 from __future__ import annotations
 
+import ctypes
 import json
 import queue
 import threading
@@ -76,6 +77,21 @@ if not isinstance(mcap.writer.zstandard, _LevelledZstd):
 _ZSTD: _LevelledZstd = mcap.writer.zstandard
 
 
+#: the writer thread's name, for Python and for the OS (``/proc/<pid>/task/*/comm``, where
+#: the benchmarks' CPU accounting tells the recorder from the loop, benchmarks/cpu.py)
+WRITER_THREAD = "mcap-writer"
+_PR_SET_NAME = 15
+
+
+def _name_os_thread(name: str) -> None:
+    """Give the calling thread ``name`` in the OS too (Linux ``prctl``, 15 bytes at most;
+    elsewhere nothing): Python's thread names stay inside the interpreter."""
+    try:
+        ctypes.CDLL(None).prctl(_PR_SET_NAME, name.encode()[:15], 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 class Recorder:
     """Writes samples as they come; :meth:`close` finishes the file (also after errors).
 
@@ -132,10 +148,11 @@ class Recorder:
         self._closed = False
         self._error: BaseException | None = None
         self._pending: queue.Queue = queue.Queue(maxsize=512)  # ticks
-        self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
+        self._thread = threading.Thread(target=self._drain, name=WRITER_THREAD, daemon=True)
         self._thread.start()
 
     def _drain(self) -> None:
+        _name_os_thread(WRITER_THREAD)
         # every chunk is compressed here, the last one in finish() too: at this recorder's level
         _ZSTD.local.compressor = zstandard.ZstdCompressor(level=self.zstd_level)
         while True:

@@ -35,8 +35,35 @@ def test_thread_names_give_their_kinds():
         assert thread_kind(name) == "zenoh", name
     for name in ("llvmpipe-0", "llvmpipe-15"):
         assert thread_kind(name) == "llvmpipe", name
+    assert thread_kind("mcap-writer") == "recorder"
     for name in ("python", "python3.11", "ThreadPoolExecutor-0_0", "tx", "prefix-rx-0"):
         assert thread_kind(name) == "python", name
+
+
+def test_the_recorders_writer_thread_counts_as_recorder(tmp_path):
+    """The MCAP writer names itself in the OS, so its compression is not counted as the
+    process's Python."""
+    import numpy as np
+
+    from components.protocol import Causality, ComponentDescription, Variable
+    from components.samples import Sample
+    from orchestrator.recording import Recorder
+
+    field = Variable("field", Causality.OUTPUT, dtype="float32", shape=(512, 512))
+    rng = np.random.default_rng(0)
+    recorder = Recorder(tmp_path / "r.mcap", {"c": ComponentDescription("c", (field,), 10**7)})
+    try:
+        for i in range(40):  # 42 MB of noise: ten 4 MB chunks to encode and compress
+            array = rng.normal(size=(512, 512)).astype(np.float32)
+            recorder.write("c", "field", Sample(field, i, array=array), i, i)
+        names = {(task / "comm").read_text().strip() for task in Path("/proc/self/task").iterdir()}
+        assert "mcap-writer" in names
+        deadline = time.monotonic() + 20.0  # the writer works through the queue meanwhile
+        while thread_cpu_seconds(os.getpid()).get("recorder", 0.0) < 0.05:
+            assert time.monotonic() < deadline, thread_cpu_seconds(os.getpid())
+            time.sleep(0.02)
+    finally:
+        recorder.close()
 
 
 def test_a_zenoh_sessions_runtime_threads_count_as_zenoh():
