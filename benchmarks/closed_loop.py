@@ -8,8 +8,8 @@ bus, and tick by tick, ``--batch-ticks 1``), once with every component in this p
 command) and once in-process serial (``--no-pipeline``, the baseline of the pipeline's gain).
 The real-time factor is simulated time / wall time of the stepping loop (start-up and the
 summary are left out and printed separately). Each process's CPU seconds during the loop,
-by thread kind (Python, Zenoh's runtimes, llvmpipe, the recorder's writer thread), from /proc. In-process: the wall seconds
-inside each component's calls (with the pipeline the renderer's draw calls run on the
+by thread kind (Python, Zenoh's runtimes, llvmpipe, the recorder's writer thread), from
+/proc. In-process: the wall seconds inside each component's calls (with the pipeline the renderer's draw calls run on the
 driver's threads between its two halves, which are not counted). Every run must record the
 same messages (checked by digest). The VM this runs on changes speed by up to 2 x within
 minutes, so a ratio of two runs a minute apart says little: the bus in batches and the

@@ -51,6 +51,14 @@ ZSTD_LEVEL = 1
 ZSTD_LEVELS = range(1, 20)
 
 
+def zstd_level_problem(level) -> str | None:
+    """What is wrong with ``level`` as a recording's zstd level; None for one of
+    :data:`ZSTD_LEVELS` (the check of :class:`Recorder` and of ``record.zstd_level``)."""
+    if isinstance(level, bool) or not isinstance(level, int) or level not in ZSTD_LEVELS:
+        return f"must be an integer from {ZSTD_LEVELS[0]} to {ZSTD_LEVELS[-1]}, got {level!r}"
+    return None
+
+
 class _LevelledZstd:
     """Stands in for the ``zstandard`` module inside ``mcap.writer``, whose ``Writer``
     compresses every chunk with ``zstandard.compress(data)`` (zstd level 3) and takes no level
@@ -109,15 +117,9 @@ class Recorder:
     ):
         """``recorded``: the (component, output) channels to create; None = every output.
         ``zstd_level``: the chunks' compression level, one of :data:`ZSTD_LEVELS`."""
-        if (
-            isinstance(zstd_level, bool)
-            or not isinstance(zstd_level, int)
-            or zstd_level not in ZSTD_LEVELS
-        ):
-            raise ValueError(
-                f"zstd level must be an integer from {ZSTD_LEVELS[0]} to {ZSTD_LEVELS[-1]}, "
-                f"got {zstd_level!r}"
-            )
+        problem = zstd_level_problem(zstd_level)
+        if problem is not None:
+            raise ValueError(f"zstd level {problem}")
         self.zstd_level = int(zstd_level)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)

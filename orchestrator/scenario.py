@@ -67,7 +67,7 @@ from components.problems import (
     number_fix,
 )
 from components.world import WORLD_FIELDS, World, parse_world
-from orchestrator.recording import ZSTD_LEVEL, ZSTD_LEVELS
+from orchestrator.recording import ZSTD_LEVEL, ZSTD_LEVELS, zstd_level_problem
 
 #: Built-in components: instance type name -> (module run with ``python -m``, class spec).
 BUILTIN_COMPONENTS: dict[str, str] = {
@@ -804,15 +804,11 @@ def parse_scenario(
                 elif ref is not None:
                     every[ref] = n
             zstd_level = raw_record.get("zstd_level", RECORD_FIELDS["zstd_level"].default)
-            if (
-                isinstance(zstd_level, bool)
-                or not isinstance(zstd_level, int)
-                or zstd_level not in ZSTD_LEVELS
-            ):
+            problem = zstd_level_problem(zstd_level)
+            if problem is not None:
                 report(
                     "record.zstd_level",
-                    f"must be an integer from {ZSTD_LEVELS[0]} to {ZSTD_LEVELS[-1]}, "
-                    f"got {zstd_level!r}",
+                    problem,
                     "write 1 (fast, the default) or up to 19 (a smaller file, slower to write)",
                 )
                 zstd_level = ZSTD_LEVEL
