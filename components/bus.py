@@ -24,6 +24,8 @@ from collections.abc import Sequence
 
 import zenoh
 
+from components.samples import attachment_end, attachment_stamp, sample_ended, sample_timeout
+
 CONTROL_OPS = ("describe", "setup", "step", "steps", "terminate")
 
 
@@ -201,8 +203,6 @@ def keep_published(store, key: str, sample: zenoh.Sample) -> None:
     :meth:`InputChannels.wake` puts) is not a run's output and is left out. The orchestrator's
     recorder subscriptions call it as their callback, a component's :class:`InputChannels`
     on the thread that empties the channel."""
-    from components.samples import attachment_end, attachment_stamp
-
     attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
     stamp = attachment_stamp(attachment)
     if stamp is not None:
@@ -292,8 +292,6 @@ class InputChannels:
         it; the key's older samples stay (``forget_older=False``: a consumer forgets them
         itself once a step has taken all its inputs). TimeoutError and
         :class:`components.samples.SampleEnded` as for the store's ``take``."""
-        from components.samples import sample_ended, sample_timeout
-
         deadline = time.monotonic() + timeout_s
         channel = self._channels[key]
         with self._locks[key]:

@@ -135,6 +135,10 @@ class ComponentHost:
             if name not in values:
                 continue
             value = values[name]
+            if isinstance(value, (np.generic, float)) and not variable.shape:
+                scalar = np.asarray(value)  # a scalar (np.bool_, np.int32, a float) ...
+                if scalar.dtype == variable.dtype:  # ... of the output's dtype: as it is
+                    value = scalar
             if not (
                 isinstance(value, np.ndarray)
                 and value.dtype == variable.dtype

@@ -192,6 +192,39 @@ class World:
             meshes.append((vertices[:, 0].copy(), vertices[:, 1].copy()))
         return centres[:, 0].copy(), centres[:, 1].copy(), radii, meshes
 
+    @functools.cached_property
+    def _obstacle_floats(self) -> list[tuple[str, float, float, float]]:
+        """:meth:`clearance_at`'s geometry, made once: (name, centre x, centre y, radius) [m]
+        of each cylinder as Python floats, in :meth:`clearance`'s order."""
+        return [
+            (c.name, float(c.center[0]), float(c.center[1]), float(c.radius))
+            for c in self.cylinders
+        ]
+
+    def clearance_at(self, x: float, y: float) -> tuple[float, str]:
+        """:meth:`clearance` of one point (``x``, ``y``) [m], as the run metrics ask at every
+        camera sample: the same distance and name, bit for bit. Without meshes and for a
+        finite point it is worked out in Python floats (the same operations in the same order
+        as the arrays' path, so the same roundings; ties go to the first obstacle, as
+        ``np.argmin`` has them), at a tenth of the arrays' time for one point."""
+        if self.meshes or not (math.isfinite(x) and math.isfinite(y)):
+            distance, names = self.clearance(np.array([[x, y]], dtype=float))
+            return float(distance[0]), names[0]
+        best, name = math.inf, ""
+        for cylinder, cx, cy, radius in self._obstacle_floats:
+            dx, dy = x - cx, y - cy
+            d = math.sqrt(dx * dx + dy * dy) - radius
+            if d < best or not name:
+                best, name = d, cylinder
+        if self.room is not None:
+            hx, hy = self.room.half_extents
+            cx, cy = self.room.center
+            walls = (cx + hx - x, x - (cx - hx), cy + hy - y, y - (cy - hy))
+            for wall, d in zip(WALL_NAMES, walls, strict=True):
+                if d < best or not name:
+                    best, name = d, wall
+        return best, name
+
     def clearance(self, points_xy: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """Horizontal distance [m] from each point (n, 2) to the nearest obstacle surface
         (cylinders and room walls; meshes by their vertices), and that obstacle's name.

@@ -42,11 +42,11 @@ class RunMetrics:
             point = (float(value[0]), float(value[1]))
             self.camera_track.append(point)
             if world is not None:
-                distance, names = world.clearance(np.array([point]))
-                if distance[0] < self.min_clearance:
-                    self.min_clearance, self.nearest_obstacle = float(distance[0]), names[0]
-                if distance[0] < world.collision_margin and not self.collided_with:
-                    self.collided_with = names[0]
+                distance, name = world.clearance_at(*point)
+                if distance < self.min_clearance:
+                    self.min_clearance, self.nearest_obstacle = distance, name
+                if distance < world.collision_margin and not self.collided_with:
+                    self.collided_with = name
         if robot.contact and ref == (robot.contact.component, robot.contact.variable):
             if bool(np.any(value)):
                 self.contact = True

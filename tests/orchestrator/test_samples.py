@@ -86,3 +86,51 @@ def test_host_outputs_are_checked_and_frozen():
         host.output_samples({"y": np.zeros(3), "z": 0.0}, 0, partial=False)
     partial = host.output_samples({"z": 4}, 0, partial=True)
     assert [s.name for s in partial] == ["z"] and partial[0].array().dtype == np.float64
+
+
+class Scalars(Component):
+    """Scalar outputs of three dtypes, returned as whatever the step is given."""
+
+    @classmethod
+    def describe(cls, parameters=None):
+        return ComponentDescription(
+            "scalars",
+            (
+                Variable("hit", O, "bool"),
+                Variable("index", O, "int32"),
+                Variable("level", O, "float64"),
+            ),
+            10_000_000,
+        )
+
+    def setup(self, parameters, seed, start_ns, world=None):
+        pass
+
+    def step(self, t_ns, dt_ns, inputs):
+        return {}
+
+
+def test_scalar_outputs_are_the_arrays_coerce_makes_and_bad_ones_still_named():
+    from components.protocol import coerce
+
+    host = ComponentHost(Scalars, "scalars")
+    host.setup_samples(wire.SetupRequest(parameters_json="{}"))
+    given = [
+        {"hit": np.bool_(True), "index": np.int32(-3), "level": 0.25},  # of their dtypes
+        {"hit": 1, "index": np.int64(7), "level": np.float32(0.1)},  # converted by coerce
+    ]
+    for values in given:
+        samples = host.output_samples(values, 20_000_000, partial=False)
+        for sample in samples:
+            variable = sample.variable
+            expected = coerce(values[sample.name], variable.dtype, (), sample.name)
+            array = sample.array()
+            assert array.shape == () and array.dtype == variable.dtype
+            assert array.tobytes() == expected.tobytes()
+            assert sample.payload() == wire.encode(variable, expected, 20_000_000)
+    with pytest.raises(ValueError, match="output 'index': expected integers, got nan"):
+        host.output_samples({"index": float("nan")}, 0, partial=True)
+    with pytest.raises(
+        ValueError, match=r"output .hit.: expected booleans, got np\.float64\(2\.0\)"
+    ):
+        host.output_samples({"hit": np.float64(2.0)}, 0, partial=True)

@@ -290,8 +290,50 @@ def test_clearance_is_the_norm_to_every_cylinder_wall_and_mesh_vertex_bit_for_bi
         assert np.array_equal(distance, np.min(expected, axis=1))
         assert names == [labels[i] for i in np.argmin(expected, axis=1)]
     assert {n for n in names} >= {"cylinder_0", world.meshes[0].name, "wall_+x"}
-    single, name = world.clearance(points[7])  # one point, as the run metrics ask
+    single, name = world.clearance(points[7])  # one point
     assert single[0] == distance[7] and name == [names[7]]
+    assert world.clearance_at(*map(float, points[7])) == (distance[7], names[7])  # with a mesh
+
+
+def test_clearance_at_one_point_is_the_arrays_clearance_bit_for_bit():
+    """The run metrics' one-point clearance (Python floats without meshes) against the arrays'
+    path: the same floats and names, ties included (the first obstacle, as np.argmin)."""
+    import numpy as np
+
+    from components.world import parse_world
+
+    world, problems = parse_world(
+        {
+            "room": {"size": [12, 10, 3], "center": [0.5, -0.25]},
+            "cylinders": [
+                {"center": [2, 1], "radius": 0.5},
+                {"center": [-3, -2], "radius": 1.25},
+                {"center": [0.1, 3.5], "radius": 0.3},
+            ],
+        }
+    )
+    assert problems == []
+    rng = np.random.default_rng(11)
+    points = np.concatenate(
+        [
+            rng.uniform(-6.5, 6.5, (2000, 2)),  # inside and outside the room and cylinders
+            [[0.5, -0.25], [3.0, 1.0], [1.0, 1.0], [-3.0, -2.0], [7.0, 5.0], [1e150, 0.0]],
+        ]
+    )
+    distance, names = world.clearance(points)
+    at = [world.clearance_at(float(x), float(y)) for x, y in points]
+    assert np.array_equal(np.array([d for d, _ in at]), distance)
+    assert [n for _, n in at] == names
+    assert all(type(d) is float for d, _ in at)
+    # a tie: the centre of a square room without cylinders is as far from every wall
+    square, _ = parse_world({"room": {"size": [4, 4, 3]}})
+    assert square.clearance_at(0.0, 0.0) == (2.0, "wall_+x")
+    assert square.clearance(np.array([[0.0, 0.0]]))[1] == ["wall_+x"]
+    # NaN, or no obstacle at all: what the arrays give
+    nan_d, nan_name = world.clearance_at(float("nan"), 0.0)
+    assert np.isnan(nan_d) and nan_name == world.clearance(np.array([[np.nan, 0.0]]))[1][0]
+    empty, _ = parse_world({})
+    assert empty.clearance_at(1.0, 2.0) == (np.inf, "")
 
 
 def test_every_shipped_scenario_validates():
