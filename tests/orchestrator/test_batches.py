@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from components import auth, bus, wire
 from components.examples.component import Counter
@@ -55,6 +56,26 @@ def plan_for(write_scenario, victim="{}", timeout=5.0):
 
 def messages(folder):
     return list(read_messages(folder / "recording.mcap"))
+
+
+def records_by_tick(folder):
+    """(topic, log time, publish time = the producing step's time, bytes) in the order the
+    recorder wrote them: tick by tick. Log-time order would not do for a recording cut off
+    at a tick: a camera sample stamped a period ahead sorts after later ticks' samples."""
+    with open(folder / "recording.mcap", "rb") as stream:
+        return [
+            (channel.topic, message.log_time, message.publish_time, message.data)
+            for _, channel, message in make_reader(stream).iter_messages(log_time_order=False)
+        ]
+
+
+def assert_ends_at_a_tick_of(batched, folder, ticked_folder):
+    """The batched run's recording is the tick-by-tick one's up to the tick it completed:
+    every sample of the steps before ``batched.completed_ns``, in the same order, and no
+    other."""
+    recorded = records_by_tick(folder)
+    expected = [r for r in records_by_tick(ticked_folder) if r[2] < batched.completed_ns]
+    assert recorded == expected
 
 
 def run(plan, out, batch_ticks):
@@ -126,7 +147,7 @@ def test_an_abrupt_crash_in_a_batch_ends_the_recording_at_a_tick_at_or_before_it
     assert 300_000_000 - 2 * batch_ticks * 10_000_000 <= batched.completed_ns <= 300_000_000
     recorded = messages(tmp_path / "batched")
     ticked, _ = run(plan, tmp_path / "ticked", 1)
-    assert recorded == messages(tmp_path / "ticked")[: len(recorded)]
+    assert_ends_at_a_tick_of(batched, tmp_path / "batched", tmp_path / "ticked")
     assert max(t for topic, _, t, _ in recorded if topic == "/fast/count") <= 300_000_000
 
 
@@ -175,7 +196,7 @@ def test_consumers_waiting_in_a_batch_for_a_failed_producer_stop_at_once(
         return
     recorded = messages(tmp_path / "batched")
     ticked, _ = run(plan, tmp_path / "ticked", 1)
-    assert recorded == messages(tmp_path / "ticked")[: len(recorded)]
+    assert_ends_at_a_tick_of(batched, tmp_path / "batched", tmp_path / "ticked")
     if "fail_at" in victim:  # an error reply loses nothing: the same recording as tick by tick
         assert batched.completed_ns == ticked.completed_ns == 330_000_000
         assert recorded == messages(tmp_path / "ticked")
