@@ -194,12 +194,18 @@ class World:
 
     @functools.cached_property
     def _obstacle_floats(self) -> list[tuple[str, float, float, float]]:
-        """:meth:`clearance_at`'s geometry, made once: (name, centre x, centre y, radius) [m]
-        of each cylinder as Python floats, in :meth:`clearance`'s order."""
-        return [
-            (c.name, float(c.center[0]), float(c.center[1]), float(c.radius))
-            for c in self.cylinders
-        ]
+        """:meth:`clearance_at`'s cylinders, made once from :attr:`_obstacle_xy`: (name,
+        centre x, centre y, radius) [m] as Python floats, in :meth:`clearance`'s order."""
+        centre_x, centre_y, radii, _ = self._obstacle_xy
+        names = [c.name for c in self.cylinders]
+        return list(zip(names, centre_x.tolist(), centre_y.tolist(), radii.tolist(), strict=True))
+
+    def _wall_distances(self, x, y) -> tuple:
+        """Distances [m] from x, y (floats or arrays) to the room's walls +x, -x, +y, -y (as
+        :data:`WALL_NAMES`), inward positive: the one formula of both clearance paths."""
+        hx, hy = self.room.half_extents
+        cx, cy = self.room.center
+        return (cx + hx - x, x - (cx - hx), cy + hy - y, y - (cy - hy))
 
     def clearance_at(self, x: float, y: float) -> tuple[float, str]:
         """:meth:`clearance` of one point (``x``, ``y``) [m], as the run metrics ask at every
@@ -217,10 +223,7 @@ class World:
             if d < best or not name:
                 best, name = d, cylinder
         if self.room is not None:
-            hx, hy = self.room.half_extents
-            cx, cy = self.room.center
-            walls = (cx + hx - x, x - (cx - hx), cy + hy - y, y - (cy - hy))
-            for wall, d in zip(WALL_NAMES, walls, strict=True):
+            for wall, d in zip(WALL_NAMES, self._wall_distances(x, y), strict=True):
                 if d < best or not name:
                     best, name = d, wall
         return best, name
@@ -244,18 +247,7 @@ class World:
             candidates.append(np.sqrt(dx * dx + dy * dy) - radii[None])
             labels += [c.name for c in self.cylinders]
         if self.room is not None:
-            hx, hy = self.room.half_extents
-            cx, cy = self.room.center
-            walls = np.stack(
-                [
-                    cx + hx - points[:, 0],
-                    points[:, 0] - (cx - hx),
-                    cy + hy - points[:, 1],
-                    points[:, 1] - (cy - hy),
-                ],
-                axis=1,
-            )
-            candidates.append(walls)
+            candidates.append(np.stack(self._wall_distances(points[:, 0], points[:, 1]), axis=1))
             labels += list(WALL_NAMES)
         for mesh, (vertex_x, vertex_y) in zip(self.meshes, meshes, strict=True):
             dx, dy = px - vertex_x[None], py - vertex_y[None]

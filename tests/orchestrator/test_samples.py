@@ -6,7 +6,7 @@ import pytest
 
 from components import wire
 from components.examples.component import Signals
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.protocol import Causality, Component, ComponentDescription, Variable, coerce
 from components.runner import ComponentHost
 from components.samples import Sample
 
@@ -111,8 +111,6 @@ class Scalars(Component):
 
 
 def test_scalar_outputs_are_the_arrays_coerce_makes_and_bad_ones_still_named():
-    from components.protocol import coerce
-
     host = ComponentHost(Scalars, "scalars")
     host.setup_samples(wire.SetupRequest(parameters_json="{}"))
     given = [
