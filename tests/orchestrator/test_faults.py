@@ -94,18 +94,14 @@ def test_component_killed_from_outside_mid_run(
     assert recorded_until(tmp_path) > 0
 
 
-def test_cli_exits_non_zero_with_one_line(write_scenario, tmp_path):
+@pytest.mark.parametrize("batch_ticks", ["1", None], ids=["tick_by_tick", "default_batches"])
+def test_cli_exits_non_zero_with_one_line(write_scenario, tmp_path, batch_ticks):
     path = write_scenario(SCENARIO.format(parameters="{crash_at: 0.05}", timeout=1.0))
+    out = tmp_path / "cli"
+    batch_option = [] if batch_ticks is None else ["--batch-ticks", batch_ticks]
     done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "orchestrator.cli",
-            "run",
-            str(path),
-            "--out",
-            str(tmp_path / "cli"),
-        ],
+        [sys.executable, "-m", "orchestrator.cli", "run", str(path), "--out", str(out)]
+        + batch_option,
         capture_output=True,
         text=True,
         timeout=120,
@@ -113,12 +109,24 @@ def test_cli_exits_non_zero_with_one_line(write_scenario, tmp_path):
     assert done.returncode == 1
     assert done.stderr.strip().count("\n") == 0
     assert done.stderr.startswith("error: component 'victim' died")
-    assert (tmp_path / "cli" / "summary.json").is_file()
-    summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
+    assert (out / "summary.json").is_file()
+    summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "fault" and summary["failed_component"] == "victim"
     assert "died" in summary["reason"]
-    # the summary's time is the last complete tick: the step at t = 0.05 s never finished
-    assert summary["simulated_time_s"] == pytest.approx(0.05)
+    # the summary's time is the last complete tick, and the recording ends with that tick
+    end_ns = round(summary["simulated_time_s"] * 1e9)
+    recorded = [
+        t for topic, _, t, _ in read_messages(out / "recording.mcap") if topic == "/healthy/count"
+    ]
+    assert max(recorded) == end_ns
+    if batch_ticks == "1":
+        # tick by tick, the reply of t = 0.04 s came before the step at t = 0.05 s was sent,
+        # and that step never finished
+        assert end_ns == 50_000_000
+    else:
+        # in batches, the replies the process's exit took with it are lost (at most the two
+        # open batches: test_batches.py); the end is a complete tick at or before the crash
+        assert 0 < end_ns <= 50_000_000 and end_ns % 10_000_000 == 0
 
 
 def test_fault_is_reported_before_the_clean_up(write_scenario, tmp_path, assert_all_reaped):
