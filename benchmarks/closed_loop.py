@@ -9,17 +9,17 @@ command) and once in-process serial (``--no-pipeline``, the baseline of the pipe
 The real-time factor is simulated time / wall time of the stepping loop (start-up and the
 summary are left out and printed separately). Each process's CPU seconds during the loop,
 by thread kind (Python, Zenoh's runtimes, llvmpipe, the recorder's writer thread), from
-/proc. In-process: the wall seconds inside each component's calls (with the pipeline the renderer's draw calls run on the
-driver's threads between its two halves, which are not counted). Every run must record the
-same messages (checked by digest). The VM this runs on changes speed by up to 2 x within
-minutes, so a ratio of two runs a minute apart says little: the bus in batches and the
-in-process pipeline run ``PAIRS`` times in all, each pair back to back (the first pair in the
-sequence above, then B A, A B, ...), and the RESULTs of those two executions are medians
-(``bus_over_in_process`` the median of the pairs' own ratios). In-process, each component's
-in-loop cost per simulated second
-is split into its model's own ``step`` and the adapter around it (outputs checked and made
-samples), and set against the same model stepped without the loop on the same inputs, alone
-and interleaved with the others (:func:`standalone_on_loop_inputs`).
+/proc. In-process: the wall seconds inside each component's calls (with the pipeline the
+renderer's draw calls run on the driver's threads between its two halves, which are not
+counted). Every run must record the same messages (checked by digest). The VM this runs on
+changes speed by up to 2 x within minutes, so a ratio of two runs a minute apart says little:
+the bus in batches and the in-process pipeline run ``PAIRS`` times in all, each pair back to
+back (the first pair in the sequence above, then B A, A B, ...), and the RESULTs of those two
+executions are medians (``bus_over_in_process`` the median of the pairs' own ratios).
+In-process, each component's in-loop cost per simulated second is split into its model's own
+``step`` and the adapter around it (outputs checked and made samples), and set against the
+same model stepped without the loop on the same inputs, alone and interleaved with the others
+(:func:`standalone_on_loop_inputs`).
 
     python benchmarks/closed_loop.py     # last lines, in this order: RESULT
         closed_loop_real_time_factor (the bus as hector run steps it), in_loop_over_standalone_worst,
