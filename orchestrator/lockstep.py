@@ -22,7 +22,7 @@ import numpy as np
 from components import wire
 from components.samples import Sample
 from orchestrator.environment import software_environment
-from orchestrator.faults import ComponentFault
+from orchestrator.faults import ComponentFault, terminated_reason
 from orchestrator.graph import Plan
 from orchestrator.history import History, setup_request, start_samples, world_to_json
 from orchestrator.recording import Recorder
@@ -49,7 +49,8 @@ def request_stop() -> bool:
 class RunResult:
     run_id: str
     outcome: (
-        str  # "time_limit", "goal_reached", "collision", "stop_condition", "fault", "interrupted"
+        str  # "time_limit", "goal_reached", "collision", "stop_condition", "terminated",
+        # "fault", "interrupted"
     )
     reason: str
     end_time_ns: int
@@ -350,15 +351,17 @@ class LockstepEngine:
             self.start()
             outcome, reason, end = self.run_loop(stop_check or (lambda t: None))
         except ComponentFault as fault:
+            ended = terminated_reason(fault)  # a component (an FMU) ended the simulation
             outcome, reason, end, component = (
-                "fault",
-                str(fault),
+                "fault" if ended is None else "terminated",
+                str(fault) if ended is None else ended,
                 self.completed_ns,
                 fault.component,
             )
-            if self.on_fault is not None:
-                self.on_fault(fault)
-            raise
+            if ended is None:
+                if self.on_fault is not None:
+                    self.on_fault(fault)
+                raise
         except KeyboardInterrupt:
             outcome, reason, end = (
                 "interrupted",

@@ -1,10 +1,12 @@
-"""Is a file an FMI 2.0 co-simulation FMU that runs here? Checked at scenario validation, so a
+"""Is a file an FMI 2.0 or 3.0 co-simulation FMU that runs here? Checked at scenario validation, so a
 bad FMU is a one-line problem naming what is wrong instead of an error deep inside fmpy.
 
 In order: a readable zip archive, with a ``modelDescription.xml``, that parses as XML, is an
-``fmiModelDescription`` of FMI 2.0, has a ``<CoSimulation>`` element, a binary for this
-platform (``binaries/<platform>/<modelIdentifier>.<so|dll|dylib>``), passes fmpy's schema
-validation and has a usable ``DefaultExperiment stepSize`` (if any).
+``fmiModelDescription`` of FMI 2.0 or 3.0, has a ``<CoSimulation>`` element, a binary for this
+platform (``binaries/<platform>/<modelIdentifier>.<so|dll|dylib>``; the platform is fmpy's
+``platform`` for FMI 2.0, e.g. ``linux64``, and its ``platform_tuple`` for FMI 3.0, e.g.
+``x86_64-linux``), passes fmpy's schema validation of its version and has a usable
+``DefaultExperiment stepSize`` (if any).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ def check_fmu(path: str) -> tuple[str, str] | None:
 
 @lru_cache(maxsize=32)
 def _check(path: str, size: int, mtime_ns: int) -> tuple[str, str] | None:
-    export = "export an FMI 2.0 co-simulation FMU for this platform"
+    export = "export an FMI 2.0 or 3.0 co-simulation FMU for this platform"
     try:
         archive = zipfile.ZipFile(path)
     except zipfile.BadZipFile:
@@ -54,8 +56,9 @@ def _check(path: str, size: int, mtime_ns: int) -> tuple[str, str] | None:
                 export,
             )
         version = root.get("fmiVersion")
-        if version != "2.0":
-            return f"is an FMI {version} FMU; only FMI 2.0 is supported", export
+        version = version or "(none)"
+        if version != "2.0" and not version.startswith("3."):
+            return f"is an FMI {version} FMU; only FMI 2.0 and 3.0 are supported", export
         cosimulation = root.find("CoSimulation")
         if cosimulation is None:
             kind = "model exchange only" if root.find("ModelExchange") is not None else "neither"
@@ -64,8 +67,10 @@ def _check(path: str, size: int, mtime_ns: int) -> tuple[str, str] | None:
                 "export the FMU for co-simulation",
             )
         identifier = cosimulation.get("modelIdentifier") or ""
-        from fmpy import platform, sharedLibraryExtension
+        from fmpy import platform as platform2
+        from fmpy import platform_tuple, sharedLibraryExtension
 
+        platform = platform_tuple if version.startswith("3") else platform2
         binary = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
         if binary not in names:
             present = sorted(
@@ -87,7 +92,10 @@ def _check(path: str, size: int, mtime_ns: int) -> tuple[str, str] | None:
                 reason = f"{one_line(found[0])}{more}"
             else:
                 reason = one_line(error)
-            return f"modelDescription.xml does not follow the FMI 2.0 schema: {reason}", export
+            return (
+                f"modelDescription.xml does not follow the FMI {version} schema: {reason}",
+                export,
+            )
         experiment = model.defaultExperiment
         if experiment is not None and experiment.stepSize:
             try:

@@ -1,17 +1,28 @@
-"""An external FMI 2.0 co-simulation FMU in the component slot, through fmpy.
+"""An external FMI 2.0 or FMI 3.0 co-simulation FMU in the component slot, through fmpy.
 
-Its variables come from the FMU's ``modelDescription.xml``: every scalar variable with causality
-``parameter``, ``input`` or ``output`` of type Real (float64), Integer (int32) or Boolean (bool)
-becomes a scalar port of the same name. The default step period is the FMU's
-``DefaultExperiment stepSize`` (else 10 ms). ``step(t, dt)`` sets the inputs, calls
-``fmi2DoStep(t, dt)`` and returns the outputs, which are at ``t + dt`` (no feedthrough).
-The extra parameter ``fmu`` is the FMU file path (the scenario's ``fmu:`` field).
+Its variables come from the FMU's ``modelDescription.xml``. Every variable with causality
+``parameter``, ``input`` or ``output`` of a type in :data:`FMI2_TYPES` / :data:`FMI3_TYPES`
+becomes a port (or parameter) of the same name: FMI 2.0 variables are scalars; FMI 3.0 variables
+keep their ``<Dimension>`` shape (fixed ``start`` dimensions, or a structural parameter's start
+value). Strings are parameters only; other types are not mapped. The default step period is the
+FMU's ``DefaultExperiment stepSize`` (else 10 ms). ``step(t, dt)`` sets the inputs, calls
+``doStep(t, dt)`` and returns the outputs, which are at ``t + dt`` (no feedthrough, the FMI
+convention). The extra parameter ``fmu`` is the FMU file path (the scenario's ``fmu:`` field).
+
+An FMU that ends the simulation ends the run (:class:`SimulationTerminated`, outcome
+``terminated``): FMI 2.0 ``fmi2DoStep`` answering ``fmi2Discard`` with the status
+``fmi2Terminated`` true (the Reference FMU ``Stair``), FMI 3.0 ``fmi3DoStep`` with
+``terminateSimulation`` set. A discarded step's outputs are never returned, so the run keeps
+exactly the steps before it; a step that completed (FMI 3.0 ``fmi3OK``) and asked to terminate
+is returned, and the run ends at the next step. The reason is the FMU's last log message of
+that step, if it logged one.
 """
 
 from __future__ import annotations
 
 import shutil
 from collections.abc import Mapping
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
@@ -20,7 +31,48 @@ import numpy as np
 from components.fmu.check import check_fmu
 from components.protocol import Causality, Component, ComponentDescription, Variable
 
-_TYPES = {"Real": "float64", "Integer": "int32", "Boolean": "bool"}
+#: FMI 2.0 type -> port dtype (Integer parameters are int64, ports int32)
+FMI2_TYPES = {"Real": "float64", "Integer": "int32", "Boolean": "bool", "String": "str"}
+#: FMI 3.0 type -> port dtype; the narrow integers travel as int32 (lossless)
+FMI3_TYPES = {
+    "Float64": "float64",
+    "Float32": "float32",
+    "Int8": "int32",
+    "Int16": "int32",
+    "Int32": "int32",
+    "UInt8": "uint8",
+    "UInt16": "uint16",
+    "Int64": "int64",
+    "Boolean": "bool",
+    "String": "str",
+}
+_SETTERS2 = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean"}
+#: dtypes that only parameters may have (components.protocol.PARAMETER_DTYPES)
+PARAMETER_ONLY = ("int64", "str")
+
+
+class SimulationTerminated(RuntimeError):
+    """A component asks the run to end here (an FMU answered doStep with terminate): the run
+    ends with outcome ``terminated`` and this reason, keeping every step before this one."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
+
+
+@dataclass(frozen=True)
+class _Port:
+    """How one mapped variable is read and written: FMI type, value reference, shape."""
+
+    name: str
+    fmi_type: str
+    reference: int
+    dtype: str
+    shape: tuple[int, ...]
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape, dtype=np.int64)) if self.shape else 1
 
 
 @lru_cache(maxsize=16)
@@ -30,12 +82,47 @@ def _model_description(path: str):
     return read_model_description(path, validate=True)
 
 
-def _start(variable, dtype: str):
-    if variable.start is None:
+def _parse_start(text: Any, dtype: str, shape: tuple[int, ...]):
+    """A variable's start attribute as a value of ``dtype`` (an array's whitespace-separated
+    list, or one value for every element)."""
+    if text is None:
         return None
-    if dtype == "bool":
-        return str(variable.start).lower() in ("true", "1")
-    return float(variable.start) if dtype == "float64" else int(variable.start)
+    if dtype == "str":
+        return str(text)
+    words = str(text).split() if shape else [str(text)]
+
+    def one(word: str):
+        if dtype == "bool":
+            return word.lower() in ("true", "1")
+        return float(word) if dtype in ("float64", "float32") else int(word)
+
+    values = [one(w) for w in words]
+    if not shape:
+        return values[0]
+    size = int(np.prod(shape))
+    if len(values) == 1:
+        values = values * size
+    if len(values) != size:
+        return None  # a start that does not fill the array is no usable start value
+    return np.array(values, dtype=dtype).reshape(shape).tolist()
+
+
+def _ports(model) -> list[tuple[Any, _Port]]:
+    """The mapped variables of ``model``: (fmpy's variable, how to access it)."""
+    fmi3 = model.fmiVersion.startswith("3")
+    types = FMI3_TYPES if fmi3 else FMI2_TYPES
+    ports = []
+    for v in model.modelVariables:
+        if v.causality not in ("parameter", "input", "output") or v.type not in types:
+            continue
+        dtype = types[v.type]
+        if v.causality == "parameter" and dtype == "int32" and not fmi3:
+            dtype = "int64"
+        if v.causality != "parameter" and dtype in PARAMETER_ONLY:
+            continue
+        shape = tuple(int(s) for s in (v.shape or ())) if fmi3 else ()
+        ports.append((v, _Port(v.name, v.type, int(v.valueReference), dtype, shape)))
+    return ports
 
 
 class FmuComponent(Component):
@@ -53,20 +140,15 @@ class FmuComponent(Component):
         variables = [
             Variable("fmu", Causality.PARAMETER, "str", start=path, description="FMU file")
         ]
-        for v in model.modelVariables:
-            if v.causality not in ("parameter", "input", "output") or v.type not in _TYPES:
-                continue
-            dtype = _TYPES[v.type]
-            if v.causality == "parameter" and dtype == "int32":
-                dtype = "int64"
+        for v, port in _ports(model):
             variables.append(
                 Variable(
                     v.name,
                     Causality(v.causality),
-                    dtype,
-                    (),
+                    port.dtype,
+                    port.shape,
                     unit=v.unit or (v.declaredType.unit if v.declaredType else None) or "1",
-                    start=_start(v, dtype),
+                    start=_parse_start(v.start, port.dtype, port.shape),
                     description=v.description or "",
                 )
             )
@@ -82,69 +164,184 @@ class FmuComponent(Component):
 
     def setup(self, parameters, seed, start_ns, world=None):
         from fmpy import extract
-        from fmpy.fmi2 import FMU2Slave
 
         path = parameters["fmu"]
         model = _model_description(path)
+        self._fmi3 = model.fmiVersion.startswith("3")
         self._unzipped = extract(path)
-        self._fmu = FMU2Slave(
-            guid=model.guid,
-            unzipDirectory=self._unzipped,
-            modelIdentifier=model.coSimulation.modelIdentifier,
-            instanceName="hector",
-        )
-        self._fmu.instantiate()
-        self._fmu.setupExperiment(startTime=start_ns * 1e-9)
-        self._refs = {
-            v.name: (v.valueReference, _TYPES[v.type])
-            for v in model.modelVariables
-            if v.type in _TYPES
-        }
+        self._messages: list[str] = []  # the FMU's log messages of the current call
+        self._pending: str | None = None  # a completed step asked to terminate: why
+        identifier = model.coSimulation.modelIdentifier
+        if self._fmi3:
+            from fmpy.fmi3 import FMU3Slave
+
+            self._fmu = FMU3Slave(
+                guid=model.guid,
+                unzipDirectory=self._unzipped,
+                modelIdentifier=identifier,
+                instanceName="hector",
+            )
+            self._fmu.instantiate(loggingOn=True, logMessage=self._log3)
+        else:
+            from fmpy.fmi2 import FMU2Slave
+
+            self._fmu = FMU2Slave(
+                guid=model.guid,
+                unzipDirectory=self._unzipped,
+                modelIdentifier=identifier,
+                instanceName="hector",
+            )
+            self._fmu.instantiate(callbacks=self._callbacks2(), loggingOn=True)
+            self._fmu.setupExperiment(startTime=start_ns * 1e-9)
+        self._ports = {port.name: port for _, port in _ports(model)}
         for name, value in parameters.items():
-            if name != "fmu" and name in self._refs:
-                self._set(name, value)
-        self._fmu.enterInitializationMode()
+            if name != "fmu" and name in self._ports:
+                self._set(self._ports[name], value)
+        if self._fmi3:
+            self._fmu.enterInitializationMode(startTime=start_ns * 1e-9)
+        else:
+            self._fmu.enterInitializationMode()
         self._fmu.exitInitializationMode()
         description = self.describe(parameters)
-        self._inputs = list(description.inputs)
-        self._outputs = list(description.outputs)
+        self._inputs = [self._ports[name] for name in description.inputs]
+        self._outputs = [self._ports[name] for name in description.outputs]
         return self._read_outputs()
 
-    def _set(self, name: str, value) -> None:
-        reference, dtype = self._refs[name]
-        if dtype == "float64":
-            self._fmu.setReal([reference], [float(value)])
-        elif dtype == "int32":
-            self._fmu.setInteger([reference], [int(value)])
-        else:
-            self._fmu.setBoolean([reference], [bool(value)])
+    # ------------------------------------------------------------------ the FMU's log
+    def _log3(self, environment, status, category, message) -> None:
+        if status >= 1:  # warning, discard, error, fatal: what a reason is made of
+            self._messages.append(message.decode("utf-8", "replace") if message else "")
+
+    def _callbacks2(self):
+        """FMI 2.0 callbacks whose logger keeps the FMU's messages (formatted by fmpy's
+        proxy, which expands the logger's printf-style arguments)."""
+        from ctypes import byref
+
+        from fmpy.fmi2 import (
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
+
+        def logger(environment, instance, status, category, message):
+            if status >= 1:
+                self._messages.append(message.decode("utf-8", "replace") if message else "")
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(callbacks))
+        except Exception:  # no proxy on this platform: messages stay unformatted
+            pass
+        self._keep_callbacks = callbacks  # ctypes keeps no reference of its own
+        return callbacks
+
+    # ------------------------------------------------------------------ values
+    def _set(self, port: _Port, value) -> None:
+        if port.dtype == "str":
+            self._fmu.setString([port.reference], [str(value)])
+            return
+        kind = float if port.dtype.startswith("float") else bool if port.dtype == "bool" else int
+        values = [kind(x) for x in np.asarray(value).reshape(-1).tolist()]
+        name = _SETTERS2[port.fmi_type] if not self._fmi3 else f"set{port.fmi_type}"
+        getattr(self._fmu, name)([port.reference], values)
+
+    def _get(self, port: _Port):
+        fmu = self._fmu
+        if not self._fmi3:
+            getter = getattr(fmu, _SETTERS2[port.fmi_type].replace("set", "get", 1))
+            return np.array(getter([port.reference])[0], dtype=port.dtype)
+        values = getattr(fmu, f"get{port.fmi_type}")([port.reference], nValues=port.size)
+        array = np.array(values, dtype=port.dtype)
+        return array.reshape(port.shape) if port.shape else array.reshape(())
 
     def _read_outputs(self) -> dict[str, np.ndarray]:
-        out = {}
-        for name in self._outputs:
-            reference, dtype = self._refs[name]
-            if dtype == "float64":
-                out[name] = np.float64(self._fmu.getReal([reference])[0])
-            elif dtype == "int32":
-                out[name] = np.int32(self._fmu.getInteger([reference])[0])
-            else:
-                out[name] = np.bool_(self._fmu.getBoolean([reference])[0])
-        return out
+        return {port.name: self._get(port) for port in self._outputs}
 
+    # ------------------------------------------------------------------ stepping
     def step(self, t_ns, dt_ns, inputs):
-        for name in self._inputs:
-            self._set(name, inputs[name])
-        status = self._fmu.doStep(
-            currentCommunicationPoint=t_ns * 1e-9, communicationStepSize=dt_ns * 1e-9
-        )
-        if status not in (None, 0):
-            raise RuntimeError(f"fmi2DoStep returned status {status}")
+        if self._pending is not None:
+            raise SimulationTerminated(self._pending)
+        for port in self._inputs:
+            self._set(port, inputs[port.name])
+        self._messages.clear()
+        t, h = t_ns * 1e-9, dt_ns * 1e-9
+        if self._fmi3:
+            self._do_step3(t, h)
+        else:
+            self._do_step2(t, h)
         return self._read_outputs()
+
+    def _reason(self, t: float, default: str) -> str:
+        said = [m.strip() for m in self._messages if m.strip()]
+        return said[-1] if said else f"{default} at t = {t:.9g} s"
+
+    def _do_step2(self, t: float, h: float) -> None:
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import fmi2Discard, fmi2Terminated
+
+        try:
+            self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        except FMICallException as error:
+            if error.status != fmi2Discard:
+                raise RuntimeError(f"fmi2DoStep at t = {t:.9g} s: {error}") from None
+            try:
+                terminated = self._fmu.getBooleanStatus(fmi2Terminated)
+            except FMICallException:
+                terminated = False
+            if terminated:
+                raise SimulationTerminated(
+                    self._reason(t, "the FMU ended the simulation (fmi2Terminated)")
+                ) from None
+            raise RuntimeError(
+                f"fmi2DoStep discarded the step at t = {t:.9g} s without ending the simulation"
+                " (the slot does not repeat steps)"
+            ) from None
+
+    def _do_step3(self, t: float, h: float) -> None:
+        from ctypes import byref
+
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi3 import fmi3Boolean, fmi3Discard, fmi3Float64
+
+        event, terminate, early, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
+        try:
+            self._fmu.fmi3DoStep(
+                self._fmu.component,
+                t,
+                h,
+                fmi3Boolean(True),
+                byref(event),
+                byref(terminate),
+                byref(early),
+                byref(last),
+            )
+        except FMICallException as error:
+            if error.status == fmi3Discard and terminate.value:
+                raise SimulationTerminated(
+                    self._reason(t, "the FMU ended the simulation (terminateSimulation)")
+                ) from None
+            raise RuntimeError(f"fmi3DoStep at t = {t:.9g} s: {error}") from None
+        if terminate.value:  # this step completed; the run ends at the next one
+            self._pending = self._reason(
+                t + h, "the FMU ended the simulation (terminateSimulation)"
+            )
 
     def terminate(self) -> None:
         fmu = getattr(self, "_fmu", None)
         if fmu is not None:
             self._fmu = None
-            fmu.terminate()
-            fmu.freeInstance()
-            shutil.rmtree(self._unzipped, ignore_errors=True)
+            try:
+                fmu.terminate()
+            except Exception:  # e.g. after a discarded step: the instance is freed anyway
+                pass
+            finally:
+                fmu.freeInstance()
+                shutil.rmtree(self._unzipped, ignore_errors=True)

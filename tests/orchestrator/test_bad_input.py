@@ -101,13 +101,13 @@ def _bad_fmus(scaler_fmu: Path, folder: Path) -> dict[str, tuple[Path, str]]:
             _copy_fmu(scaler_fmu, folder / "badxml.fmu", xml=lambda x: x[: len(x) // 2]),
             "modelDescription.xml is not well-formed XML",
         ),
-        "fmi3": (
+        "fmi1": (
             _copy_fmu(
                 scaler_fmu,
-                folder / "fmi3.fmu",
-                xml=lambda x: x.replace('fmiVersion="2.0"', 'fmiVersion="3.0"'),
+                folder / "fmi1.fmu",
+                xml=lambda x: x.replace('fmiVersion="2.0"', 'fmiVersion="1.0"'),
             ),
-            "is an FMI 3.0 FMU; only FMI 2.0 is supported",
+            "is an FMI 1.0 FMU; only FMI 2.0 and 3.0 are supported",
         ),
         "me": (
             _copy_fmu(
