@@ -1,0 +1,564 @@
+"""The Python API: run a scenario, sweep a grid, and read the results back as arrays.
+
+The same runs as ``hector run`` and ``hector sweep`` (the same engine, the same files), for a
+script or a notebook, without the command line::
+
+    import hector
+
+    with hector.run("scenarios/single_cylinder.yaml", seed=3, set={"stop_time": 2}) as result:
+        print(result.outcome, result.path_length_m, result.min_camera_clearance_m)
+        t, can = result.signals("vision.can")  # t [s], CAN per camera frame
+
+Every user error is a :class:`~components.problems.ProblemsError` whose text is the CLI's
+one line per problem (file, field, what is wrong, the fix); :func:`validate` returns the same
+problems as data instead. A run with ``out=None`` writes into a temporary folder that its
+:class:`RunResult` owns: closing the result (or leaving its ``with`` block, or dropping the last
+reference to it) removes the folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import tempfile
+import weakref
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from components.problems import Problem, ProblemsError
+from orchestrator.faults import ComponentFault
+from orchestrator.scenario import Scenario
+
+__all__ = [
+    "RunResult",
+    "Signal",
+    "SweepResult",
+    "Trajectory",
+    "load_run",
+    "load_scenario",
+    "run",
+    "sweep",
+    "validate",
+]
+
+#: what ``set`` takes: ``{"vision.gain": 2}`` or ``["vision.gain=2"]`` (the CLI's ``--set``)
+Overrides = Mapping[str, Any] | Sequence[str] | None
+EXECUTIONS = ("in_process", "bus")
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def overrides_list(overrides: Overrides) -> list[str]:
+    """``set`` as the CLI's ``--set KEY=VALUE`` items: a mapping's values written as YAML
+    (``2`` -> ``2``, ``[-5, 0]`` -> ``[-5, 0]``, ``1e300`` -> ``1.0e+300``, strings as they
+    are), a sequence of ``KEY=VALUE`` strings unchanged."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str):
+        return [overrides]
+    if isinstance(overrides, Mapping):
+        return [f"{key}={_yaml_text(value)}" for key, value in overrides.items()]
+    return [str(item) for item in overrides]
+
+
+def _yaml_text(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    text = yaml.safe_dump(value, default_flow_style=True, width=math.inf).strip()
+    return text.removesuffix("...").strip()  # a scalar's document end marker
+
+
+def load_scenario(path: str | Path, *, set: Overrides = None, seed: int | None = None) -> Scenario:
+    """Read and validate a scenario file with its overrides, wiring included (what ``hector
+    validate`` checks); every problem at once as a :class:`ProblemsError`."""
+    from orchestrator.graph import check
+    from orchestrator.scenario import load_scenario as parse
+
+    scenario = parse(path, overrides_list(set), seed)
+    check(scenario)
+    return scenario
+
+
+def validate(path: str | Path, *, set: Overrides = None, seed: int | None = None) -> list[Problem]:
+    """The problems ``hector validate`` would print, as data (``[]``: the scenario is fine).
+    Each :class:`~components.problems.Problem` has ``file``, ``field``, ``message``, ``fix``
+    and ``line()``, the CLI's text."""
+    try:
+        load_scenario(path, set=set, seed=seed)
+    except ProblemsError as error:
+        return list(error.problems)
+    return []
+
+
+# --------------------------------------------------------------------------- run results
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The body's path, one row per body-pose sample (the run's ``trajectory.csv``)."""
+
+    t_s: np.ndarray  #: simulated time [s]
+    x_m: np.ndarray  #: body position x [m]
+    y_m: np.ndarray  #: body position y [m]
+    yaw_rad: np.ndarray  #: body heading [rad]
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def xy(self) -> np.ndarray:
+        """(n, 2) positions [m]."""
+        return np.column_stack([self.x_m, self.y_m])
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One recorded signal: every sample's time and value, decoded from the recording.
+
+    ``t, values = signal`` unpacks to times [s] and values; ``t_ns`` holds the exact times."""
+
+    topic: str  #: ``/<component>/<variable>``
+    t_ns: np.ndarray  #: (n,) int64 simulated times [ns] (each sample's stamp)
+    values: np.ndarray  #: (n, *shape) the samples, as the component's description types them
+
+    @property
+    def t_s(self) -> np.ndarray:
+        """(n,) simulated times [s]."""
+        return self.t_ns / 1e9
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return iter((self.t_s, self.values))
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+
+def _topic(name: str) -> str:
+    """``vision.can``, ``vision/can`` or ``/vision/can`` -> ``/vision/can``."""
+    name = name.strip()
+    if name.startswith("/"):
+        return name
+    return "/" + name.replace(".", "/", 1)
+
+
+def _remove(folder: str) -> None:
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+@dataclass(eq=False)
+class RunResult:
+    """One finished run: its summary, its path as arrays, and its recording's signals.
+
+    A context manager: leaving the ``with`` block closes it, which removes the run's folder
+    if the result owns it (``out=None``); a result nobody refers to any more does the same
+    when it is collected. With ``out`` given the folder is the caller's and stays."""
+
+    folder: Path  #: the run's folder (recording.mcap, summary.json, trajectory.csv, .png)
+    summary: dict  #: ``summary.json`` as written (outcome, reason, times, path, clearance, ...)
+    trajectory: Trajectory | None  #: None for a scenario without a robot body pose
+    owned: bool = False  #: True: the folder is a temporary one of this result's
+    _finalizer: weakref.finalize | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.owned and self._finalizer is None:
+            self._finalizer = weakref.finalize(self, _remove, str(self.folder))
+
+    # the summary's main fields as attributes (None where a scenario has no such metric)
+    @property
+    def outcome(self) -> str:
+        """``goal_reached``, ``collision``, ``time_limit``, ``stop_condition``, ``fault``
+        or ``interrupted``."""
+        return self.summary["outcome"]
+
+    @property
+    def reason(self) -> str:
+        return self.summary["reason"]
+
+    @property
+    def path_length_m(self) -> float:
+        """Length of the body's path [m]."""
+        return self.summary["path_length_m"]
+
+    @property
+    def min_camera_clearance_m(self) -> float | None:
+        """The camera's least distance from an obstacle's surface during the run [m]."""
+        return self.summary.get("min_camera_clearance_m")
+
+    @property
+    def final_goal_distance_m(self) -> float | None:
+        """The body's distance from the goal at the end [m]."""
+        return self.summary.get("final_goal_distance_m")
+
+    @property
+    def simulated_time_s(self) -> float:
+        """Simulated time at the end of the run [s]."""
+        return self.summary["simulated_time_s"]
+
+    @property
+    def wall_time_s(self) -> float:
+        """Wall-clock time the run took [s]."""
+        return self.summary["wall_time_s"]
+
+    @property
+    def recording(self) -> Path:
+        """The run's MCAP recording (open it in Foxglove; :meth:`signals` reads it)."""
+        return self.folder / "recording.mcap"
+
+    @property
+    def closed(self) -> bool:
+        return self.owned and not self.folder.exists()
+
+    def topics(self) -> list[str]:
+        """Every recorded signal's topic, ``/<component>/<variable>``, sorted."""
+        from mcap.reader import make_reader
+
+        self._check_open()
+        with open(self.recording, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+        return sorted(channel.topic for channel in summary.channels.values())
+
+    def signals(self, topic: str) -> Signal:
+        """One recorded signal as arrays: ``t, values = result.signals("vision.can")``.
+
+        ``topic``: ``component.variable`` or ``/component/variable``. The values are the
+        recorded samples decoded (:func:`orchestrator.recording.read_signals`), stacked along
+        a first axis; a topic that is not recorded is a :class:`ProblemsError` naming those
+        that are."""
+        from orchestrator.recording import read_signals
+
+        self._check_open()
+        name = _topic(topic)
+        samples = read_signals(self.recording, [name]).get(name)
+        if not samples:
+            recorded = self.topics()
+            if name not in recorded:
+                raise ProblemsError(
+                    [
+                        Problem(
+                            "topic",
+                            f"{topic!r} is not recorded in {self.recording}",
+                            "one of " + ", ".join(recorded),
+                        )
+                    ]
+                )
+            return Signal(name, np.zeros(0, dtype=np.int64), np.zeros(0))
+        t_ns = np.array([t for t, _ in samples], dtype=np.int64)
+        return Signal(name, t_ns, np.stack([value for _, value in samples]))
+
+    def close(self) -> None:
+        """Remove the folder if this result owns it (``out=None``); else nothing."""
+        if self._finalizer is not None:
+            self._finalizer()
+
+    def __enter__(self) -> RunResult:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise ValueError(f"the run's folder {self.folder} was removed (the result is closed)")
+
+
+def load_run(folder: str | Path) -> RunResult:
+    """The result of a run already on disk (a ``hector run --out`` folder, a sweep's
+    ``<point>/trial<k>``): its summary, trajectory and recording; the folder stays."""
+    folder = Path(folder)
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError) as error:
+        raise ProblemsError(
+            [Problem("folder", f"{folder} holds no readable summary.json ({error})", "")]
+        ) from None
+    return RunResult(folder, summary, _read_trajectory(folder / "trajectory.csv"))
+
+
+def _read_trajectory(path: Path) -> Trajectory | None:
+    if not path.is_file():
+        return None
+    from orchestrator.metrics import read_trajectory
+
+    data = read_trajectory(path)
+    return Trajectory(*(np.ascontiguousarray(data[:, k]) for k in range(4)))
+
+
+# --------------------------------------------------------------------------- one run
+
+
+def _out_folder(out: str | Path | None, prefix: str) -> tuple[Path, bool]:
+    """The run's folder and whether the result owns it: a fresh temporary one for None, else
+    ``out`` (created; a one-line problem if it cannot be, as the CLI's ``--out``)."""
+    if out is None:
+        return Path(tempfile.mkdtemp(prefix=prefix)), True
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        reason = error.strerror or str(error)
+        if path.exists() and not path.is_dir():
+            reason = "it is a file, not a directory"
+        raise ProblemsError(
+            [Problem("out", f"cannot create the directory {out}: {reason}", "name a directory")]
+        ) from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise ProblemsError(
+            [Problem("out", f"the directory {out} is not writable", "name a writable directory")]
+        )
+    return path, False
+
+
+def run(
+    scenario: str | Path,
+    *,
+    seed: int | None = None,
+    set: Overrides = None,
+    execution: str = "in_process",
+    out: str | Path | None = None,
+    record_images: bool = True,
+    isolate: bool = False,
+    progress=None,
+) -> RunResult:
+    """Run a scenario file, as ``hector run``; return its :class:`RunResult`.
+
+    ``seed``: the run's seed (default: the scenario's); ``set``: overrides, ``{"vision.gain":
+    2}`` or ``["vision.gain=2"]`` (the CLI's ``--set``); ``execution``: ``"in_process"`` (the
+    components called directly in this process, ``hector run --in-process``) or ``"bus"`` (a
+    process per component over Zenoh, in batches of ticks as ``hector run``); both write the
+    same recording bytes. ``out``: the run's folder (created), or None for a temporary folder
+    the result owns. ``record_images=False`` leaves camera frames, distance images and nearness
+    maps out of the recording (``record.images=false``, as studies run). ``isolate``: run in a
+    fresh child process (its models, GL context and memory go with it; what a study of many
+    runs uses); the result is the same. ``progress(t_ns, stop_ns)`` is called as the run goes.
+
+    Invalid input is a :class:`ProblemsError` (the CLI's lines) before anything is written; a
+    component fault is a :class:`~orchestrator.faults.ComponentFault` whose ``result`` holds
+    the run up to the fault (its summary says ``fault``).
+    """
+    if execution not in EXECUTIONS:
+        raise ProblemsError(
+            [Problem("execution", f"must be 'in_process' or 'bus', got {execution!r}", "")]
+        )
+    overrides = overrides_list(set) + ([] if record_images else ["record.images=false"])
+    plan = _plan(scenario, overrides, seed)  # every problem before a folder is made
+    folder, owned = _out_folder(out, "hector-run-")
+    try:
+        if isolate:
+            _run_in_child(str(scenario), overrides, seed, execution, folder)
+        else:
+            _run_plan(plan, execution, folder, progress)
+    except ComponentFault as fault:
+        if (folder / "summary.json").is_file():
+            fault.result = RunResult(
+                folder,
+                json.loads((folder / "summary.json").read_text()),
+                _read_trajectory(folder / "trajectory.csv"),
+                owned,
+            )
+        elif owned:
+            _remove(str(folder))
+        raise
+    except BaseException:
+        if owned:
+            _remove(str(folder))
+        raise
+    summary = json.loads((folder / "summary.json").read_text())
+    return RunResult(folder, summary, _read_trajectory(folder / "trajectory.csv"), owned)
+
+
+def _plan(scenario: str | Path, overrides: list[str], seed: int | None):
+    from orchestrator.graph import check
+    from orchestrator.scenario import load_scenario as parse
+
+    return check(parse(scenario, overrides, seed))
+
+
+def _run_plan(plan, execution: str, folder: Path, progress) -> None:
+    from orchestrator.runs import run_scenario
+
+    batch_ticks = 1
+    if execution == "bus":  # hector run's default on the bus
+        from orchestrator.engine import default_batch_ticks
+
+        batch_ticks = default_batch_ticks(None, [], [])
+    run_scenario(plan, folder, progress=progress, execution=execution, batch_ticks=batch_ticks)
+
+
+def _run_in_child(
+    scenario: str, overrides: list[str], seed: int | None, execution: str, folder: Path
+) -> None:
+    """The run in a fresh (spawned) process that ends with this one; its problems and faults
+    come back as this process's exceptions."""
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        kind, detail = pool.submit(
+            _child, scenario, overrides, seed, execution, str(folder)
+        ).result()
+    if kind == "problems":
+        raise ProblemsError([Problem(**p) for p in detail])
+    if kind == "fault":
+        raise ComponentFault(*detail)
+
+
+def _child(scenario: str, overrides: list[str], seed, execution: str, folder: str):
+    import signal
+
+    from components.runner import die_with_parent
+
+    die_with_parent(signal.SIGKILL)  # no run left behind if the caller dies
+    try:
+        _run_plan(_plan(scenario, overrides, seed), execution, Path(folder), None)
+    except ProblemsError as error:  # its own pickling loses the problems: send them as data
+        return "problems", [dataclasses.asdict(p) for p in error.problems]
+    except ComponentFault as fault:
+        return "fault", (fault.component, str(fault))
+    return "ok", None
+
+
+# --------------------------------------------------------------------------- sweeps
+
+
+@dataclass(eq=False)
+class SweepResult:
+    """A finished sweep: one row per run (its grid values, ``trial``, ``seed`` and the summary
+    fields: ``outcome``, ``path_length_m``, ``simulated_time_s``, ``min_camera_clearance_m``,
+    ..., ``run_dir``), as ``results.csv`` holds them. Closing it removes the folder if it owns
+    it (``out=None``), as :class:`RunResult`."""
+
+    folder: Path  #: the sweep's folder: results.csv, heatmap.png, <point>/trial<k>/
+    keys: tuple[str, ...]  #: the varied keys, in grid order (first axis slowest)
+    rows: list[dict]  #: one dict per run, in grid order
+    owned: bool = False
+    _finalizer: weakref.finalize | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.owned and self._finalizer is None:
+            self._finalizer = weakref.finalize(self, _remove, str(self.folder))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def column(self, name: str) -> np.ndarray:
+        """One column over all runs, e.g. ``column("path_length_m")`` (floats: NaN where a run
+        has none) or ``column("outcome")`` (strings)."""
+        values = [row.get(name) for row in self.rows]
+        if all(v is None or isinstance(v, int | float) for v in values):
+            return np.array([np.nan if v is None else v for v in values], dtype=float)
+        return np.array(values, dtype=object)
+
+    def counts(self) -> dict[str, int]:
+        """How many runs ended with each outcome."""
+        out: dict[str, int] = {}
+        for row in self.rows:
+            out[row["outcome"]] = out.get(row["outcome"], 0) + 1
+        return out
+
+    @property
+    def results_csv(self) -> Path:
+        return self.folder / "results.csv"
+
+    def run(self, index: int) -> RunResult:
+        """Row ``index``'s run (its folder stays the sweep's)."""
+        return load_run(self.rows[index]["run_dir"])
+
+    def close(self) -> None:
+        if self._finalizer is not None:
+            self._finalizer()
+
+    def __enter__(self) -> SweepResult:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _axes(vary: Mapping[str, Any] | Iterable[str]) -> list:
+    from orchestrator.sweep import Axis
+
+    if isinstance(vary, str):
+        vary = [vary]
+    if isinstance(vary, Mapping):
+        axes = []
+        for key, values in vary.items():
+            if isinstance(values, str):  # "1:10:1" or "1,5" as on the command line
+                axes.append(Axis.parse(f"{key}={values}"))
+            else:
+                axes.append(Axis(str(key), tuple(values)))
+        return axes
+    return [Axis.parse(text) for text in vary]
+
+
+def sweep(
+    scenario: str | Path,
+    vary: Mapping[str, Any] | Iterable[str],
+    *,
+    trials: int = 3,
+    seed: int | None = None,
+    set: Overrides = None,
+    out: str | Path | None = None,
+    workers: int = 1,
+    scheduler=None,
+    bus: bool = False,
+    record_images: bool = False,
+    timeout: float | None = None,
+    retry_failed: bool = False,
+    log=None,
+) -> SweepResult:
+    """A grid of overrides x trials, as ``hector sweep``; return its :class:`SweepResult`.
+
+    ``vary``: ``{"vision.gain": [1, 5, 10], "vision.threshold": "0:20:4"}`` (values, or the
+    CLI's ``--vary`` text) or ``["vision.gain=1,5,10"]``. Trial k runs with seed ``seed + k``
+    (default: the scenario's seed) at every point. The runs go to a Dask cluster: a local one
+    of ``workers`` processes, or ``scheduler`` (an address or a ``distributed.Client``); each
+    run is its own process. ``out``: the sweep's folder (a rerun resumes it), None for a
+    temporary one the result owns. ``log(line)`` gets the sweep's progress lines (default:
+    none). Invalid input is a :class:`ProblemsError` before anything runs.
+    """
+    from orchestrator.sweep import check_sweep, run_sweep
+
+    overrides = overrides_list(set)
+    axes = _axes(vary)
+    checked = _plan(scenario, overrides, seed).scenario  # the scenario, as hector sweep does
+    problems = []
+    if trials < 1:
+        problems.append(Problem("trials", f"must be >= 1, got {trials}", "e.g. trials=3"))
+    if scheduler is None and workers < 1:
+        problems.append(Problem("workers", f"must be >= 1, got {workers}", "e.g. workers=2"))
+    if timeout is not None and not timeout > 0:
+        problems.append(Problem("timeout", f"must be > 0, got {timeout}", "e.g. 600"))
+    if problems:
+        raise ProblemsError(problems)
+    check_sweep(Path(scenario), axes, overrides, checked.seed, trials)
+    folder, owned = _out_folder(out, "hector-sweep-")
+    try:
+        rows = run_sweep(
+            Path(scenario),
+            axes,
+            folder,
+            trials=trials,
+            seed=checked.seed,
+            workers=workers,
+            overrides=overrides,
+            log=log or (lambda line: None),
+            record_images=record_images,
+            bus=bus,
+            scheduler=scheduler,
+            retry_failed=retry_failed,
+            timeout=timeout,
+            check=False,  # done above
+        )
+    except BaseException:
+        if owned:
+            _remove(str(folder))
+        raise
+    return SweepResult(folder, tuple(a.key for a in axes), rows, owned)
