@@ -67,7 +67,8 @@ class Variable:
     ``shape`` is the numpy shape (``()`` for a scalar). ``start`` is the value an input takes when
     nothing is connected (and before its producer's first sample), the value an output has before
     the first step, or a parameter's default. ``unit`` is an SI-style unit string (``"m"``,
-    ``"rad"``, ``"1"`` for dimensionless).
+    ``"rad"``, ``"1"`` for dimensionless). A float parameter refuses NaN and infinite values
+    unless ``nonfinite`` says it takes them (e.g. ``inf`` meaning "no limit").
     """
 
     name: str
@@ -78,6 +79,7 @@ class Variable:
     start: Any = None
     description: str = ""
     kind: str = "tensor"
+    nonfinite: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "causality", Causality(self.causality))
@@ -117,6 +119,8 @@ class Variable:
             "start": start,
             "description": self.description,
             "kind": self.kind,
+            # only where set: the descriptions in recordings stay as they were without it
+            **({"nonfinite": True} if self.nonfinite else {}),
         }
 
     @classmethod
@@ -130,6 +134,7 @@ class Variable:
             start=data.get("start"),
             description=data.get("description", ""),
             kind=data.get("kind", "tensor"),
+            nonfinite=bool(data.get("nonfinite", False)),
         )
 
 
@@ -306,7 +311,9 @@ def resolve_parameters(
 ) -> dict[str, Any]:
     """Fill in defaults and coerce the scenario's parameter values to their declared types.
 
-    Raises ``ValueError`` naming every unknown or ill-typed parameter at once.
+    Raises ``ValueError`` naming every unknown or ill-typed parameter at once; NaN and
+    infinite float values count as ill-typed unless the parameter takes them
+    (:attr:`Variable.nonfinite`).
     """
     given = dict(given or {})
     declared = description.parameters
@@ -315,12 +322,23 @@ def resolve_parameters(
     for name, variable in declared.items():
         raw = given.get(name, variable.start)
         if raw is None:
-            problems.append(f"parameter {name!r} has no default and must be set")
+            if name in given:  # `--set vision.gain=` or `gain:` with nothing after it
+                problems.append(f"parameter {name!r} is given no value")
+            else:
+                problems.append(f"parameter {name!r} has no default and must be set")
             continue
         try:
             value = coerce(raw, variable.dtype, variable.shape, f"parameter {name!r}")
         except ValueError as error:
             problems.append(str(error))
+            continue
+        if (
+            isinstance(value, np.ndarray)
+            and value.dtype.kind == "f"
+            and not variable.nonfinite
+            and not np.all(np.isfinite(value))
+        ):
+            problems.append(f"parameter {name!r} must be a finite number, got {raw!r}")
             continue
         if isinstance(value, np.ndarray) and value.ndim == 0:
             value = value.item()

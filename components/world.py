@@ -850,14 +850,23 @@ def parse_world(
         goal=goal,
         collision_margin=margin,
     )
-    if room is not None:
-        hx, hy = room.half_extents
-        points = [("start.position", start.position)]
-        if goal is not None:
-            points.append(("goal.position", goal.position))
-        for label, (x, y) in points:
+    points = [("start.position", start.position)]
+    if goal is not None:
+        points.append(("goal.position", goal.position))
+    fallbacks = bool(reader.problems)  # values in place of bad ones: no checks derived from them
+    for label, (x, y) in points:
+        if room is not None:
+            hx, hy = room.half_extents
             if abs(x - room.center[0]) >= hx or abs(y - room.center[1]) >= hy:
                 reader.problem(label, f"{[x, y]} lies outside the room", "move it inside")
+        for cylinder in () if fallbacks else cylinders:
+            if math.hypot(x - cylinder.center[0], y - cylinder.center[1]) < cylinder.radius:
+                reader.problem(
+                    label,
+                    f"{[x, y]} lies inside the obstacle {cylinder.name!r} (a cylinder at "
+                    f"{list(cylinder.center)}, radius {cylinder.radius:g} m)",
+                    "move it out of the obstacle",
+                )
     return world, reader.problems
 
 

@@ -85,6 +85,54 @@ def _check_out(out: str) -> None:
         )
 
 
+def _run_out(args, scenario) -> Path:
+    """The run's folder: ``--out`` (refused if it holds another run's files, unless ``--force``
+    clears them), else a new numbered folder ``runs/<scenario>/NNN`` (printed)."""
+    from orchestrator.runs import clear_run_files, new_run_folder, run_files_in
+
+    if args.out is None:
+        if args.force:
+            raise ProblemsError(
+                [Problem("--force", "clears the folder given by --out", "add --out DIR")]
+            )
+        parent = Path("runs") / scenario.name
+        try:
+            out = new_run_folder(parent)
+        except OSError as error:
+            raise ProblemsError(
+                [
+                    Problem(
+                        "--out",
+                        f"cannot create a run folder under {parent}: {error.strerror or error}",
+                        "give --out DIR",
+                    )
+                ]
+            ) from None
+        print(f"run folder: {out}", flush=True)
+        return out
+    found = run_files_in(Path(args.out))
+    if found and not args.force:
+        raise ProblemsError(
+            [
+                Problem(
+                    "--out",
+                    f"{args.out} holds another run ({', '.join(found)})",
+                    "give a new folder, leave out --out for a new numbered one, or add --force "
+                    "to clear that run first",
+                )
+            ]
+        )
+    _check_out(args.out)
+    if found:
+        try:
+            clear_run_files(Path(args.out))
+        except OSError as error:
+            raise ProblemsError(
+                [Problem("--force", f"cannot clear {args.out}: {error.strerror or error}")]
+            ) from None
+    return Path(args.out)
+
+
 def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> None:
     """Zenoh endpoints (``--listen``, ``--connect``) must be ``<protocol>/<address>``."""
     import zenoh
@@ -152,6 +200,10 @@ def _stop_at_the_next_tick(signum, frame):
         raise KeyboardInterrupt
 
 
+#: the fastest pacing ``--speed`` takes [simulated s per wall s]; faster is an unpaced run
+MAX_SPEED = 1e6
+
+
 def cmd_run(args) -> int:
     from components.runner import PARENT_PID_ENV, die_with_parent
 
@@ -179,10 +231,23 @@ def cmd_run(args) -> int:
             )
     problems = []
     speed = None
-    if args.realtime or args.speed is not None:
+    if args.speed is not None and not args.realtime:
+        problems.append(
+            Problem(
+                "--speed", "only paces a --realtime run", f"add --realtime --speed {args.speed:g}"
+            )
+        )
+    elif args.realtime:
         speed = 1.0 if args.speed is None else args.speed
-        if not (speed > 0 and speed < 1e6):
-            problems.append(Problem("--speed", f"must be a positive factor, got {args.speed}"))
+        if not (speed > 0 and speed < MAX_SPEED):
+            problems.append(
+                Problem(
+                    "--speed",
+                    f"must be a factor above 0 and below {MAX_SPEED:g} simulated s per wall s, "
+                    f"got {args.speed:g}",
+                    "e.g. --speed 0.5 (half real time); leave out --realtime to run unpaced",
+                )
+            )
     external = list(args.external or [])
     remote = list(args.remote or [])
     for flag, names in (("--external", external), ("--remote", remote)):
@@ -253,7 +318,7 @@ def cmd_run(args) -> int:
         batch_ticks_default = default_batch_ticks(speed, external, remote)
     else:
         batch_ticks_default = 1
-    _check_out(args.out)  # after every check of the command line: nothing made before
+    out = _run_out(args, scenario)  # after every check of the command line: nothing made before
     run_id = args.run_id
     if external or remote:
         import uuid
@@ -325,7 +390,7 @@ def cmd_run(args) -> int:
     try:
         summary = run_scenario(
             plan,
-            Path(args.out),
+            out,
             listen=args.listen,
             connect=args.connect,
             zenoh_config=args.zenoh_config,
@@ -353,7 +418,7 @@ def cmd_run(args) -> int:
         f"{summary['outcome']}: {summary['reason']} at t = {summary['simulated_time_s']:.2f} s "
         f"(wall {summary['wall_time_s']:.1f} s, path {summary['path_length_m']:.2f} m)"
     )
-    print(f"wrote {args.out}/recording.mcap, summary.json, trajectory.csv, trajectory.png")
+    print(f"wrote {out}/recording.mcap, summary.json, trajectory.csv, trajectory.png")
     return 0
 
 
@@ -691,7 +756,17 @@ def build_parser() -> argparse.ArgumentParser:
         "run", help="run a scenario: writes recording.mcap, summary.json, trajectory.png"
     )
     scenario_args(p, True)
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument(
+        "--out",
+        help="output directory (default: a new numbered folder runs/<scenario>/NNN, printed); "
+        "one that holds another run is refused unless --force",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="with --out: clear the previous run's files there first (recording.mcap, "
+        "summary.json, trajectory.csv, trajectory.png, logs; nothing else)",
+    )
     p.add_argument(
         "--listen",
         action="append",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 from orchestrator.engine import Orchestrator
@@ -9,6 +10,44 @@ from orchestrator.faults import ComponentFault
 from orchestrator.graph import Plan
 from orchestrator.in_process import InProcessOrchestrator
 from orchestrator.metrics import RunMetrics, plot_trajectory, write_summary, write_trajectory
+
+#: What a run writes into its folder (``logs`` is a folder of the components' logs). A folder
+#: holding any of them holds a run: ``hector run`` refuses it unless told to clear it.
+RUN_FILES = ("recording.mcap", "summary.json", "trajectory.csv", "trajectory.png", "logs")
+
+
+def run_files_in(folder: Path) -> list[str]:
+    """The names of :data:`RUN_FILES` that ``folder`` holds (none if it does not exist)."""
+    folder = Path(folder)
+    return [name for name in RUN_FILES if (folder / name).exists() or (folder / name).is_symlink()]
+
+
+def clear_run_files(folder: Path) -> None:
+    """Remove a previous run's files (:data:`RUN_FILES`) from ``folder``; other files stay."""
+    for name in run_files_in(folder):
+        path = Path(folder) / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+
+
+def new_run_folder(parent: Path) -> Path:
+    """Create and return the next numbered run folder ``parent/001``, ``002``, ... (one past
+    the highest number there; created atomically, so two runs started at once never share
+    one)."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    numbers = [int(p.name) for p in parent.iterdir() if p.name.isdigit()]
+    number = max(numbers, default=0) + 1
+    while True:
+        folder = parent / f"{number:03d}"
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            number += 1
+            continue
+        return folder
 
 
 def run_scenario(

@@ -696,6 +696,8 @@ def parse_scenario(
             report(field_name, f"must be component.variable, got {text!r}", "e.g. dyn.body_pose")
             return None
         component, variable = text.split(".")
+        if not raw_components:
+            return None  # no components at all: reported once, not for every reference
         if component not in raw_components:
             report(
                 field_name,

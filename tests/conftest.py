@@ -50,15 +50,15 @@ def read_recording():
     return read_signals
 
 
-def run_hector_cli(*args, timeout=120):
-    """``hector ARGS...`` in a fresh Python process from the repository root; the completed
-    process with its stdout and stderr as text."""
+def run_hector_cli(*args, timeout=120, cwd=ROOT):
+    """``hector ARGS...`` in a fresh Python process from ``cwd`` (the repository root); the
+    completed process with its stdout and stderr as text."""
     return subprocess.run(
         [sys.executable, "-m", "orchestrator.cli", *map(str, args)],
         capture_output=True,
         text=True,
         timeout=timeout,
-        cwd=ROOT,
+        cwd=cwd,
     )
 
 
