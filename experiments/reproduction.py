@@ -1,9 +1,11 @@
 """The reproduction study of Meyer et al. 2016, Fig. 3 (docs/reproduction.md has the results).
 
-Every run is one ``hector run`` (in-process, images left out of the recording) through
-:func:`orchestrator.sweep.run_one`; rows are appended to ``<out>/<study>/results.csv`` as runs
-finish, and a rerun of the same command skips the runs already in that file, so a study cut
-short resumes where it stopped.
+Every run is one :func:`hector.run` (in-process, images left out of the recording, each in a
+child process of its own: ``isolate=True``); rows are appended to ``<out>/<study>/results.csv``
+as runs finish, and a rerun of the same command skips the runs already in that file, so a
+study cut short resumes where it stopped.
+
+    python experiments/reproduction.py figure3 --out docs/fig3.png   # Fig. 3A-F, committed data
 
     python experiments/reproduction.py screen  --seeds 3     # every candidate reading at B, C, D
     python experiments/reproduction.py claims  --candidates opposite_comanv --seeds 10
@@ -31,10 +33,13 @@ import threading
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from orchestrator.sweep import FIELDS, run_one  # noqa: E402
+import hector  # noqa: E402
+from orchestrator.sweep import FIELDS  # noqa: E402
 
 SINGLE = ROOT / "scenarios" / "single_cylinder.yaml"
 CLUTTERED = ROOT / "scenarios" / "cluttered.yaml"
@@ -169,7 +174,7 @@ class Study:
 
     def _one(self, job: dict) -> dict:
         overrides = job["overrides"] + self.extra_overrides
-        row = run_one(job["scenario"], Path(job["run_dir"]), job["seed"], overrides)
+        row = run_row(job["scenario"], Path(job["run_dir"]), job["seed"], overrides)
         row = {**{k: job.get(k, "") for k in COLUMNS}, **row}
         row["scenario"] = Path(job["scenario"]).stem
         with self.lock:
@@ -180,6 +185,27 @@ class Study:
                     writer.writeheader()
                 writer.writerow(row)
         return row
+
+
+def run_row(scenario: Path, run_dir: Path, seed: int, overrides: list[str]) -> dict:
+    """One study run through the API, as ``results.csv`` holds it: seed, run_dir, the summary
+    fields (:data:`orchestrator.sweep.FIELDS`) and, for a failed run, ``error`` (a fault's
+    one line; a run that could not start is outcome ``error``)."""
+    row: dict = {"seed": seed, "run_dir": str(run_dir)}
+    try:
+        result = hector.run(
+            scenario, seed=seed, set=overrides, out=run_dir, record_images=False, isolate=True
+        )
+    except hector.ComponentFault as fault:
+        result = getattr(fault, "result", None)
+        row["error"] = str(fault).splitlines()[0] if str(fault) else type(fault).__name__
+        if result is None:
+            return {**row, "outcome": "error"}
+    except Exception as error:  # noqa: BLE001 - one run's failure is its row, not the study's
+        message = str(error).splitlines()[-1] if str(error) else ""
+        return {**row, "outcome": "error", "error": f"{type(error).__name__}: {message}"}
+    row.update({field: result.summary.get(field) for field in FIELDS})
+    return row
 
 
 def _num(value) -> str:
@@ -661,32 +687,29 @@ def collision_anatomy(run_dir: Path) -> dict:
 
     from components.problems import ProblemsError
     from components.world import parse_world
-    from orchestrator.recording import read_metadata, read_signals
+    from orchestrator.recording import read_metadata
 
-    summary = json.loads((run_dir / "summary.json").read_text())
-    recording = run_dir / "recording.mcap"
-    scenario = read_metadata(recording)["scenario"]
+    run = hector.load_run(run_dir)
+    summary = run.summary
+    scenario = read_metadata(run.recording)["scenario"]
     resolved = json.loads(scenario["resolved"])
     # meshes (the forest's trunks) are named relative to the scenario's folder
     world, problems = parse_world(resolved["world"], base_dir=Path(scenario["file"]).parent)
     if problems:
         raise ProblemsError(problems)
-    signals = read_signals(
-        recording, ["/vision/phase", "/dynamics/camera_pose", "/dynamics/collision_obstacle"]
-    )
     name = summary.get("collided_with")
     if name in (None, "", "contact"):  # physical contact: what the dynamics touched last
-        touched = signals["/dynamics/collision_obstacle"]
-        index = int(touched[-1][1]) if touched else -1
+        touched = run.signals("dynamics.collision_obstacle").values
+        index = int(np.ravel(touched[-1])[0]) if len(touched) else -1
         name = world.obstacle_names()[index] if index >= 0 else summary.get("nearest_obstacle")
     cylinder = next((c for c in world.cylinders if c.name == name), None)
-    _, camera = signals["/dynamics/camera_pose"][-1]
+    camera = run.signals("dynamics.camera_pose").values[-1]
     clearance = (
         math.hypot(camera[0] - cylinder.center[0], camera[1] - cylinder.center[1]) - cylinder.radius
         if cylinder is not None
         else float("nan")
     )
-    phase = [int(value) for _, value in signals["/vision/phase"]]
+    phase = [int(value) for value in np.ravel(run.signals("vision.phase").values)]
     return {
         "obstacle": name,
         "radius_m": cylinder.radius if cylinder is not None else float("nan"),
@@ -757,7 +780,6 @@ def cmd_trajectories(args) -> None:
 def cmd_posture(args) -> None:
     """Spread of the body yaw after the seeded initial posture settles, and after the first
     translation phase, over seeds (dynamics + walknet only, scripted straight walk)."""
-    import numpy as np
 
     from components.dynamics.component import Dynamics
     from components.world import World, yaw_from_pose

@@ -4,6 +4,9 @@ import csv
 import importlib.util
 from pathlib import Path
 
+import hector
+from orchestrator.sweep import FIELDS
+
 ROOT = Path(__file__).resolve().parents[2]
 spec = importlib.util.spec_from_file_location(
     "reproduction_study", ROOT / "experiments" / "reproduction.py"
@@ -129,17 +132,16 @@ def test_a_true_source_candidate_runs_a_copy_with_the_true_inputs_wired(tmp_path
 def test_collision_anatomy_names_the_obstacle_the_phase_and_the_clearance(tmp_path):
     """A run that starts 2.3 m before the cylinder's centre and walks at it (W ~ 0): it
     collides within the first translation phase, with the cylinder (r = 1 m), the camera
-    inside the 0.5 m margin."""
-    from orchestrator.graph import check
-    from orchestrator.runs import run_scenario
-    from orchestrator.scenario import load_scenario
+    inside the 0.5 m margin. The run is a study's (:func:`reproduction.run_row`: the API in a
+    child process, images left out), its row the summary's fields."""
+    import json
 
     overrides = ["world.start.position=[-2.3, 0]", "vision.threshold=1.0e+9", "stop_time=5"]
-    overrides.append("record.images=false")
-    summary = run_scenario(
-        check(load_scenario(reproduction.SINGLE, overrides)), tmp_path, execution="in_process"
-    )
+    row = reproduction.run_row(reproduction.SINGLE, tmp_path, 0, overrides)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert row == {"seed": 0, "run_dir": str(tmp_path), **{f: summary[f] for f in FIELDS}}
     assert summary["outcome"] == "collision"
+    assert not any("image" in topic for topic in hector.load_run(tmp_path).topics())
     anatomy = reproduction.collision_anatomy(tmp_path)
     assert anatomy["obstacle"] == "cylinder" and anatomy["radius_m"] == 1.0
     assert anatomy["phase"] == "translation"
@@ -168,6 +170,12 @@ def test_collision_anatomy_names_the_obstacle_touched_not_the_nearest_one(tmp_pa
     anatomy = reproduction.collision_anatomy(tmp_path)
     assert anatomy["obstacle"] == "cylinder" and anatomy["radius_m"] == 1.0
     assert 0.0 < anatomy["camera_clearance_m"] < 0.5
+
+
+def test_a_run_that_cannot_start_is_an_error_row(tmp_path):
+    row = reproduction.run_row(reproduction.SINGLE, tmp_path / "run", 0, ["vision.gian=2"])
+    assert row["outcome"] == "error" and "unknown parameter 'gian'" in row["error"]
+    assert not (tmp_path / "run").exists()
 
 
 def test_paired_worlds_counts_the_discordant_layouts_and_mcnemar():
