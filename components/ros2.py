@@ -216,22 +216,99 @@ def image_array(message) -> np.ndarray:
 def topic_key(domain_id: int, topic: str, msgtype: str, hash_: str | None = None) -> str:
     """The Zenoh key expression of a ROS 2 topic; ``hash_='*'`` matches any type hash (a
     subscriber that takes the samples of any distribution's definition of the type)."""
+    if not topic.startswith("/"):
+        raise ValueError(f"{topic!r} is not fully qualified (resolve it with Node.topic)")
     name = check_topic(topic).strip("/")
     return f"{domain_id}/{name}/{dds_type_name(msgtype)}/{hash_ or type_hash(msgtype)}"
 
 
+#: the longest fully qualified topic name ROS 2 takes (rmw's RMW_TOPIC_MAX_NAME_LENGTH)
+MAX_TOPIC_LENGTH = 255 - 8
+
+
+def name_problem(name: str) -> str | None:
+    """What makes ``name`` an illegal ROS 2 topic name (the rules of ROS 2's "Topic and Service
+    name mapping" design article, as rcl's name validation applies them), or None if legal.
+
+    Legal: tokens of letters, digits and ``_`` separated by single ``/``; absolute (``/a/b``),
+    relative (``a/b``) or private (``~`` alone or ``~/a/b``). Substitutions (``{node}``) are
+    not taken."""
+    if not name:
+        return "is empty"
+    if "{" in name or "}" in name:
+        return "uses a substitution ({...}), which this block does not expand"
+    bad = sorted(set(re.sub(r"[A-Za-z0-9_/~]", "", name)))
+    if bad:
+        return f"contains {' '.join(repr(c) for c in bad)} (only letters, digits, _, / and ~)"
+    if "~" in name[1:]:
+        return "has a ~ other than as its first character"
+    if name.startswith("~") and name != "~" and not name.startswith("~/"):
+        return "must separate the ~ from the rest with a / (~/name)"
+    if name.endswith("/"):
+        return "ends with a /"
+    if "//" in name:
+        return "contains repeated / (an empty token)"
+    if "__" in name:
+        return "contains repeated _ (__ is reserved)"
+    tokens = [t for t in name.lstrip("~").split("/") if t]
+    digit = next((t for t in tokens if t[0].isdigit()), None)
+    if digit is not None:
+        return f"has a token starting with a digit ({digit!r})"
+    return None
+
+
 def check_topic(topic: str) -> str:
-    """``topic`` if it is a valid ROS 2 topic name (letters, digits, ``_``, ``/``, ``~``; no
-    empty token, no token starting with a digit); else ValueError naming what is wrong."""
-    body = topic[1:] if topic.startswith(("/", "~/")) else topic
-    body = body[1:] if body.startswith("/") else body
-    tokens = body.split("/")
-    if not body or any(not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", t) for t in tokens):
-        raise ValueError(
-            f"{topic!r} is not a ROS 2 topic name (tokens of letters, digits and _, not "
-            "starting with a digit, separated by /)"
-        )
+    """``topic`` if it is a legal ROS 2 topic name (:func:`name_problem`); else ValueError."""
+    problem = name_problem(topic)
+    if problem is not None:
+        raise ValueError(f"{topic!r} is not a ROS 2 topic name: it {problem}")
     return topic
+
+
+def check_namespace(namespace: str) -> str:
+    """A node namespace: absolute, ``/`` or a legal name without ``~`` or a trailing ``/``."""
+    if namespace == "/":
+        return namespace
+    problem = name_problem(namespace)
+    if problem is None and not namespace.startswith("/"):
+        problem = "does not start with / (a namespace is absolute)"
+    if problem is None and "~" in namespace:
+        problem = "contains ~"
+    if problem is not None:
+        raise ValueError(f"namespace {namespace!r} is not a ROS 2 namespace: it {problem}")
+    return namespace
+
+
+def check_node_name(name: str) -> str:
+    """A node name: letters, digits and ``_``, not starting with a digit, no ``__``."""
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) or "__" in name:
+        raise ValueError(
+            f"{name!r} is not a ROS 2 node name (letters, digits and _, not starting with a "
+            "digit, no __)"
+        )
+    return name
+
+
+def resolve_topic(name: str, namespace: str = "/", node: str = "hector_vision") -> str:
+    """The fully qualified name ROS 2 gives topic ``name`` of node ``node`` in ``namespace``:
+    absolute names stay, relative ones go under the namespace, private ones (``~``, ``~/x``)
+    under the namespace and the node's name. ValueError (one line) for an illegal name."""
+    check_topic(name)
+    check_namespace(namespace)
+    check_node_name(node)
+    base = namespace.rstrip("/")
+    if name.startswith("/"):
+        full = name
+    elif name.startswith("~"):
+        full = f"{base}/{node}{name[1:]}"
+    else:
+        full = f"{base}/{name}"
+    if len(full) > MAX_TOPIC_LENGTH:
+        raise ValueError(
+            f"{name!r} resolves to {len(full)} characters ({full[:40]}...); ROS 2 takes at "
+            f"most {MAX_TOPIC_LENGTH}"
+        )
+    return full
 
 
 def mangle(name: str) -> str:
@@ -252,10 +329,9 @@ class Node:
     namespace: str = "/"
 
     def topic(self, name: str) -> str:
-        """Fully qualified topic name: relative names go under the namespace."""
-        if name.startswith("/"):
-            return name
-        return f"{self.namespace.rstrip('/')}/{name}"
+        """The fully qualified topic name (:func:`resolve_topic`): absolute names as they are,
+        relative ones under the namespace, private ones (``~/x``) under namespace/node."""
+        return resolve_topic(name, self.namespace, self.name)
 
     def node_token(self, zid: str, node_id: int = 0) -> str:
         return (

@@ -590,10 +590,12 @@ def cmd_component(args) -> int:
 
 
 def _free_running(args, component_class) -> int:
+    import math
+
     import yaml
 
     from components.free_running import CODECS, FreeRunner, RosGraph, parse_goal, serve_free_running
-    from components.ros2 import Node, check_topic
+    from components.ros2 import Node, check_namespace, check_node_name
 
     problems = []
     inputs = dict(_pairs(args.input, "--input", problems))
@@ -644,14 +646,36 @@ def _free_running(args, component_class) -> int:
                 Problem("--ros-domain-id", f"{domain} is not a ROS 2 domain id", "0..232")
             )
         node = Node(domain, args.ros_node_name, args.ros_namespace)
+        for flag, check in (
+            ("--ros-node-name", lambda: check_node_name(args.ros_node_name)),
+            ("--ros-namespace", lambda: check_namespace(args.ros_namespace)),
+        ):
+            try:
+                check()
+            except ValueError as error:
+                problems.append(Problem(flag, str(error)))
         for name, topic in {**inputs, **outputs}.items():
             try:
-                check_topic(topic)
+                node.topic(topic)
             except ValueError as error:
-                problems.append(Problem(f"{name} topic", str(error), "e.g. /camera/image_raw"))
+                if not any(p.field in ("--ros-node-name", "--ros-namespace") for p in problems):
+                    problems.append(Problem(f"{name} topic", str(error), TOPIC_FIX))
     parameters = {}
     for key, value in _pairs(args.param, "--param", problems):
         parameters[key] = yaml.safe_load(value)
+    period_ns = session_ns = None
+    for flag, seconds in (("--period", args.period), ("--session-reset", args.session_reset)):
+        if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
+            problems.append(Problem(flag, f"must be a number of seconds > 0, got {seconds}"))
+    if not problems:
+        period_ns = None if args.period is None else round(args.period * 1e9)
+        session_ns = round(args.session_reset * 1e9)
+    if not (math.isfinite(args.status_every) and args.status_every > 0):
+        problems.append(Problem("--status-every", f"must be > 0 s, got {args.status_every}"))
+    if args.bit_depth is not None and "bit_depth" in parameters:
+        problems.append(Problem("--bit-depth", "also given as --param bit_depth", "give one"))
+    if component_class.__name__ == "Vision" and "bit_depth" not in parameters:
+        parameters["bit_depth"] = args.bit_depth or (16 if ros else 10)
     try:
         world = parse_goal(args.goal)
     except ValueError as error:
@@ -669,9 +693,12 @@ def _free_running(args, component_class) -> int:
             log=lambda line: print(line, file=sys.stderr, flush=True),
             outputs=list(outputs),
             codec=CODECS[args.encoding],
+            period_ns=period_ns,
+            session_reset_ns=session_ns,
         )
     except ValueError as error:
         raise ProblemsError([Problem(args.name, str(error))]) from None
+    start_lines = _free_running_start_lines(runner, args)
     unknown = sorted(set(inputs) - set(runner.description.inputs))
     if unknown:
         raise ProblemsError([Problem("--input", f"{args.name} has no inputs {unknown}")])
@@ -685,7 +712,39 @@ def _free_running(args, component_class) -> int:
         alive_key=args.alive_key,
         zenoh_config=args.zenoh_config,
         ros=graph,
+        status_s=args.status_every,
+        start_lines=start_lines,
     )
+
+
+#: how a bad ROS 2 topic name is put right
+TOPIC_FIX = "e.g. /camera/image_raw (absolute), cmd_vel (in the namespace), ~/cmd (the node's)"
+
+
+def _free_running_start_lines(runner, args) -> tuple[str, ...]:
+    """The start lines of a free-running block: the intensity conversion (vision) and the
+    period rule in force."""
+    lines = []
+    if "bit_depth" in runner.parameters:
+        from components.vision.component import intensity_factors
+
+        factors = intensity_factors(runner.parameters)
+        bits = runner.parameters["bit_depth"]
+        lines.append(
+            f"intensities to 10-bit counts: 8-bit encodings (mono8, rgb8, bgr8, ...) x "
+            f"{factors['uint8']:.6g}, 16-bit ones (mono16, rgb16, ...) at bit depth {bits} x "
+            f"{factors['uint16']:.6g} (intensity_scale "
+            f"{runner.parameters.get('intensity_scale', 1.0):g} included); float encodings "
+            "(32FC1) refused as malformed"
+        )
+    if args.period is None:
+        lines.append(
+            "period: measured from the frames' stamps (the median interval of the first "
+            f"second; {runner.period_ns / 1e6:g} ms until then)"
+        )
+    else:
+        lines.append(f"period: fixed at {runner.period_ns / 1e6:g} ms (--period)")
+    return tuple(lines)
 
 
 def _pairs(items, flag, problems):
@@ -928,6 +987,36 @@ def build_parser() -> argparse.ArgumentParser:
     free.add_argument("--goal", help="vision: goal X,Y [m] in the pose's frame")
     free.add_argument("--seed", type=int, default=0)
     free.add_argument("--alive-key", help="declare a liveliness token on this key when ready")
+    free.add_argument(
+        "--bit-depth",
+        type=int,
+        help="vision: significant bits of 16-bit frames (mono16, rgb16, ...), scaled to the "
+        "block's 10-bit counts; default 16 with --encoding ros2, 10 (the renderer's counts) "
+        "with protobuf; 8-bit encodings are always x 1023/255",
+    )
+    free.add_argument(
+        "--period",
+        type=float,
+        metavar="SECONDS",
+        help="fix the frame period (default: measured from the frames' stamps, the median "
+        "interval of the first second; intervals off a fixed one by > 10 %% are reported)",
+    )
+    free.add_argument(
+        "--session-reset",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="a frame stamped this much before the last one starts a new robot session "
+        "(controller reset), as does a new publisher GID; a smaller step back is out of "
+        "order (default 1.0)",
+    )
+    free.add_argument(
+        "--status-every",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="log the counters every SECONDS while samples arrive (default 10)",
+    )
     ros = p.add_argument_group(
         "ROS 2", "--free-running on a ROS 2 robot (rmw_zenoh keys, CDR; docs/protocol.md)"
     )

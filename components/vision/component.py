@@ -10,15 +10,22 @@ Component`.
 
 Ports:
 
-* input ``image``: fisheye frame, uint16 (H, W) in 10-bit counts (green channel), lens model
+* input ``image``: fisheye frame (H, W) (green channel), lens model
   :class:`components.lens.EquisolidLens` (``lens_width``, ``lens_height``, ``lens_fov_deg``).
+  The block works in 10-bit counts (0..1023, what the renderer writes): a uint16 frame's counts
+  are scaled by 1023 / (2^``bit_depth`` - 1) (1 at the default 10 bits), a uint8 frame's by
+  1023 / 255, then by ``intensity_scale`` (:func:`intensity_factors`). The retina is linear,
+  so the factor is applied to the receptor signals.
 * input ``body_pose``: [x, y, z, qx, qy, qz, qw] of the body in the world frame; its yaw is
   the heading that alpha and the rotation phase refer to (the camera yaws with the body).
 * output ``command``: [forward speed v [m/s], turn rate omega [rad/s], + = counter-clockwise
   (left)], the walking command the walknet controller consumes.
 
 The filters are discretised for the ``dt`` of each step (the component period, 50 ms = 20 Hz,
-by default).
+by default). The active gaze counts frames: ``translation_s`` and ``averaging_s`` become frames
+at the block's period (:func:`frames_at`; 80 and 60 at 20 Hz), taken from the first step's
+``dt`` (the period in a co-simulation) or given by :meth:`Vision.set_period` (the free-running
+block, which measures its camera's period).
 """
 
 from __future__ import annotations
@@ -164,8 +171,28 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
     ("tau_hp", "float64", 0.020, "s", "time constant of the photoreceptor high-pass"),
     ("tau_lp", "float64", 0.035, "s", "time constant of the EMD delay low-pass"),
     ("forward_speed", "float64", 0.2, "m/s", "walking speed in the translation phase"),
-    ("translation_frames", "int64", 80, "1", "frames per translation phase (4 s at 20 Hz)"),
-    ("averaging_frames", "int64", 60, "1", "last frames of a translation averaged into gamma"),
+    ("translation_s", "float64", 4.0, "s", "length of a translation phase (paper: 4 s)"),
+    (
+        "averaging_s",
+        "float64",
+        3.0,
+        "s",
+        "the last part of a translation averaged into the rotation target (paper: 3 s)",
+    ),
+    (
+        "translation_frames",
+        "int64",
+        0,
+        "1",
+        "frames per translation phase; 0: translation_s at the block's period (80 at 20 Hz)",
+    ),
+    (
+        "averaging_frames",
+        "int64",
+        0,
+        "1",
+        "last frames of a translation averaged into gamma; 0: averaging_s at the block's period",
+    ),
     ("receptor_spacing_deg", "float64", 1.5, "deg", "interommatidial angle"),
     ("acceptance_deg", "float64", 1.64, "deg", "acceptance angle (Gaussian FWHM)"),
     ("n_receptors", "int64", 116, "1", "receptors per row and column (array covers n*spacing)"),
@@ -173,7 +200,15 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
     ("lens_width", "int64", 400, "px", "fisheye image width"),
     ("lens_height", "int64", 400, "px", "fisheye image height"),
     ("lens_fov_deg", "float64", 192.0, "deg", "equisolid lens field of view (image circle)"),
-    ("intensity_scale", "float64", 1.0, "1", "factor from camera counts to 10-bit counts"),
+    (
+        "bit_depth",
+        "int64",
+        10,
+        "bit",
+        "significant bits of a uint16 frame: its counts x 1023/(2^bit_depth - 1) become 10-bit "
+        "counts (10: the renderer's counts, as they are); a uint8 frame is x 1023/255",
+    ),
+    ("intensity_scale", "float64", 1.0, "1", "a further factor on the 10-bit counts"),
     ("turn_gain", "float64", 2.0, "1/s", "rotation phase: turn rate per rad of yaw error"),
     ("max_turn_rate", "float64", 0.4, "rad/s", "rotation phase: turn rate limit"),
     ("centre_tolerance_deg", "float64", 2.0, "deg", "rotation ends when |yaw error| < this"),
@@ -188,6 +223,26 @@ SCALAR_OUTPUTS: tuple[tuple[str, str, str], ...] = (
     ("w", "1", "weight W(CAN) (eq. 6)"),
     ("alpha", "rad", "goal direction relative to the body heading, + left"),
 )
+
+
+#: uint8 and uint16 frames carry counts; the factors below make 10-bit counts of them
+IMAGE_DTYPES = ("uint8", "uint16")
+
+
+def intensity_factors(parameters: Mapping[str, Any]) -> dict[str, float]:
+    """``{frame dtype: factor}`` from a frame's counts to the block's 10-bit counts, times
+    ``intensity_scale``: uint8 x 1023/255, uint16 x 1023/(2^bit_depth - 1) (exactly 1.0 at
+    10 bits and ``intensity_scale`` 1, so the renderer's frames are used as they are)."""
+    scale = float(parameters.get("intensity_scale", 1.0))
+    bits = int(parameters.get("bit_depth", 10))
+    return {"uint8": scale * (1023.0 / 255.0), "uint16": scale * (1023.0 / (2**bits - 1))}
+
+
+def frames_at(seconds: float, period_ns: int) -> int:
+    """``seconds`` [s] as a whole number of frames of ``period_ns`` [ns], rounded to nearest
+    (in integer nanoseconds: 4.0 s at 50 ms is exactly 80); at least 1."""
+    duration_ns = round(float(seconds) * NS_PER_S)
+    return max(1, (2 * duration_ns + period_ns) // (2 * period_ns))
 
 
 class Vision(Component):
@@ -330,7 +385,10 @@ class Vision(Component):
         self.emd = EMDArray((n, n), configs.emd)
         self.controller = DirectionController(self.retina.azimuth, configs.controller)
         self.gaze = ActiveGaze(configs.gaze, self.controller)
-        self.intensity_scale = float(p["intensity_scale"])
+        self._factors = intensity_factors(p)
+        self._gaze_times = (float(p["translation_s"]), float(p["averaging_s"]))
+        self._gaze_frames = (int(p["translation_frames"]), int(p["averaging_frames"]))
+        self.period_ns: int | None = None  # set by set_period or the first step's dt
         goal = getattr(world, "goal", None) if world is not None else None
         self.goal_xy = None if goal is None else tuple(float(c) for c in goal.position[:2])
         self._scaled = np.empty((n, n), np.float32)
@@ -359,13 +417,31 @@ class Vision(Component):
         np.multiply(true, self.true_scale, out=self._scaled, casting="same_kind")
         return self._scaled
 
+    def set_period(self, period_ns: int) -> None:
+        """The frame period [ns] the active gaze's frame counts derive from (``translation_s``,
+        ``averaging_s``; explicit ``*_frames`` parameters stay). A translation under way keeps
+        the frames it has walked and ends at the new count (at once if already past it)."""
+        self.period_ns = int(period_ns)
+        translation, averaging = self._gaze_frames
+        translation = translation or frames_at(self._gaze_times[0], self.period_ns)
+        averaging = min(averaging or frames_at(self._gaze_times[1], self.period_ns), translation)
+        self.gaze.set_frames(translation, averaging)
+
     def step(self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]) -> Mapping[str, Any]:
+        if self.period_ns is None:
+            self.set_period(dt_ns)
         if self.true is not None:
             nearness = self._true_map(inputs, dt_ns / NS_PER_S)
         else:
-            receptors = self.retina(np.asarray(inputs["image"]))
-            if self.intensity_scale != 1.0:
-                np.multiply(receptors, self.intensity_scale, out=self._scaled)
+            image = np.asarray(inputs["image"])
+            factor = self._factors.get(image.dtype.name)
+            if factor is None:
+                raise ValueError(
+                    f"image: {image.dtype} frames are not counts (uint8 or uint16 only)"
+                )
+            receptors = self.retina(image)
+            if factor != 1.0:
+                np.multiply(receptors, factor, out=self._scaled)
                 receptors = self._scaled
             nearness = self.emd.step(receptors, dt_ns / NS_PER_S)
         pose = np.asarray(inputs["body_pose"], dtype=np.float64)
@@ -399,9 +475,21 @@ class _Configs:
 
 def _configs(p: Mapping[str, Any]) -> _Configs:
     """The stages' configurations from the (resolved) parameters; each checks its ranges."""
-    for name in ("true_nearness_scale", "true_flow_scale"):
+    for name in ("true_nearness_scale", "true_flow_scale", "translation_s", "averaging_s"):
         if not (math.isfinite(p[name]) and p[name] > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {p[name]!r}")
+    if p["averaging_s"] > p["translation_s"]:
+        raise ValueError("averaging_s must be <= translation_s")
+    for name in ("translation_frames", "averaging_frames"):
+        if p[name] < 0:
+            raise ValueError(f"{name} must be >= 0 (0: from the seconds), got {p[name]}")
+    if not 1 <= p["bit_depth"] <= 16:
+        raise ValueError(f"bit_depth must be in 1..16, got {p['bit_depth']}")
+    if not (math.isfinite(p["intensity_scale"]) and p["intensity_scale"] > 0):
+        raise ValueError(f"intensity_scale must be a finite number > 0, got {p['intensity_scale']}")
+    # the frame counts at the description's period (set_period recomputes them)
+    translation = p["translation_frames"] or frames_at(p["translation_s"], PERIOD_NS)
+    averaging = p["averaging_frames"] or min(frames_at(p["averaging_s"], PERIOD_NS), translation)
     retina = RetinaConfig(
         n_receptors=p["n_receptors"],
         spacing_deg=p["receptor_spacing_deg"],
@@ -424,8 +512,8 @@ def _configs(p: Mapping[str, Any]) -> _Configs:
         ),
         gaze=GazeConfig(
             forward_speed=p["forward_speed"],
-            translation_frames=p["translation_frames"],
-            averaging_frames=p["averaging_frames"],
+            translation_frames=translation,
+            averaging_frames=averaging,
             turn_gain=p["turn_gain"],
             max_turn_rate=p["max_turn_rate"],
             centre_tolerance=math.radians(p["centre_tolerance_deg"]),

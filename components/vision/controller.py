@@ -83,7 +83,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -294,6 +294,14 @@ class ActiveGaze:
         self.averaged: Heading | None = None
         self._window: deque[Heading] = deque(maxlen=self.config.averaging_frames)
 
+    def set_frames(self, translation_frames: int, averaging_frames: int) -> None:
+        """New frame counts (a new camera period): the window keeps its latest headings; a
+        translation already past the new length ends at its next frame."""
+        self.config = replace(
+            self.config, translation_frames=translation_frames, averaging_frames=averaging_frames
+        )
+        self._window = deque(self._window, maxlen=averaging_frames)
+
     def yaw_error(self, yaw: float) -> float:
         return wrap_angle(self.target_yaw - yaw)
 
@@ -325,7 +333,7 @@ class ActiveGaze:
             self._window.clear()
         self.frames_in_phase += 1
         self._window.append(heading)
-        if self.frames_in_phase == cfg.translation_frames:
+        if self.frames_in_phase >= cfg.translation_frames:
             self.gamma_mean = self._average()
             self.target_yaw = wrap_angle(yaw + self.gamma_mean)
             self.phase = ROTATION  # from the next frame on

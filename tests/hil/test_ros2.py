@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -257,4 +258,5 @@ def test_ros2_runner_matches_protobuf_runner_in_process():
                 pb_value, _ = wire.decode_with_time("tensor", pb_out[output])
                 assert ros_value.tobytes() == np.asarray(pb_value, np.float64).tobytes()
     assert steps == 11
-    assert ros_runner.counters == pb_runner.counters
+    # the same counts (the malformed reasons' texts differ between the two encodings)
+    assert replace(ros_runner.counters, logged=set()) == replace(pb_runner.counters, logged=set())

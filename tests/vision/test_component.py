@@ -30,7 +30,8 @@ def test_description():
     for name in ("gamma", "cad", "can", "w", "alpha"):
         assert d.outputs[name].shape == () and d.outputs[name].dtype == "float64"
     p = resolve_parameters(d, {})
-    assert p["gain"] == 1.0 and p["threshold"] == 12.0 and p["translation_frames"] == 80
+    assert p["gain"] == 1.0 and p["threshold"] == 12.0
+    assert (p["translation_s"], p["averaging_s"], p["translation_frames"]) == (4.0, 3.0, 0)
     assert p["tau_hp"] == 0.02 and p["tau_lp"] == 0.035 and p["comanv_reduction"] == "mean"
     # the defaults chosen by the reproduction study (docs/reproduction.md)
     assert (p["cad_reading"], p["averaging"], p["filters"]) == ("opposite_scaled", "comanv", "zoh")
