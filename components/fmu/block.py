@@ -1,0 +1,163 @@
+"""The component inside an exported FMU: what the FMI 2.0 and 3.0 slaves
+(:mod:`components.fmu.slave2`, :mod:`components.fmu.slave3`) share, with no FMI library imported.
+
+An exported FMU carries ``resources/hector_export.json`` (:class:`ExportSpec`): the component's
+class (``module:Class``), the parameters given at export, the world (or none), the seed and the
+step period. :class:`Block` holds one value array per variable (parameters, inputs, outputs, in
+the dtype and shape of the component's description), sets the component up when the FMU leaves
+initialisation mode and steps it on ``doStep``:
+
+* set-up: the parameters as the FMU holds them then (start values, or what the importer set),
+  resolved by :func:`components.protocol.resolve_parameters` as every host does; ``setup``'s
+  initial outputs replace the outputs' start values;
+* ``doStep(t, h)``: ``step(round(t 1e9), round(h 1e9), inputs)``; its outputs are what the FMU
+  reports after the step (at ``t + h``, the FMI convention; a feedthrough component's outputs of
+  the inputs at ``t``).
+
+Parameters whose values change the component's description (e.g. an image size) cannot be
+changed in the FMU: set-up refuses a description other than the exported one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from components.protocol import ComponentDescription, Variable, coerce, resolve_parameters
+
+SPEC_FILE = "hector_export.json"
+
+
+@dataclass(frozen=True)
+class ExportSpec:
+    """What an exported FMU runs. ``period_ns`` is the DefaultExperiment's stepSize [ns]."""
+
+    class_spec: str  # "package.module:Class"
+    parameters: dict[str, Any] = field(default_factory=dict)  # as given at export (JSON values)
+    world: dict[str, Any] | None = None  # components.world.World.to_dict(), or no world
+    seed: int = 0
+    period_ns: int = 10_000_000
+    fmi: int = 3  # 2 or 3
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=1, sort_keys=True)
+
+    @classmethod
+    def read(cls, path: str | Path) -> ExportSpec:
+        return cls(**json.loads(Path(path).read_text()))
+
+
+def load_class(class_spec: str):
+    module_name, _, class_name = class_spec.partition(":")
+    return getattr(importlib.import_module(module_name), class_name)
+
+
+def initial_value(variable: Variable) -> Any:
+    """A variable's value before set-up: its start value, else zeros (an empty string)."""
+    if variable.dtype == "str":
+        return variable.start if variable.start is not None else ""
+    if variable.start is not None:
+        return np.array(coerce(variable.start, variable.dtype, variable.shape, variable.name))
+    return np.zeros(variable.shape, dtype=variable.dtype)
+
+
+class Block:
+    """The exported component and one value per variable (see the module docstring)."""
+
+    def __init__(self, resources: str | Path):
+        self.spec = ExportSpec.read(Path(resources) / SPEC_FILE)
+        self.component_class = load_class(self.spec.class_spec)
+        self.description: ComponentDescription = self.component_class.describe(self.spec.parameters)
+        resolved = resolve_parameters(self.description, self.spec.parameters)
+        self.values: dict[str, Any] = {}
+        for variable in self.description.variables:
+            if variable.causality.value == "parameter":
+                value = resolved[variable.name]
+                self.values[variable.name] = value if isinstance(value, str) else np.array(value)
+            else:
+                self.values[variable.name] = initial_value(variable)
+        self.start_ns = 0
+        self.component = None
+
+    @property
+    def variables(self) -> tuple[Variable, ...]:
+        return self.description.variables
+
+    def parameters(self) -> dict[str, Any]:
+        """The parameters as JSON values, as a scenario would give them."""
+        out = {}
+        for name in self.description.parameters:
+            value = self.values[name]
+            out[name] = value if isinstance(value, str) else value.tolist()
+        return out
+
+    def setup(self) -> None:
+        given = self.parameters()
+        description = self.component_class.describe(given)
+        if description.to_dict() != self.description.to_dict():
+            raise ValueError(
+                "these parameter values change the component's ports or period; export the FMU "
+                "again with them (hector export-fmu --set NAME=VALUE)"
+            )
+        world = None
+        if self.spec.world is not None:
+            from components.world import world_from_dict
+
+            world = world_from_dict(self.spec.world)
+        self.component = self.component_class()
+        initial = self.component.setup(
+            resolve_parameters(description, given), int(self.spec.seed), self.start_ns, world
+        )
+        self._store(initial or {})
+
+    def step(self, t: float, h: float) -> None:
+        if self.component is None:
+            self.setup()
+        inputs = {
+            name: np.array(self.values[name], dtype=v.dtype)
+            for name, v in self.description.inputs.items()
+        }
+        outputs = self.component.step(round(t * 1e9), round(h * 1e9), inputs)
+        self._store(outputs)
+
+    def _store(self, outputs: Mapping[str, Any]) -> None:
+        declared = self.description.outputs
+        for name, value in outputs.items():
+            variable = declared[name]
+            self.values[name] = np.array(coerce(value, variable.dtype, variable.shape, name))
+
+    def terminate(self) -> None:
+        component, self.component = self.component, None
+        if component is not None:
+            component.terminate()
+
+
+def add_unit_definitions(root, units) -> None:
+    """Declare ``units`` (names, as the variables use them) in the modelDescription ``root``'s
+    ``<UnitDefinitions>``, which the schemas place right after ``<CoSimulation>``. The units
+    are names only (no ``<BaseUnit>``): the project's units are SI-style strings."""
+    names = sorted(set(units))
+    if not names:
+        return
+    definitions = root.makeelement("UnitDefinitions", {})
+    for name in names:
+        definitions.append(definitions.makeelement("Unit", {"name": name}))
+    position = [child.tag for child in root].index("CoSimulation") + 1
+    root.insert(position, definitions)
+
+
+def double_text(value: float) -> str:
+    """An xs:double that reads back as exactly ``value``: the shortest round-trip ``repr``, and
+    XML Schema's spelling of the special values (``NaN``, ``INF``, ``-INF``)."""
+    value = float(value)
+    if value != value:
+        return "NaN"
+    if value in (float("inf"), float("-inf")):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)

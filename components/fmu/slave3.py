@@ -1,0 +1,158 @@
+"""The FMI 3.0 co-simulation slave (pythonfmu3) of an exported component: every port is one FMI
+3.0 variable, an array port an array variable with one ``<Dimension start="n"/>`` per axis
+(row-major, the numpy order), e.g. the vision block's ``image`` input ``Int32[400][400]``.
+
+Types: float64 -> Float64; float32 -> Float64 (exact); int32, uint8, uint16 -> Int32
+(lossless); int64 (parameters) -> Int64; bool -> Boolean; str (parameters) -> String. The
+widening is pythonfmu3's: its binary implements the accessors of Float64, Int32, Int64, UInt64,
+Boolean and String only. Parameters are ``fixed``, inputs carry their start values (every
+element), outputs are ``calculated``; start values are written as the shortest text that reads
+back as the same number (``repr``), the DefaultExperiment's stepSize is the component's period.
+See :mod:`components.fmu.block` for what set-up and ``doStep`` do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pythonfmu3 import (
+    Boolean,
+    DefaultExperiment,
+    Dimension,
+    Float64,
+    Fmi3Causality,
+    Fmi3Initial,
+    Fmi3Slave,
+    Fmi3Variability,
+    Int32,
+    Int64,
+    String,
+)
+
+from components.fmu.block import Block, add_unit_definitions, double_text
+
+#: port dtype -> pythonfmu3 variable class (the FMI 3.0 type)
+TYPES = {
+    "float64": Float64,
+    "float32": Float64,
+    "int32": Int32,
+    "uint8": Int32,
+    "uint16": Int32,
+    "int64": Int64,
+    "bool": Boolean,
+    "str": String,
+}
+
+
+def start_text(values: np.ndarray) -> str:
+    """An FMI 3.0 start attribute (every element, row-major) that parses back exactly."""
+    flat = np.asarray(values).reshape(-1)
+    if flat.dtype.kind == "b":
+        return " ".join("true" if v else "false" for v in flat.tolist())
+    if flat.dtype.kind == "f":
+        return " ".join(double_text(v) for v in flat.tolist())
+    return " ".join(str(int(v)) for v in flat.tolist())
+
+
+class ComponentSlave3(Fmi3Slave):
+    """A component as an FMI 3.0 slave; its class and settings come from resources/."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.block = Block(self.resources)
+        description = self.block.description
+        self.description = description.description or description.name
+        self.author = "hector-cosim"
+        self.default_experiment = DefaultExperiment(
+            start_time=0.0, step_size=self.block.spec.period_ns / 1e9
+        )
+        # FMI 3.0 wants exactly one independent variable: the communication point [s]
+        taken = {v.name for v in self.block.variables}
+        self.time_name = next(n for n in ("time", "t", "hector_time") if n not in taken)
+        self.time = 0.0
+        self.register_variable(
+            Float64(
+                self.time_name,
+                causality=Fmi3Causality.independent,
+                variability=Fmi3Variability.continuous,
+                description="simulated time [s]",
+                getter=lambda: self.time,
+            )
+        )
+        for variable in self.block.variables:
+            kind = TYPES[variable.dtype]
+            causality = Fmi3Causality[variable.causality.value]
+            options = {"causality": causality, "description": _text(variable)}
+            if causality is Fmi3Causality.parameter:
+                options["variability"] = Fmi3Variability.fixed
+            elif kind is not Float64:
+                options["variability"] = Fmi3Variability.discrete
+            else:
+                options["variability"] = Fmi3Variability.continuous
+            if causality is Fmi3Causality.output:
+                options["initial"] = Fmi3Initial.calculated
+            if variable.shape:
+                options["dimensions"] = [Dimension(start=str(n)) for n in variable.shape]
+            getter, setter = self._accessors(variable)
+            self.register_variable(kind(variable.name, getter=getter, setter=setter, **options))
+
+    def _accessors(self, variable):
+        values, name = self.block.values, variable.name
+        if variable.dtype == "str":
+            return (lambda: values[name]), (lambda v: values.__setitem__(name, str(v)))
+        python = (
+            float
+            if variable.dtype.startswith("float")
+            else (bool if variable.dtype == "bool" else int)
+        )
+        shape, dtype = variable.shape, variable.dtype
+        if shape:
+
+            def get():
+                return values[name].reshape(-1).astype(python).tolist()
+
+            def set_(value):
+                values[name] = np.array(value, dtype=dtype).reshape(shape)
+
+        else:
+
+            def get():
+                return python(values[name])
+
+            def set_(value):
+                values[name] = np.array(value, dtype=dtype)
+
+        return get, (None if variable.causality.value == "output" else set_)
+
+    def exit_initialization_mode(self):
+        self.block.setup()
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        self.block.step(current_time, step_size)
+        self.time = current_time + step_size
+        return True
+
+    def terminate(self):
+        self.block.terminate()
+
+    def to_xml(self, model_options=dict()):  # noqa: B006 (pythonfmu3's signature)
+        root = super().to_xml(model_options)
+        by_name = {v.name: v for v in self.block.variables}
+        units = []
+        for element in root.find("ModelVariables"):
+            variable = by_name.get(element.get("name"))
+            if variable is None:
+                continue
+            if "start" in element.attrib:
+                element.set("start", start_text(self.block.values[variable.name]))
+            if element.tag == "Float64" and variable.unit not in ("", "1"):
+                element.set("unit", variable.unit)
+                units.append(variable.unit)
+        add_unit_definitions(root, units)
+        return root
+
+
+def _text(variable) -> str:
+    """A variable's description with its unit and dtype, e.g. ``camera image (image
+    uint16[400x400])``."""
+    unit = f" [{variable.unit}]" if variable.unit not in ("", "1") else ""
+    return f"{variable.description}{unit} ({variable.type_signature()})".strip()
