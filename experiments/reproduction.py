@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import functools
 import math
 import statistics
@@ -797,6 +798,317 @@ def cmd_posture(args) -> None:
     )
 
 
+# --------------------------------------------------------------------------- Fig. 3 as one figure
+
+#: the default reading's studies behind each panel of Fig. 3 (docs/reproduction/<study>.csv)
+FIG3_CANDIDATE = "stretched_opposite_comanv"
+FIG3_STUDIES = {
+    "grid": "grid_stretched",
+    "claims": "claims_stretched",
+    "cluttered": "cluttered_stretched",
+    "forest": "forest_stretched",
+}
+DOCS = ROOT / "docs" / "reproduction"
+#: the committed trajectories: docs/reproduction/trajectories/<study>.csv (point, seed, t, x, y)
+TRAJECTORIES = DOCS / "trajectories"
+#: the committed trajectories' sample spacing [s] (the body pose is sampled every 10 ms)
+TRAJECTORY_STEP_S = 0.25
+#: what the paper reports per panel (Meyer et al. 2016, Fig. 3 and its text)
+PAPER = {"B": "10/10", "C": "10/10", "D": "10/10", "E": "9/9", "F": "5/5"}
+FRESH = "python experiments/reproduction.py figure3 --fresh"
+
+
+@dataclasses.dataclass(frozen=True)
+class PanelData:
+    """One trajectory panel's runs: the csv rows and the paths that exist for them."""
+
+    rows: list[dict]  #: the study's rows of this panel (one per run)
+    paths: dict[tuple[str, int], np.ndarray]  #: (point, seed) -> (n, 2) body x, y [m]
+
+
+def downsample(t_s: np.ndarray, xy: np.ndarray, step_s: float = TRAJECTORY_STEP_S) -> np.ndarray:
+    """Rows (t [s], x [m], y [m]) of a path at ``step_s`` spacing, its last sample kept."""
+    if len(t_s) == 0:
+        return np.zeros((0, 3))
+    index = np.unique(
+        np.append(np.searchsorted(t_s, np.arange(t_s[0], t_s[-1], step_s)), len(t_s) - 1)
+    )
+    return np.column_stack([t_s[index], xy[index]])
+
+
+def read_trajectories(path: Path) -> dict[tuple[str, int], np.ndarray]:
+    """A committed trajectories file: (point, seed) -> (n, 2) x, y [m]."""
+    out: dict[tuple[str, int], list] = {}
+    for row in read_rows(path):
+        out.setdefault((row["point"], int(row["seed"])), []).append(
+            (float(row["x_m"]), float(row["y_m"]))
+        )
+    return {key: np.array(points) for key, points in out.items()}
+
+
+def write_trajectories(path: Path, runs: dict[tuple[str, int], np.ndarray]) -> None:
+    """``runs``: (point, seed) -> (n, 3) t, x, y rows (:func:`downsample`)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as stream:
+        stream.write("point,seed,t_s,x_m,y_m\n")
+        for (point, seed), rows in sorted(runs.items()):
+            for t, x, y in rows:
+                stream.write(f"{point},{seed},{t:.2f},{x:.4f},{y:.4f}\n")
+
+
+def _same_run(a: dict, b: dict) -> bool:
+    """Two rows of one run agree on what the study measured (outcome, path, time)."""
+    if a["outcome"] != b["outcome"]:
+        return False
+    return all(
+        float(a[key] or "nan") == float(b[key] or "nan")
+        for key in ("path_length_m", "simulated_time_s")
+    )
+
+
+def figure3_data(
+    source: Path | None, save_to: Path | None = None, committed_dir: Path = DOCS
+) -> dict[str, PanelData | list[dict]]:
+    """Each panel's rows and paths: from the committed csvs and trajectories (``source`` None),
+    or from the studies' run folders under ``source`` (a fresh study). ``save_to``: a folder
+    (:data:`TRAJECTORIES`) for the fresh paths of the runs that agree with the committed rows
+    (outcome, path length and time to the last digit), so that the figure draws from the
+    repository next time."""
+    data: dict[str, PanelData | list[dict]] = {}
+    for kind, name in FIG3_STUDIES.items():
+        committed = [
+            r for r in read_rows(committed_dir / f"{name}.csv") if r["candidate"] == FIG3_CANDIDATE
+        ]
+        fresh_csv = source / name / "results.csv" if source is not None else None
+        rows = committed
+        paths: dict[tuple[str, int], np.ndarray] = {}
+        if fresh_csv is not None and fresh_csv.is_file():
+            study = Study(source, name)
+            rows = [r for r in read_rows(fresh_csv) if r["candidate"] == FIG3_CANDIDATE]
+            keep = {}
+            for row in rows:
+                folder = study.folder.joinpath(*study.run_key(row["run_dir"]))
+                if kind == "grid" or not (folder / "trajectory.csv").is_file():
+                    continue
+                trajectory = hector.load_run(folder).trajectory
+                key = (row["point"], int(row["seed"]))
+                paths[key] = trajectory.xy
+                match = [c for c in committed if (c["point"], int(c["seed"])) == key]
+                if match and _same_run(match[0], row):
+                    keep[key] = downsample(trajectory.t_s, trajectory.xy)
+                else:
+                    print(f"{name} {key}: not the committed run (its row differs): not saved")
+            if save_to is not None and keep:
+                write_trajectories(save_to / f"{name}.csv", keep)
+                print(f"wrote {save_to / f'{name}.csv'} ({len(keep)} runs)")
+        elif (committed_dir / "trajectories" / f"{name}.csv").is_file():
+            paths = read_trajectories(committed_dir / "trajectories" / f"{name}.csv")
+        data[kind] = rows if kind == "grid" else PanelData(rows, paths)
+    return data
+
+
+def _draw_heatmap(axis, figure, rows: list[dict]) -> None:
+    """Fig. 3A: mean path length of the goal-reaching runs per (g, n0) (a point counts when
+    every trial reached the goal, as orchestrator.sweep's heatmap); collision points white
+    with a black x (any trial collided), time-limit points white with a grey circle."""
+    import matplotlib
+
+    from orchestrator.sweep import Axis, mean_path_lengths, point_outcomes
+
+    table_rows = [
+        {
+            "gain": float(r["gain"]),
+            "threshold": float(r["threshold"]),
+            "outcome": r["outcome"],
+            "path_length_m": float(r["path_length_m"] or "nan"),
+        }
+        for r in rows
+    ]
+    gains = sorted({r["gain"] for r in table_rows})
+    thresholds = sorted({r["threshold"] for r in table_rows})
+    axes = [Axis("gain", tuple(gains)), Axis("threshold", tuple(thresholds))]
+    table = mean_path_lengths(axes, table_rows)
+    cells = point_outcomes(axes, table_rows)
+    colours = matplotlib.colormaps["viridis"].with_extremes(bad="white")
+    image = axis.imshow(np.ma.masked_invalid(table), origin="lower", aspect="auto", cmap=colours)
+    for kind, style in {
+        "collision": {"marker": "x", "color": "black", "ms": 4},
+        "no_goal": {"marker": "o", "color": "0.4", "mfc": "none", "ms": 4},
+        "failed": {"marker": "s", "color": "red", "mfc": "none", "ms": 4},
+    }.items():
+        where = [(j, i) for (i, j), cell in cells.items() if cell == kind]
+        if where:
+            xs, ys = zip(*where, strict=True)
+            axis.plot(xs, ys, ls="none", mew=1.0, **style)
+    axis.set_xticks(range(0, len(thresholds), 4), [f"{t:g}" for t in thresholds[::4]])
+    axis.set_yticks(range(len(gains)), [f"{g:g}" for g in gains])
+    axis.set_xlabel("threshold n0")
+    axis.set_ylabel("gain g")
+    figure.colorbar(image, ax=axis, label="mean path to the goal [m]", fraction=0.046)
+    points = len(cells)
+    goal = sum(cell == "goal" for cell in cells.values())
+    trials = len({r["seed"] for r in rows})
+    axis.set_title(
+        f"A  {len(rows)} runs ({points} points x {trials} trials): {goal} points reach\n"
+        "the goal in every trial (colour); x: a trial collided",
+        fontsize=9,
+        loc="left",
+    )
+
+
+def _draw_world(axis, scenario: Path, overrides: list[str] | None = None) -> None:
+    """The scene from above: room, cylinders (and the camera's collision circle where the
+    scenario has a margin), the forest's trunks (their vertices within 0.3 m of the ground),
+    start S and goal G."""
+    from matplotlib.patches import Circle, Rectangle
+
+    from components.world import mesh_vertices_world
+
+    world = hector.load_scenario(scenario, set=overrides).world
+    if world.room is not None:
+        hx, hy = world.room.half_extents
+        cx, cy = world.room.center
+        axis.add_patch(Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, fill=False, lw=1.0))
+    for cylinder in world.cylinders:
+        axis.add_patch(Circle(cylinder.center, cylinder.radius, color="0.35", lw=0))
+        if world.collision_margin > 0:
+            margin = cylinder.radius + world.collision_margin
+            axis.add_patch(Circle(cylinder.center, margin, fill=False, ls="--", lw=0.8))
+    for mesh in world.meshes:
+        vertices = mesh_vertices_world(mesh)
+        low = vertices[vertices[:, 2] < 0.3]
+        axis.plot(low[:, 0], low[:, 1], ",", color="0.35")
+    if world.goal is not None:
+        axis.plot(*world.goal.position, "k*", ms=9)
+        axis.annotate("G", world.goal.position, xytext=(4, 4), textcoords="offset points")
+    axis.set_aspect("equal")
+    axis.tick_params(labelsize=7)
+
+
+def _draw_paths(axis, panel: PanelData, points: list[str], starts: dict[str, str]) -> int:
+    """Each run's body path (goal: solid; collision: dotted, ending in an x; time limit:
+    dashed); the start of each point; the number of paths drawn."""
+    colours = matplotlib_colours(len(panel.rows))
+    drawn = 0
+    for index, row in enumerate(sorted(panel.rows, key=lambda r: (r["point"], int(r["seed"])))):
+        xy = panel.paths.get((row["point"], int(row["seed"])))
+        if xy is None or not len(xy):
+            continue
+        style = {"goal_reached": "-", "collision": ":"}.get(row["outcome"], "--")
+        axis.plot(xy[:, 0], xy[:, 1], style, lw=1.0, color=colours[index])
+        if row["outcome"] == "collision":
+            axis.plot(*xy[-1], "x", color=colours[index], ms=5)
+        drawn += 1
+    for label, text in starts.items():
+        x, y = (float(v) for v in text.strip("[]").split(","))
+        axis.plot(x, y, "ks", ms=4)
+        axis.annotate(label, (x, y), xytext=(-4, 5), textcoords="offset points", ha="right")
+    return drawn
+
+
+def matplotlib_colours(n: int) -> list:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    return [cmap(i % 10) for i in range(n)]
+
+
+def _missing(axis, what: str) -> None:
+    axis.text(
+        0.5,
+        0.5,
+        f"{what} not in the repository:\n{FRESH}\n(runs the study, then draws it)",
+        transform=axis.transAxes,
+        ha="center",
+        va="center",
+        fontsize=7,
+        bbox={"facecolor": "white", "edgecolor": "0.5"},
+    )
+
+
+def draw_figure3(path: Path, data: dict) -> dict[str, str]:
+    """Fig. 3 as the paper lays it out (A the grid; B-D the single cylinder; E the cluttered
+    room; F the forest stand-in), each title with its count; returns the titles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, grid = plt.subplots(2, 3, figsize=(15, 10), dpi=100)
+    a, b, c, d, e, f = grid.ravel()
+    titles = {}
+    if data["grid"]:
+        _draw_heatmap(a, figure, data["grid"])
+        titles["A"] = a.get_title(loc="left")
+    else:
+        _missing(a, "the grid study")
+    claims: PanelData = data["claims"]
+    single_start = {"S": "[-5, 0]"}
+    for axis, point in ((b, "B"), (c, "C"), (d, "D")):
+        gain, threshold = POINTS[point]
+        panel = PanelData([r for r in claims.rows if r["point"] == point], claims.paths)
+        _draw_world(axis, SINGLE)
+        drawn = _draw_paths(axis, panel, [point], single_start)
+        n = len(panel.rows)
+        if point == "C":
+            count = f"{sum(r['outcome'] == 'collision' for r in panel.rows)}/{n} collide"
+        else:
+            count = f"{sum(r['outcome'] == 'goal_reached' for r in panel.rows)}/{n} reach the goal"
+        titles[point] = f"{point}  g {gain:g}, n0 {threshold:g}: {count} (paper: {PAPER[point]})"
+        if n and not drawn:
+            _missing(axis, f"the {n} trajectories")
+    for axis, kind, letter, scenario, starts, label in (
+        (e, "cluttered", "E", CLUTTERED, STARTS, "cluttered room"),
+        (f, "forest", "F", FOREST, {"S": "[-24.415, 0]"}, "forest stand-in"),
+    ):
+        panel: PanelData = data[kind]
+        _draw_world(axis, scenario, ["world.collision_margin=0.0"])
+        drawn = _draw_paths(axis, panel, list(starts), starts)
+        n = len(panel.rows)
+        goals = sum(r["outcome"] == "goal_reached" for r in panel.rows)
+        titles[letter] = f"{letter}  {label}: {goals}/{n} reach the goal (paper: {PAPER[letter]})"
+        if n and not drawn:
+            _missing(axis, f"the {n} trajectories")
+    for axis, letter in ((b, "B"), (c, "C"), (d, "D"), (e, "E"), (f, "F")):
+        axis.set_title(titles[letter], fontsize=9, loc="left")
+    figure.suptitle(
+        "Meyer et al. 2016, Fig. 3, with hector-cosim's default reading "
+        "(g gain, n0 threshold; solid: goal, dotted + x: collision, dashed: time limit)",
+        fontsize=10,
+    )
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path)
+    plt.close(figure)
+    return titles
+
+
+def cmd_figure3(args) -> None:
+    """Fig. 3A-F in one figure, from the committed csvs and trajectories (seconds), or with
+    ``--fresh`` from a new run of the default reading's B-F studies under ``--out`` (about
+    25 min at 2 workers; A stays the committed grid unless ``--out`` holds a grid study
+    named grid_stretched)."""
+    source = None
+    if args.fresh:
+        base = {**vars(args), "candidates": [FIG3_CANDIDATE], "stop_time": None}
+        cmd_screen(
+            argparse.Namespace(
+                **{**base, "points": ["B", "C", "D"], "seeds": 10, "study": FIG3_STUDIES["claims"]}
+            )
+        )
+        cmd_cluttered(
+            argparse.Namespace(**{**base, "trials": 3, "study": FIG3_STUDIES["cluttered"]})
+        )
+        cmd_forest(argparse.Namespace(**{**base, "trials": 5, "study": FIG3_STUDIES["forest"]}))
+    if args.fresh or args.from_runs:
+        source = args.out
+    save_to = TRAJECTORIES if args.save_trajectories else None
+    titles = draw_figure3(args.figure, figure3_data(source, save_to))
+    print(f"wrote {args.figure}")
+    for letter in "ABCDEF":
+        print(titles.get(letter, f"{letter}: no data"))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "reproduction")
@@ -864,6 +1176,25 @@ def main() -> None:
     p = sub.add_parser("table")
     p.add_argument("--study", required=True)
     p.set_defaults(func=cmd_table)
+    p = sub.add_parser("figure3", help="Fig. 3A-F in one figure (committed data: seconds)")
+    p.add_argument("--out", dest="figure", type=Path, default=ROOT / "docs" / "fig3.png")
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="first run the default reading's B-F studies under the main --out (~25 min)",
+    )
+    p.add_argument(
+        "--from-runs",
+        action="store_true",
+        help="draw from the studies' run folders under the main --out instead of the csvs",
+    )
+    p.add_argument(
+        "--save-trajectories",
+        action="store_true",
+        help="with --fresh/--from-runs: write the runs' downsampled paths that agree with the "
+        "committed rows to docs/reproduction/trajectories/",
+    )
+    p.set_defaults(func=cmd_figure3)
     args = parser.parse_args()
     args.func(args)
 
