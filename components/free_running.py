@@ -19,7 +19,8 @@ hold).
 it by more than 10 % are reported once, then counted. Without it the runner measures the
 camera: the median interval of the first second of accepted frames becomes the period (logged;
 before that the component's own period stands), and a lasting change later (the median of the
-last second's intervals more than 10 % off) is logged once and followed. A component with a
+last intervals, a second's worth at the period in force, more than 10 % off) is logged once and
+followed. A component with a
 ``set_period(period_ns)`` method (the vision block: its frame counts in seconds) is told each
 period.
 
