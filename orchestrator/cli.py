@@ -756,11 +756,47 @@ def _pairs(items, flag, problems):
         yield key.strip(), value.strip()
 
 
+def cmd_recover(args) -> int:
+    """Rewrite a recording cut short (a killed run, a full disk) as a complete MCAP."""
+    from orchestrator.recording import is_finished, recover
+    from orchestrator.replay import recording_file
+
+    recording = recording_file(args.recording)
+    out = Path(args.out) if args.out else recording.with_suffix(".recovered.mcap")
+    if is_finished(recording):
+        print(f"{recording} is complete: nothing to recover")
+        return 0
+    if out.exists() and not args.force:
+        raise ProblemsError(
+            [Problem("--out", f"{out} exists", "give another file, or add --force to replace it")]
+        )
+    partial = out.with_name(f".{out.name}.partial")
+    try:
+        found = recover(recording, partial)
+        partial.replace(out)
+    except ValueError as error:
+        partial.unlink(missing_ok=True)
+        raise ProblemsError([Problem("RECORDING", str(error))]) from None
+    except OSError as error:
+        partial.unlink(missing_ok=True)
+        raise ProblemsError(
+            [Problem("--out", f"cannot write {out}: {error.strerror or error}")]
+        ) from None
+    through = found.through_ns
+    until = "" if through is None else f" (every one up to t = {through / 1e9:.3f} s)"
+    print(
+        f"wrote {out}: {len(found.messages)} messages{until}, {found.read_bytes} of "
+        f"{found.size_bytes} bytes of {recording} read"
+    )
+    return 0
+
+
 def cmd_export_rosbag(args) -> int:
+    from orchestrator.replay import recording_file
     from orchestrator.rosbag import export_rosbag
 
     try:
-        report = export_rosbag(args.recording, args.out)
+        report = export_rosbag(recording_file(args.recording), args.out)
     except ValueError as error:
         raise ProblemsError([Problem("export-rosbag", str(error))]) from None
     print(report.describe())
@@ -768,12 +804,12 @@ def cmd_export_rosbag(args) -> int:
 
 
 def cmd_export_fmu(args) -> int:
-    if args.name != "walknet":
-        raise ProblemsError([])  # pragma: no cover - argparse restricts choices
-    from components.walknet.fmu import export_fmu
+    from orchestrator.fmu_export import export_component
 
-    path = export_fmu(Path(args.out))
-    print(f"wrote {path}")
+    path = export_component(
+        args.name, Path(args.out), int(args.fmi), args.set or [], args.scenario, args.seed
+    )
+    print(f"wrote {path} (FMI {args.fmi}.0 co-simulation)")
     return 0
 
 
@@ -1038,14 +1074,45 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--ros-namespace", default="/", help="node namespace (/)")
     p.set_defaults(func=cmd_component)
     p = sub.add_parser(
+        "recover",
+        help="rewrite a recording cut short (a killed run, a full disk) as a complete MCAP",
+        description="Read a recording without its end up to its last complete chunk (every "
+        "sample stamped up to some tick) and write it as a complete MCAP file. replay, "
+        "export-rosbag and the Python readers read such a file as it is too, with a warning.",
+    )
+    p.add_argument("recording", help="recording.mcap (or the run's folder)")
+    p.add_argument("--out", help="the complete file (default: RECORDING's .recovered.mcap)")
+    p.add_argument("--force", action="store_true", help="replace --out if it exists")
+    p.set_defaults(func=cmd_recover)
+    p = sub.add_parser(
         "export-rosbag", help="write a recording as a ROS 2 bag (MCAP storage, CDR messages)"
     )
     p.add_argument("recording", help="recording.mcap of a run")
     p.add_argument("--out", required=True, help="bag directory to create")
     p.set_defaults(func=cmd_export_rosbag)
-    p = sub.add_parser("export-fmu", help="write an FMI 2.0 co-simulation FMU of a component")
-    p.add_argument("name", choices=["walknet"])
+    p = sub.add_parser(
+        "export-fmu", help="write an FMI 3.0 (or 2.0) co-simulation FMU of any component"
+    )
+    p.add_argument(
+        "name",
+        help="built-in type (walknet, vision, ...), package.module:Class, or an "
+        "instance of --scenario",
+    )
     p.add_argument("--out", required=True, help="FMU file or directory")
+    p.add_argument(
+        "--fmi",
+        choices=["2", "3"],
+        default="3",
+        help="FMI version: 3 (default; arrays, images) or 2 (one scalar per array element)",
+    )
+    p.add_argument("--scenario", help="take NAME's parameters, world, seed and period from it")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a parameter (with --scenario: as for hector run, e.g. vision.gain=2)",
+    )
+    p.add_argument("--seed", type=int, help="the seed setup gets (with --scenario: its seed)")
     p.set_defaults(func=cmd_export_fmu)
     return parser
 
@@ -1054,9 +1121,25 @@ def _terminate_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+_warned: set[str] = set()
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one line on stderr (``warning: ...``), not Python's two-line form; each
+    text once (a recording read three times by one command is said once)."""
+    if str(message) not in _warned:
+        _warned.add(str(message))
+        print(f"warning: {message}", file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
+    from components.problems import SalvageWarning
     from orchestrator.faults import ComponentFault
 
+    warnings.simplefilter("always", SalvageWarning)  # _warning_line says each text once
+    warnings.showwarning = _warning_line
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:

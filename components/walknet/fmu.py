@@ -1,64 +1,25 @@
-"""Export the Walknet controller as a real FMI 2.0 co-simulation FMU (pythonfmu).
+"""Walknet as a co-simulation FMU: :func:`components.fmu.export.export_fmu` of
+:class:`components.walknet.component.Walknet` (the same as ``hector export-fmu walknet``).
 
-``export_fmu(out)`` packages :mod:`components.walknet.fmu_slave` (an ``Fmi2Slave`` wrapping
-:class:`components.walknet.component.Walknet`) together with a copy of exactly the modules it
-imports (``components.protocol``, ``components.walknet``, ``components.robot.model``
-and the robot description ``hector.urdf``) into the FMU's ``resources/`` folder. The FMU runs in
-any host that can load pythonfmu's binary and whose Python has numpy (pythonfmu's requirement:
-the FMU embeds the host's libpython, it does not bundle an interpreter).
+FMI 3.0 (default): inputs ``command`` Float64[2] (forward [m/s], turn [rad/s]),
+``joint_angles`` Float64[18], ``foot_contacts`` Boolean[6], ``body_velocity``; outputs
+``joint_targets`` Float64[18], ``swing`` Boolean[6]. FMI 2.0: the same, one scalar per element,
+``command[1]``, ``command[2]``, ``joint_angles[1]`` .. ``joint_angles[18]`` (JOINT_NAMES order),
+... Every parameter of :class:`components.walknet.controller.WalknetParameters` is a fixed FMU
+parameter; the DefaultExperiment's stepSize is 0.01 s (100 Hz).
 """
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 
-from pythonfmu.builder import FmuBuilder
+from components.fmu.export import DEFAULT_FMI
+from components.fmu.export import export_fmu as export_component
 
-HERE = Path(__file__).resolve().parent
-COMPONENTS = HERE.parent
-
-#: Files of the ``components`` package the FMU needs, relative to ``components/``.
-PACKAGED_FILES: tuple[str, ...] = (
-    "__init__.py",
-    "protocol.py",
-    "robot/__init__.py",
-    "robot/model.py",
-    "robot/hector.urdf",
-    "walknet/__init__.py",
-    "walknet/component.py",
-    "walknet/controller.py",
-    "walknet/kinematics.py",
-)
-
-SLAVE_SCRIPT = HERE / "fmu_slave.py"
-MODEL_IDENTIFIER = "WalknetFMU"
+CLASS = "components.walknet.component:Walknet"
 
 
-def export_fmu(out: str | Path) -> Path:
-    """Build ``walknet`` as an FMU at ``out`` and return its path.
-
-    ``out`` is either a file name ending in ``.fmu`` or a directory (then the FMU is
-    ``<out>/walknet.fmu``). Parent directories are created.
-    """
-    out = Path(out)
-    if out.suffix == ".fmu":
-        destination = out
-    else:
-        destination = out / "walknet.fmu"
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="walknet_fmu_") as tmp:
-        stage = Path(tmp) / "components"
-        for relative in PACKAGED_FILES:
-            target = stage / relative
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(COMPONENTS / relative, target)
-        built = FmuBuilder.build_FMU(
-            SLAVE_SCRIPT,
-            dest=destination,
-            project_files=[stage],
-            needsExecutionTool="true",
-            canHandleVariableCommunicationStepSize="true",
-        )
-    return Path(built)
+def export_fmu(out: str | Path, fmi: int = DEFAULT_FMI) -> Path:
+    """Build Walknet as an FMI ``fmi`` co-simulation FMU at ``out`` (a ``.fmu`` file, or a
+    folder for ``<out>/walknet.fmu``) and return its path."""
+    return export_component(CLASS, out, fmi=fmi, name="walknet")

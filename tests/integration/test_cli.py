@@ -40,15 +40,16 @@ def test_graph_of_the_closed_loop_names_every_connection(hector):
 
 
 def test_export_fmu_writes_a_valid_fmi2_cosimulation_fmu(hector, tmp_path):
-    done = hector("export-fmu", "walknet", "--out", str(tmp_path / "walknet.fmu"))
+    done = hector("export-fmu", "walknet", "--fmi", "2", "--out", str(tmp_path / "walknet.fmu"))
     assert done.returncode == 0, done.stderr
     fmu = tmp_path / "walknet.fmu"
     assert validate_fmu(str(fmu)) == []
     model = read_model_description(str(fmu))
     assert model.fmiVersion == "2.0" and model.coSimulation is not None
+    assert model.defaultExperiment.stepSize == "0.01"
     names = {v.name for v in model.modelVariables}
-    assert {"command_forward", "command_turn", "joint_angle_17", "foot_contact_5"} <= names
-    assert {f"joint_target_{i}" for i in range(18)} <= names
+    assert {"command[1]", "command[2]", "joint_angles[18]", "foot_contacts[6]"} <= names
+    assert {f"joint_targets[{i + 1}]" for i in range(18)} <= names
 
 
 def test_run_with_overrides_writes_recording_summary_and_plot(hector, tmp_path):

@@ -1,4 +1,6 @@
-"""The exported Walknet FMU: fmpy validation, and the same outputs as the Python component.
+"""The exported Walknet FMU, FMI 2.0 and FMI 3.0: fmpy validation, a DefaultExperiment with the
+100 Hz step, start values that read back as the exact doubles, and bit for bit the Python
+component's outputs over 300 steps.
 
 The FMU is run in a fresh interpreter (cwd outside the repository) so that it imports the copy
 of the walknet modules packaged in its resources/, not the repository's.
@@ -12,6 +14,8 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
+from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from components.protocol import resolve_parameters
@@ -21,30 +25,43 @@ from components.walknet.fmu import export_fmu
 RUNNER = textwrap.dedent(
     """
     import json, sys
-    import numpy as np
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
 
     path, inputs_file = sys.argv[1], sys.argv[2]
     steps = json.load(open(inputs_file))
     md = read_model_description(path)
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="walknet")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
+    common = dict(guid=md.guid, unzipDirectory=extract(path),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="walknet")
+    if md.fmiVersion == "2.0":
+        from fmpy.fmi2 import FMU2Slave
+        fmu = FMU2Slave(**common)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        refs = lambda name, n: [vr[f"{name}[{i + 1}]"] for i in range(n)]
+        set_real = lambda name, v: fmu.setReal(refs(name, len(v)), v)
+        set_bool = lambda name, v: fmu.setBoolean(refs(name, len(v)), v)
+        get_real = lambda name, n: fmu.getReal(refs(name, n))
+        get_bool = lambda name, n: fmu.getBoolean(refs(name, n))
+    else:
+        from fmpy.fmi3 import FMU3Slave
+        fmu = FMU3Slave(**common)
+        fmu.instantiate()
+        fmu.enterInitializationMode(startTime=0.0)
+        set_real = lambda name, v: fmu.setFloat64([vr[name]], v)
+        set_bool = lambda name, v: fmu.setBoolean([vr[name]], v)
+        get_real = lambda name, n: fmu.getFloat64([vr[name]], nValues=n)
+        get_bool = lambda name, n: fmu.getBoolean([vr[name]], nValues=n)
     fmu.exitInitializationMode()
-    targets = [vr[f"joint_target_{i}"] for i in range(18)]
-    swings = [vr[f"swing_{i}"] for i in range(6)]
-    out = {"initial": fmu.getReal(targets), "targets": [], "swing": []}
+    out = {"initial": get_real("joint_targets", 18), "targets": [], "swing": []}
     for k, step in enumerate(steps):
-        fmu.setReal([vr["command_forward"], vr["command_turn"]], step["command"])
-        fmu.setReal([vr[f"joint_angle_{i}"] for i in range(18)], step["joint_angles"])
-        fmu.setBoolean([vr[f"foot_contact_{i}"] for i in range(6)], step["foot_contacts"])
+        set_real("command", step["command"])
+        set_real("joint_angles", step["joint_angles"])
+        set_bool("foot_contacts", step["foot_contacts"])
         fmu.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
-        out["targets"].append(fmu.getReal(targets))
-        out["swing"].append(fmu.getBoolean(swings))
+        out["targets"].append(get_real("joint_targets", 18))
+        out["swing"].append([bool(b) for b in get_bool("swing", 6)])
     import components
     out["components"] = components.__file__
     fmu.terminate()
@@ -54,16 +71,16 @@ RUNNER = textwrap.dedent(
 )
 
 
-def test_exported_fmu_validates_and_matches_the_component(tmp_path):
-    path = export_fmu(tmp_path / "walknet.fmu")
-    assert path.exists()
-    assert validate_fmu(str(path)) == []
-
+@pytest.fixture(scope="module")
+def reference():
+    """300 steps of the Python component on noisy inputs: (inputs, initial, targets, swing)."""
     walknet = Walknet()
-    initial = walknet.setup(resolve_parameters(Walknet.describe(), {}), 0, 0)
+    description = Walknet.describe()
+    initial = walknet.setup(resolve_parameters(description, {}), 0, 0)
+    velocity = description.inputs["body_velocity"].start_array()
     rng = np.random.default_rng(0)
     angles = initial["joint_targets"].copy()
-    steps, expected_targets, expected_swing = [], [], []
+    steps, targets, swing = [], [], []
     for k in range(300):
         command = [0.3, 0.2] if k < 150 else [0.0, 0.4]
         contacts = (rng.random(6) < 0.8).tolist()
@@ -71,18 +88,27 @@ def test_exported_fmu_validates_and_matches_the_component(tmp_path):
         steps.append(
             {"command": command, "joint_angles": measured.tolist(), "foot_contacts": contacts}
         )
-        out = walknet.step(
-            k * 10_000_000,
-            10_000_000,
-            {
-                "command": np.array(command),
-                "joint_angles": measured,
-                "foot_contacts": np.array(contacts),
-            },
-        )
-        expected_targets.append(out["joint_targets"].copy())
-        expected_swing.append(out["swing"].copy())
+        inputs = {
+            "command": np.array(command),
+            "joint_angles": measured,
+            "foot_contacts": np.array(contacts),
+            "body_velocity": velocity,
+        }
+        out = walknet.step(k * 10_000_000, 10_000_000, inputs)
+        targets.append(out["joint_targets"].copy())
+        swing.append(out["swing"].copy())
         angles = out["joint_targets"]
+    return steps, initial["joint_targets"], np.array(targets), np.array(swing)
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_exported_fmu_validates_and_matches_the_component_bit_for_bit(tmp_path, reference, fmi):
+    path = export_fmu(tmp_path / "walknet.fmu", fmi=fmi)
+    assert validate_fmu(str(path)) == []
+    model = read_model_description(str(path))
+    assert model.fmiVersion == f"{fmi}.0"
+    assert model.defaultExperiment.stepSize == "0.01"
+    steps, initial, targets, swing = reference
     inputs_file = tmp_path / "inputs.json"
     inputs_file.write_text(json.dumps(steps))
     result = subprocess.run(
@@ -95,7 +121,38 @@ def test_exported_fmu_validates_and_matches_the_component(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     fmu = json.loads(result.stdout.strip().splitlines()[-1])
     assert "resources" in fmu["components"], f"FMU used {fmu['components']}"
-    np.testing.assert_allclose(fmu["initial"], initial["joint_targets"], atol=1e-12)
-    np.testing.assert_allclose(np.array(fmu["targets"]), np.array(expected_targets), atol=1e-12)
-    assert np.array_equal(np.array(fmu["swing"]), np.array(expected_swing))
-    assert np.array(expected_swing).any()  # the comparison covered swings
+    assert np.array_equal(fmu["initial"], initial)
+    assert np.array_equal(np.array(fmu["targets"]), targets)
+    assert np.array_equal(np.array(fmu["swing"]), swing)
+    assert swing.any() and np.ptp(targets[:, 0]) > 0.05  # the comparison covered walking
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_start_values_read_back_as_the_exact_doubles(tmp_path, fmi):
+    """Every float start value of the FMU parses back to the component's own double (the
+    standing posture's joint angles need 17 significant digits; 16 lose most of them)."""
+    model = read_model_description(str(export_fmu(tmp_path / "w.fmu", fmi=fmi)))
+    description = Walknet.describe()
+    starts = {v.name: v.start for v in model.modelVariables if v.start is not None}
+    checked = 0
+    for variable in description.variables:
+        if variable.dtype != "float64" or variable.start is None:
+            continue
+        expected = np.asarray(variable.start_array(), dtype=float).reshape(-1)
+        if fmi == 2:
+            names = (
+                [variable.name]
+                if not variable.shape
+                else [f"{variable.name}[{i + 1}]" for i in range(expected.size)]
+            )
+            texts = [starts[n] for n in names if n in starts]
+        else:
+            texts = starts[variable.name].split() if variable.name in starts else []
+        if not texts:
+            continue  # an output: calculated, no start value
+        parsed = np.array([float(t) for t in texts])
+        assert np.array_equal(parsed, expected, equal_nan=True), variable.name
+        checked += len(texts)
+    angles = np.asarray(description.inputs["joint_angles"].start, dtype=float)
+    assert sum(float(f"{a:.16g}") != a for a in angles) >= 10  # 16 digits would not do
+    assert checked >= 18 + 2 + 6  # joint angles, command, body velocity and the parameters
