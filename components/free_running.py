@@ -488,6 +488,7 @@ def serve_free_running(
     status_s: float = 10.0,
     queue_size: int = 64,
     start_lines: tuple[str, ...] = (),
+    shared_memory: bool = False,
 ) -> int:
     """Subscribe to ``input_keys`` (input name -> key expression), step ``runner`` on the
     trigger, publish the ``output_keys`` outputs; until SIGINT / SIGTERM (exit 0).
@@ -496,7 +497,8 @@ def serve_free_running(
     publication declare their liveliness tokens, and every published sample carries
     rmw_zenoh's attachment: sequence number, the frame's time stamp, the publisher's GID.
     ``start_lines`` are logged with the start line; every ``status_s`` seconds (wall clock)
-    in which something arrived, a status line gives the counters (as the exit line does)."""
+    in which something arrived, a status line gives the counters (as the exit line does).
+    ``shared_memory`` keeps Zenoh's shared memory on (see :data:`BLOCK_ZENOH_SETTINGS`)."""
     import signal
     import time
 
@@ -513,7 +515,7 @@ def serve_free_running(
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     config = bus.session_config(listen, connect, zenoh_config)
-    for key, value in BLOCK_ZENOH_SETTINGS.items():
+    for key, value in ({} if shared_memory else BLOCK_ZENOH_SETTINGS).items():
         config.insert_json5(key, value)
     session = zenoh.open(config)
     graph_tokens, gids, sequence = [], {}, {}

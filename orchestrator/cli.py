@@ -697,7 +697,8 @@ def _free_running(args, component_class) -> int:
             session_reset_ns=session_ns,
         )
     except ValueError as error:
-        raise ProblemsError([Problem(args.name, str(error))]) from None
+        message = str(error).removeprefix(f"{args.name}: ")  # the problem names it already
+        raise ProblemsError([Problem(args.name, message)]) from None
     start_lines = _free_running_start_lines(runner, args)
     unknown = sorted(set(inputs) - set(runner.description.inputs))
     if unknown:
@@ -714,6 +715,7 @@ def _free_running(args, component_class) -> int:
         ros=graph,
         status_s=args.status_every,
         start_lines=start_lines,
+        shared_memory=args.zenoh_shared_memory,
     )
 
 
@@ -795,8 +797,9 @@ def cmd_export_rosbag(args) -> int:
     from orchestrator.replay import recording_file
     from orchestrator.rosbag import export_rosbag
 
+    recording = recording_file(args.recording)
     try:
-        report = export_rosbag(recording_file(args.recording), args.out)
+        report = export_rosbag(recording, args.out)
     except ValueError as error:
         raise ProblemsError([Problem("export-rosbag", str(error))]) from None
     print(report.describe())
@@ -1052,6 +1055,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=10.0,
         metavar="SECONDS",
         help="log the counters every SECONDS while samples arrive (default 10)",
+    )
+    free.add_argument(
+        "--zenoh-shared-memory",
+        action="store_true",
+        help="keep Zenoh's shared memory on (off by default: every robot session's 16 MiB "
+        "pool would stay mapped in the block after it left; docs/protocol.md)",
     )
     ros = p.add_argument_group(
         "ROS 2", "--free-running on a ROS 2 robot (rmw_zenoh keys, CDR; docs/protocol.md)"
