@@ -172,3 +172,8 @@ class Field:
     def __post_init__(self) -> None:
         if self.kind not in FIELD_KINDS:
             raise ValueError(f"field kind {self.kind!r} is not one of {FIELD_KINDS}")
+
+
+class SalvageWarning(UserWarning):
+    """A recording without its end (a killed run, a full disk) was read up to its last
+    complete chunk; the message says how much that is (``orchestrator.recording``)."""

@@ -273,7 +273,7 @@ class InProcessOrchestrator(LockstepEngine):
             if self.recorder is not None:
                 records = [r for e in entries for r in (e.records if isinstance(e, _Job) else e)]
                 if records:
-                    self.recorder.write_many(records)
+                    self.recorder.write_many(records, t_ns)  # later ticks stamp >= t
             self._written_until = t_ns + self.plan.tick_ns
 
     def _settle(self, before_ns: int = _NEVER) -> ComponentFault | None:

@@ -291,7 +291,7 @@ class LockstepEngine:
         try:
             self._step_waves(t_ns)
             if self.recorder is not None and self._tick_records:
-                self.recorder.write_many(self._tick_records)
+                self.recorder.write_many(self._tick_records, t_ns)  # later ticks stamp >= t
         finally:
             self._tick_records = None
 

@@ -7,6 +7,16 @@ One channel per component output, topic ``/<component>/<variable>``, message enc
 scenario text, the run settings and every component description, so a recording explains itself.
 Foxglove opens the file as it is.
 
+Messages are written in log-time order (``mcap doctor --strict-message-order`` is clean): a
+tick's samples are queued with the time through which the recording is complete
+(:meth:`Recorder.write_many`'s ``complete_ns``, the tick's time, since every later step stamps
+its outputs at or after its own time), and those stamped later (a camera frame stamped a period
+ahead) wait until the recording has reached them; ties keep the order they were queued in. A
+chunk is only ever closed there, so the complete chunks of a file cut short (a killed run, a
+full disk) hold exactly the samples stamped up to some tick: :func:`read_messages` and the
+other readers take such a file up to its last complete chunk, with a :class:`SalvageWarning`,
+and :func:`recover` rewrites it as a complete MCAP.
+
 Writing (encoding a sample that came as an array, and zstd compression) happens on a background
 thread fed in call order, so the file is the same as if written inline while the lockstep loop
 does not wait for the compressor. The chunks are compressed at zstd level :data:`ZSTD_LEVEL`
@@ -18,10 +28,15 @@ goes").
 from __future__ import annotations
 
 import ctypes
+import heapq
 import json
+import math
+import os
 import queue
 import threading
+import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
@@ -32,6 +47,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from components import wire
+from components.problems import SalvageWarning
 from components.protocol import ComponentDescription
 from components.samples import Sample
 
@@ -49,6 +65,8 @@ def topic(component: str, variable: str) -> str:
 ZSTD_LEVEL = 1
 #: the levels a recording may use (zstd's standard levels; 20-22 need far more memory)
 ZSTD_LEVELS = range(1, 20)
+#: a chunk is closed at the first tick at which it holds this many message bytes
+CHUNK_BYTES = 4 * 1024 * 1024
 
 
 def zstd_level_problem(level) -> str | None:
@@ -124,9 +142,11 @@ class Recorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(
-            self._stream, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024
-        )
+        # chunks are closed by the writer thread at the times the recording is complete
+        # through (see the module docstring), never by the mcap writer in mid-tick
+        self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=2**62)
+        self._waiting: list[tuple[int, int, tuple]] = []  # (log time, sequence, message)
+        self._chunk_bytes = 0
         self._writer.start(profile="", library="hector-cosim")
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
@@ -161,6 +181,8 @@ class Recorder:
             item = self._pending.get()
             if item is None:  # close(): finish the file (index, summary), also after an error
                 try:
+                    if self._error is None:
+                        self._release(math.inf)
                     self._writer.finish()
                 except BaseException as error:  # raised by close, see _check
                     self._error = self._error or error
@@ -171,18 +193,26 @@ class Recorder:
                 if item[0] == "metadata":
                     self._writer.add_metadata(item[1], item[2])
                 else:
-                    for channel, log_time, data, publish_time, sequence in item[1]:
-                        if not isinstance(data, bytes):  # a Sample encoded here, off the
-                            data = data.payload()  # loop, or a published one's bytes
-                        self._writer.add_message(
-                            channel,
-                            log_time=log_time,
-                            data=data,
-                            publish_time=publish_time,
-                            sequence=sequence,
-                        )
+                    for message in item[1]:
+                        heapq.heappush(self._waiting, (message[1], message[4], message))
+                    self._release(item[2])
             except BaseException as error:  # raised in the caller's thread, see _check
                 self._error = error
+
+    def _release(self, complete_ns: float) -> None:
+        """Write the waiting messages stamped at or before ``complete_ns`` in log-time order,
+        then close the chunk if it has grown past :data:`CHUNK_BYTES` (writer thread)."""
+        while self._waiting and self._waiting[0][0] <= complete_ns:
+            channel, log_time, data, publish_time, sequence = heapq.heappop(self._waiting)[2]
+            if not isinstance(data, bytes):  # a Sample encoded here, off the
+                data = data.payload()  # loop, or a published one's bytes
+            self._writer.add_message(
+                channel, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence
+            )
+            self._chunk_bytes += len(data)
+        if self._chunk_bytes >= CHUNK_BYTES:
+            self._writer.flush()  # closes the chunk: complete through ``complete_ns``
+            self._chunk_bytes = 0
 
     def _check(self) -> None:
         if self._error is not None:
@@ -204,9 +234,15 @@ class Recorder:
         writer thread encodes."""
         self.write_many([(component, variable, payload, log_time_ns, publish_time_ns)])
 
-    def write_many(self, records: list[tuple[str, str, bytes | Sample, int, int]]) -> None:
-        """Queue messages (component, variable, payload, log time, publish time) in this
-        order, as one item (a tick's samples)."""
+    def write_many(
+        self,
+        records: list[tuple[str, str, bytes | Sample, int, int]],
+        complete_ns: float = math.inf,
+    ) -> None:
+        """Queue messages (component, variable, payload, log time, publish time), as one item
+        (a tick's samples). ``complete_ns``: no message queued later has a log time before it
+        (a tick's time), so the ones stamped up to it are written now, in log-time order, and
+        those stamped later wait for it; the default writes everything queued so far."""
         self._check()
         batch = []
         for component, variable, payload, log_time_ns, publish_time_ns in records:
@@ -221,7 +257,7 @@ class Recorder:
                 )
             )
         self.message_count += len(batch)
-        self._pending.put(("messages", batch))
+        self._pending.put(("messages", batch, complete_ns))
 
     def close(self) -> None:
         """Write everything still queued, finish the file (index, summary) and close it."""
@@ -233,10 +269,135 @@ class Recorder:
             self._check()
 
 
+#: the 8 bytes an MCAP file starts and ends with
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+@dataclass(frozen=True)
+class Salvage:
+    """What a recording cut short still holds: its records up to the last complete chunk.
+
+    ``messages`` (topic, schema name, log time [ns], payload, publish time [ns], sequence) in
+    file order, which is log-time order for this project's recordings; ``metadata`` by name;
+    ``channels`` (topic, message encoding, schema name, schema encoding, schema data, channel
+    metadata) by channel id; ``read_bytes`` of ``size_bytes`` are those records."""
+
+    path: Path
+    messages: list[tuple[str, str, int, bytes, int, int]]
+    metadata: dict[str, dict[str, str]]
+    channels: dict[int, tuple[str, str, str, str, bytes, dict[str, str]]]
+    read_bytes: int
+    size_bytes: int
+
+    @property
+    def through_ns(self) -> int | None:
+        """The log time [ns] of the last message read (None if none was)."""
+        return max((m[2] for m in self.messages), default=None)
+
+    def describe(self) -> str:
+        """One line: what was read of the file, and how to make it complete."""
+        through = self.through_ns
+        read = (
+            "no complete chunk"
+            if through is None
+            else f"{len(self.messages)} messages, every one up to t = {through / 1e9:.3f} s"
+        )
+        return (
+            f"{self.path} has no end (its run was killed, or its disk filled): read {read} "
+            f"({self.read_bytes} of {self.size_bytes} bytes); `hector recover {self.path}` "
+            "rewrites it as a complete MCAP"
+        )
+
+
+def is_finished(path: str | Path) -> bool:
+    """Whether an MCAP file ends with its footer and closing magic (a finished recording)."""
+    with open(path, "rb") as stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            return False
+        size = stream.seek(0, os.SEEK_END)
+        if size < 2 * len(MCAP_MAGIC):
+            return False
+        stream.seek(size - len(MCAP_MAGIC))
+        return stream.read() == MCAP_MAGIC
+
+
+def salvage(path: str | Path) -> Salvage:
+    """Read an MCAP file record by record up to the end of its last complete record (the
+    complete chunks of a recording cut short; the whole of a finished one). ValueError if it
+    is not an MCAP file at all."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    size = path.stat().st_size
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, tuple[str, str, str, str, bytes, dict[str, str]]] = {}
+    messages: list[tuple[str, str, int, bytes, int, int]] = []
+    metadata: dict[str, dict[str, str]] = {}
+    read_bytes = 0
+    with open(path, "rb") as stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise ValueError(f"{path}: not an MCAP file (it does not start with MCAP's magic)")
+        stream.seek(0)
+        records = StreamReader(stream, validate_crcs=True).records
+        try:
+            for record in records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    schema = schemas.get(record.schema_id)
+                    channels[record.id] = (
+                        record.topic,
+                        record.message_encoding,
+                        schema.name if schema else "",
+                        schema.encoding if schema else "",
+                        schema.data if schema else b"",
+                        dict(record.metadata),
+                    )
+                elif isinstance(record, Message):
+                    channel = channels[record.channel_id]
+                    messages.append(
+                        (
+                            channel[0],
+                            channel[2],
+                            record.log_time,
+                            bytes(record.data),
+                            record.publish_time,
+                            record.sequence,
+                        )
+                    )
+                elif isinstance(record, Metadata):
+                    metadata[record.name] = dict(record.metadata)
+                if not isinstance(record, Message):  # a chunk's messages end at its end
+                    read_bytes = stream.tell()
+                else:
+                    read_bytes = max(read_bytes, stream.tell())
+        except (McapError, EOFError, ValueError, KeyError, zstandard.ZstdError):
+            pass  # the file ends inside a record (or a chunk is damaged): stop before it
+    return Salvage(path, messages, metadata, channels, read_bytes, size)
+
+
+def _salvaged(path: str | Path, stacklevel: int = 3) -> Salvage:
+    """:func:`salvage` of a file that :func:`is_finished` says has no end, with its one-line
+    :class:`SalvageWarning`."""
+    found = salvage(path)
+    warnings.warn(found.describe(), SalvageWarning, stacklevel=stacklevel)
+    return found
+
+
 def read_messages(
     path: str | Path, topics: list[str] | None = None
 ) -> Iterator[tuple[str, str, int, bytes]]:
-    """Yield (topic, schema name, log_time [ns], payload bytes) in log-time order."""
+    """Yield (topic, schema name, log_time [ns], payload bytes) in log-time order. A file
+    without its end is read up to its last complete chunk (:class:`SalvageWarning`)."""
+    if not is_finished(path):
+        wanted = None if topics is None else set(topics)
+        found = [m for m in _salvaged(path).messages if wanted is None or m[0] in wanted]
+        found.sort(key=lambda m: m[2])  # stable: ties in file order, as the indexed reader
+        for name, schema, log_time, data, _, _ in found:
+            yield name, schema, log_time, data
+        return
     with open(path, "rb") as stream:
         reader = make_reader(stream)
         for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
@@ -244,9 +405,58 @@ def read_messages(
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """The metadata records by name; of a file without its end, those before its cut."""
+    if not is_finished(path):
+        return _salvaged(path).metadata
     with open(path, "rb") as stream:
         reader = make_reader(stream)
         return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+
+
+def recover(path: str | Path, out: str | Path) -> Salvage:
+    """Write what a recording cut short still holds (:func:`salvage`) as a complete MCAP file
+    ``out``: the same channels, schemas, metadata and messages (log time, publish time,
+    sequence, bytes) in log-time order, plus a metadata record ``recovered`` saying from what.
+    Returns what was read."""
+    found = salvage(path)
+    out = Path(out)
+    with open(out, "wb") as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD, chunk_size=CHUNK_BYTES)
+        writer.start(profile="", library="hector-cosim")
+        schema_ids: dict[tuple[str, str, bytes], int] = {}
+        channel_ids: dict[str, int] = {}
+        for _, (name, encoding, schema, schema_encoding, data, meta) in sorted(
+            found.channels.items()
+        ):
+            key = (schema, schema_encoding, data)
+            if key not in schema_ids:
+                schema_ids[key] = writer.register_schema(schema, schema_encoding, data)
+            channel_ids[name] = writer.register_channel(name, encoding, schema_ids[key], meta)
+        for name, data in found.metadata.items():
+            writer.add_metadata(name, data)
+        through = found.through_ns
+        writer.add_metadata(
+            "recovered",
+            {
+                "from": str(Path(path).name),
+                "messages": str(len(found.messages)),
+                "through_ns": "" if through is None else str(through),
+                "read_bytes": str(found.read_bytes),
+                "size_bytes": str(found.size_bytes),
+            },
+        )
+        for name, _, log_time, data, publish_time, sequence in sorted(
+            found.messages, key=lambda m: m[2]
+        ):
+            writer.add_message(
+                channel_ids[name],
+                log_time=log_time,
+                data=data,
+                publish_time=publish_time,
+                sequence=sequence,
+            )
+        writer.finish()
+    return found
 
 
 def descriptions_from_recording(path: str | Path) -> dict[str, ComponentDescription]:

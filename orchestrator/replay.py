@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,26 +80,97 @@ class ReplayReport:
         return out
 
 
-def replay(
-    recording: str | Path, component: str, out_dir: str | Path, overrides: list[str] | None = None
-) -> ReplayReport:
-    """Replay ``component`` of ``recording`` into ``out_dir`` (see the module docstring)."""
-    recording = Path(recording)
-    where = str(recording)
-    if not recording.is_file():
-        raise ProblemsError([Problem("RECORDING", "file not found", "check the path", where)])
-    try:
-        metadata = read_metadata(recording)
-        resolved = json.loads(metadata["scenario"]["resolved"])
-        scenario_file = metadata["scenario"].get("file", "")
-        seed = int(metadata["run"]["seed"])
-    except Exception as error:  # not an MCAP of ours, or cut short before its summary
+def recording_file(path: str | Path) -> Path:
+    """The recording a command was given: the file, or ``recording.mcap`` in a run folder;
+    one-line problems if there is none."""
+    path = Path(path)
+    if path.is_dir():
+        inside = path / "recording.mcap"
+        if inside.is_file():
+            return inside
         raise ProblemsError(
             [
                 Problem(
                     "RECORDING",
-                    f"not a readable hector-cosim recording ({type(error).__name__}: {error})",
-                    "give the recording.mcap of a finished run",
+                    "is a folder without a recording.mcap",
+                    "give a run's folder or its recording.mcap",
+                    str(path),
+                )
+            ]
+        )
+    if not path.is_file():
+        raise ProblemsError(
+            [Problem("RECORDING", "file not found: no such recording", "check the path", str(path))]
+        )
+    return path
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """``--out`` of a replay: a folder that exists or can be made, and that can be written."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ProblemsError(
+            [Problem("--out", f"{out_dir} is a file", "give a folder (replay.mcap goes in it)")]
+        )
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ProblemsError(
+            [
+                Problem(
+                    "--out",
+                    f"cannot create the folder {out_dir}: {error.strerror or error}",
+                    "give a writable folder",
+                )
+            ]
+        ) from None
+    if not os.access(out_dir, os.W_OK | os.X_OK):
+        raise ProblemsError(
+            [Problem("--out", f"the folder {out_dir} is not writable", "give a writable folder")]
+        )
+
+
+def replay(
+    recording: str | Path, component: str, out_dir: str | Path, overrides: list[str] | None = None
+) -> ReplayReport:
+    """Replay ``component`` of ``recording`` into ``out_dir`` (see the module docstring)."""
+    recording = recording_file(recording)
+    where = str(recording)
+    try:
+        metadata = read_metadata(recording)
+    except Exception as error:  # not MCAP at all
+        raise ProblemsError(
+            [
+                Problem(
+                    "RECORDING",
+                    f"not a readable MCAP file ({type(error).__name__}: {error})",
+                    "give the recording.mcap of a run",
+                    where,
+                )
+            ]
+        ) from None
+    if "scenario" not in metadata or "run" not in metadata:
+        raise ProblemsError(
+            [
+                Problem(
+                    "RECORDING",
+                    "not a hector-cosim recording: it has no scenario and run metadata (a ROS 2 "
+                    "bag, or another tool's MCAP?)",
+                    "give the recording.mcap that hector run wrote",
+                    where,
+                )
+            ]
+        )
+    try:
+        resolved = json.loads(metadata["scenario"]["resolved"])
+        scenario_file = metadata["scenario"].get("file", "")
+        seed = int(metadata["run"]["seed"])
+    except (KeyError, ValueError) as error:
+        raise ProblemsError(
+            [
+                Problem(
+                    "RECORDING",
+                    f"its scenario or run metadata is damaged ({type(error).__name__}: {error})",
+                    "give the recording.mcap that hector run wrote",
                     where,
                 )
             ]
@@ -177,7 +249,7 @@ def replay(
     fallbacks = start_payloads(plan, component)
     schemas = {name: wire.schema_name(v) for name, v in description.inputs.items()}
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _check_out_dir(out_dir)  # after every check of the input: nothing made before
     recorded_names = {name.rsplit("/", 1)[1] for name in recorded_outputs}
     recorder = Recorder(
         out_dir / "replay.mcap",
