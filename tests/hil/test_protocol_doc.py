@@ -64,7 +64,18 @@ def test_the_documented_example_talks_to_the_documented_command(tmp_path, reap, 
     assert match, printed.getvalue()
     count, stamp, forward = int(match[1]), int(match[3]), float(match[4])
     assert match[2] == ("twists" if ros else "commands")
-    assert 30 <= count <= 40 and float(forward) == 0.2
-    first = 1_700_000_000_000_000_000 if ros else 1_000_000_000
-    assert stamp >= first and stamp % 50_000_000 == 0  # stamped with a frame's own time
     assert child.returncode == 0
+    log = (tmp_path / "vision.log").read_text()
+    if ros:  # a 12-bit camera at 30 Hz: converted by its bit depth, 4 s translations
+        t0 = 1_700_000_000_000_000_000
+        assert 45 <= count <= 60 and float(forward) == 0.2
+        assert stamp in {t0 + round(k * 1e9 / 30) for k in range(60)}  # a frame's own time
+        assert "16-bit ones (mono16, rgb16, ...) at bit depth 12 x 0.249817" in log
+        assert "camera period 33.333 ms (30.00 Hz)" in log
+        assert re.search(r"\d+ frames, \d+ steps; dropped: 0 duplicate, 0 out of order, 0 "
+                         r"malformed, 0 queue full; 0 lost on the way", log)  # fmt: skip
+        assert "period 33.333 ms (measured)" in log.strip().splitlines()[-1]
+    else:
+        assert 30 <= count <= 40 and float(forward) == 0.2
+        assert stamp >= 1_000_000_000 and stamp % 50_000_000 == 0  # a frame's own time
+        assert "at bit depth 10 x 1 " in log
