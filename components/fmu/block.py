@@ -100,7 +100,7 @@ class Block:
     def setup(self) -> None:
         given = self.parameters()
         description = self.component_class.describe(given)
-        if description.to_dict() != self.description.to_dict():
+        if _signature(description) != _signature(self.description):
             raise ValueError(
                 "these parameter values change the component's ports or period; export the FMU "
                 "again with them (hector export-fmu --set NAME=VALUE)"
@@ -161,3 +161,8 @@ def double_text(value: float) -> str:
     if value in (float("inf"), float("-inf")):
         return "INF" if value > 0 else "-INF"
     return repr(value)
+
+
+def _signature(description: ComponentDescription) -> str:
+    """A description as comparable text (NaN start values compare equal as text)."""
+    return json.dumps(description.to_dict(), sort_keys=True)

@@ -22,6 +22,7 @@ import importlib.util
 import re
 import shutil
 import tempfile
+import uuid
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -159,7 +160,9 @@ def export_fmu(
             project_files.append(target)
         (stage / SPEC_FILE).write_text(spec.to_json())
         project_files.append(stage / SPEC_FILE)
-        script = stage / f"{identifier}.py"
+        # the slave module's name is unique per export: pythonfmu(3) imports it by name, and
+        # a second FMU with the same module name in one process would get the first's class
+        script = stage / f"{identifier.lower()}_fmi{fmi}_{uuid.uuid4().hex[:12]}.py"
         script.write_text(_script(identifier, fmi, description))
         built = Path(tmp) / "built"
         built.mkdir()

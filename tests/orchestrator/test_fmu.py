@@ -10,11 +10,11 @@ import textwrap
 
 import numpy as np
 import pytest
-from fmpy import simulate_fmu
 
 from components.fmu.check import check_fmu
 from components.fmu.component import FmuComponent
 from components.fmu.export import export_fmu
+from tests.orchestrator.fmpy_run import simulate
 
 STAIR2 = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -191,7 +191,7 @@ def test_fmi3_fmus_on_the_bus_and_in_process_equal_fmpys_simulation(
     command = np.zeros(51, dtype=[("time", float), ("command", float, (2,))])
     command["time"] = t
     command["command"] = [[0.2, 0.0] if x < 0.2 - 1e-9 else [0.0, 0.3] for x in t]
-    fmpy_walk = simulate_fmu(
+    fmpy_walk = simulate(
         str(walk), stop_time=0.5, output_interval=0.01, input=command, output=["joint_targets"]
     )
     recorded = values["/walk/joint_targets"]
@@ -199,7 +199,7 @@ def test_fmi3_fmus_on_the_bus_and_in_process_equal_fmpys_simulation(
     targets = np.array([v for _, v in recorded])
     assert np.array_equal(targets, fmpy_walk["joint_targets"])
     assert np.ptp(targets, axis=0).max() > 0.01  # walknet moved its legs
-    fmpy_signals = simulate_fmu(
+    fmpy_signals = simulate(
         str(signals), stop_time=0.5, output_interval=0.01, output=["image", "flags", "vector"]
     )
     for name in ("image", "flags", "vector"):
@@ -230,7 +230,7 @@ def test_a_terminating_fmi2_fmu_ends_the_run_at_its_last_good_step_exit_0(
     assert mcap_records(bus) == mcap_records(in_process)
     counter = [(t, int(v)) for t, v in read_recording(bus)["/stair/counter"]]
     # fmpy ends at the same last good step, t = 0.05 s with counter 6
-    reference = simulate_fmu(str(stair), stop_time=1.0, output_interval=0.01)
+    reference = simulate(str(stair), stop_time=1.0, output_interval=0.01)
     assert reference["time"][-1] == 0.05 and reference["counter"][-1] == 6
     assert counter == [(k * 10_000_000, k + 1) for k in range(6)]
 

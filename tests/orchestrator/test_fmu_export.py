@@ -1,0 +1,153 @@
+"""``hector export-fmu`` for any component: every built-in exports as FMI 3.0 and validates;
+what FMI 2.0 cannot hold is one line naming the port; fmpy simulates exported blocks with the
+component's own outputs; and the vision block exported as FMI 3.0 (from the scenario it ran
+in) reproduces a recorded closed-loop run's outputs bit for bit in fmpy, fed its recorded
+camera images and body poses."""
+
+from bisect import bisect_right
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from components.fmu.export import export_fmu
+from components.problems import ProblemsError
+from components.protocol import resolve_parameters
+from orchestrator.fmu_export import export_component
+from orchestrator.graph import check
+from orchestrator.runs import run_scenario
+from orchestrator.scenario import BUILTIN_COMPONENTS, load_scenario
+from tests.orchestrator.fmpy_run import simulate
+
+SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"
+#: a short closed loop that reaches the rotation phase: 20 frames of translation, then turning
+LOOP = ["stop_time=1.5", "vision.translation_frames=10", "vision.averaging_frames=5"]
+
+
+@pytest.fixture(scope="module")
+def closed_loop(tmp_path_factory):
+    """One in-process run of single_cylinder.yaml with its camera images recorded."""
+    out = tmp_path_factory.mktemp("loop")
+    run_scenario(check(load_scenario(SINGLE_CYLINDER, LOOP)), out, execution="in_process")
+    return out / "recording.mcap"
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_COMPONENTS))
+def test_every_builtin_exports_as_a_valid_fmi3_fmu(name, tmp_path):
+    path = export_component(name, tmp_path / f"{name}.fmu", fmi=3)
+    assert validate_fmu(str(path)) == []
+    model = read_model_description(str(path))
+    described = load_class_description(BUILTIN_COMPONENTS[name])
+    assert float(model.defaultExperiment.stepSize) * 1e9 == described.period_ns
+    names = {v.name for v in model.modelVariables}
+    assert set(described.inputs) | set(described.outputs) <= names
+
+
+def load_class_description(class_spec):
+    from components.fmu.block import load_class
+
+    return load_class(class_spec).describe({})
+
+
+def test_what_fmi2_cannot_hold_is_one_line_naming_the_port(hector, tmp_path):
+    done = hector("export-fmu", "vision", "--fmi", "2", "--out", tmp_path / "v.fmu")
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 2
+    assert "input 'image' (image uint16[400x400]) is an image: FMI 2.0 has no array" in lines[0]
+    assert "output 'nearness' (image float32[116x116])" in lines[1]
+    assert all("--fmi 3" in line for line in lines)
+    assert not (tmp_path / "v.fmu").exists()
+    done = hector("export-fmu", "nothing", "--out", tmp_path / "n.fmu")
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.count("\n") == 1 and "'nothing' is neither a built-in" in done.stderr
+    with pytest.raises(ProblemsError, match="unknown parameter 'nope'"):
+        export_component("gain", tmp_path / "g.fmu", overrides=["nope=1"])
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_fmpy_simulates_an_exported_block_with_the_components_outputs(tmp_path, fmi):
+    from components.examples.component import Counter
+
+    path = export_fmu(
+        "components.examples.component:Counter",
+        tmp_path / "counter.fmu",
+        fmi=fmi,
+        parameters={"initial": 0.1, "noise": 0.25},
+        seed=7,
+    )
+    assert validate_fmu(str(path)) == []
+    counter = Counter()
+    description = Counter.describe()
+    counter.setup(resolve_parameters(description, {"initial": 0.1, "noise": 0.25}), 7, 0)
+    increments = np.linspace(0.5, 2.0, 20)
+    expected = [
+        counter.step(k * 10_000_000, 10_000_000, {"increment": np.float64(u)})["count"]
+        for k, u in enumerate(increments)
+    ]
+    signal = np.zeros(21, dtype=[("time", float), ("increment", float)])
+    signal["time"] = np.round(np.arange(21) * 0.01, 12)
+    signal["increment"] = np.append(increments, increments[-1])
+    result = simulate(
+        str(path), stop_time=0.2, output_interval=0.01, input=signal, output=["count"]
+    )
+    assert np.array_equal(result["count"][1:], expected)
+    assert result["count"][0] == 0.1  # set-up's output: the parameter, not the start value
+
+
+def _latest(samples, t_ns):
+    """The last recorded sample stamped <= t (the orchestrator's lookup)."""
+    stamps = [t for t, _ in samples]
+    return samples[bisect_right(stamps, t_ns) - 1][1]
+
+
+def test_vision_exported_as_fmi3_reproduces_the_recorded_run_bit_for_bit(
+    closed_loop, read_recording, tmp_path
+):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    path = export_component(
+        "vision", tmp_path / "vision.fmu", fmi=3, overrides=LOOP, scenario_file=SINGLE_CYLINDER
+    )
+    assert validate_fmu(str(path)) == []
+    model = read_model_description(str(path))
+    variables = {v.name: v for v in model.modelVariables}
+    assert variables["image"].type == "Int32" and variables["image"].shape == (400, 400)
+    assert model.defaultExperiment.stepSize == "0.05"
+    values = read_recording(closed_loop)
+    images, poses = values["/renderer/image"], values["/dynamics/body_pose"]
+    fmu = FMU3Slave(
+        guid=model.guid,
+        unzipDirectory=extract(str(path)),
+        modelIdentifier=model.coSimulation.modelIdentifier,
+        instanceName="vision",
+    )
+    fmu.instantiate()
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    names = [name for name in ("command", "can", "w", "gamma", "comanv", "nearness", "phase")]
+    produced = {name: [] for name in names}
+    for k, (t_ns, _) in enumerate(values["/vision/command"]):
+        assert t_ns == k * 50_000_000  # feedthrough: the frame at t gives the command at t
+        image = _latest(images, t_ns)
+        fmu.setInt32([variables["image"].valueReference], image.reshape(-1).tolist())
+        fmu.setFloat64([variables["body_pose"].valueReference], _latest(poses, t_ns).tolist())
+        fmu.doStep(currentCommunicationPoint=t_ns * 1e-9, communicationStepSize=0.05)
+        for name in names:
+            variable = variables[name]
+            size = int(np.prod(variable.shape)) if variable.shape else 1
+            getter = fmu.getInt32 if variable.type == "Int32" else fmu.getFloat64
+            produced[name].append(getter([variable.valueReference], nValues=size))
+    fmu.terminate()
+    fmu.freeInstance()
+    for name in names:
+        recorded = np.array([v for _, v in values[f"/vision/{name}"]])
+        mine = np.array(produced[name], dtype=recorded.dtype).reshape(recorded.shape)
+        assert np.array_equal(mine, recorded), name
+    commands = np.array([v for _, v in values["/vision/command"]])
+    assert len(commands) == 30
+    assert np.array_equal(commands[0], [0.2, 0.0]) and commands[-1][1] != 0.0  # it turned
+    assert len(np.unique(np.array(produced["can"]))) > 10  # CAN changed from frame to frame
