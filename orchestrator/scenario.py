@@ -24,7 +24,7 @@ Scenario YAML::
       dyn:                         # instance name
         component: dynamics        # built-in (python -m components.dynamics), or
         # class: package.module:Class   any Component subclass, or
-        # fmu: path/to/model.fmu        an FMI 2.0 co-simulation FMU
+        # fmu: path/to/model.fmu        an FMI 2.0 or 3.0 co-simulation FMU
         period: 0.01               # [s] optional, default from the component's description
         parameters: {...}
     connections:
@@ -110,7 +110,7 @@ COMPONENT_FIELDS: dict[str, Field] = {
     "class": Field(
         "string", "any Component subclass, module:Class (on the PYTHONPATH)", pattern=":"
     ),
-    "fmu": Field("string", "an FMI 2.0 co-simulation FMU file, relative to the scenario"),
+    "fmu": Field("string", "an FMI 2.0 or 3.0 co-simulation FMU file, relative to the scenario"),
     "period": Field(
         "duration",
         "step period, a multiple of base_step (default: the component's own)",
