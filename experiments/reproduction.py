@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import functools
 import math
 import statistics
@@ -33,6 +32,7 @@ import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -818,8 +818,7 @@ PAPER = {"B": "10/10", "C": "10/10", "D": "10/10", "E": "9/9", "F": "5/5"}
 FRESH = "python experiments/reproduction.py figure3 --fresh"
 
 
-@dataclasses.dataclass(frozen=True)
-class PanelData:
+class PanelData(NamedTuple):
     """One trajectory panel's runs: the csv rows and the paths that exist for them."""
 
     rows: list[dict]  #: the study's rows of this panel (one per run)

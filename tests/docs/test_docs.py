@@ -1,0 +1,253 @@
+"""The documents stay true: every command or Python snippet in README.md and docs/*.md runs in a
+test or is marked ``<!-- not run -->`` on the line before it; docs/cli.md is the parser's help.
+
+A snippet is a fenced block tagged ``bash``, ``sh``, ``shell``, ``console``, ``python`` or
+``py``; other blocks (``text``, ``yaml``, ``json5``, a diagram) are output or data. This file
+runs the cheap snippets itself (the README's CLI checks, its Python API snippet, its own-block
+example); :data:`RUN_ELSEWHERE` names the snippets other tests run and where.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+SNIPPET = {"bash", "sh", "shell", "console", "python", "py"}
+NOT_RUN = "<!-- not run -->"
+#: snippets other tests run: (document, a text the block contains) -> (the test that runs it,
+#: a text that test contains, showing what it runs)
+RUN_ELSEWHERE = {
+    ("docs/protocol.md", "--free-running"): ("tests/hil/test_protocol_doc.py", "protocol.md"),
+    ("docs/protocol.md", "import zenoh"): ("tests/hil/test_protocol_doc.py", "protocol.md"),
+    # opt-in (-m slow): the first cargo build takes ~10 minutes
+    ("docs/protocol.md", "cargo build"): ("tests/hil/test_rust_client.py", "rust_client"),
+}
+#: the CLI commands cheap enough to run here (a second or two each)
+CHEAP = re.compile(r"^(\.venv/bin/)?hector (validate|graph|schema)\b")
+
+
+@dataclass(frozen=True)
+class Block:
+    """One fenced code block of a document."""
+
+    doc: str  #: path relative to the repository
+    line: int  #: 1-based line of the opening fence
+    language: str
+    text: str
+    marked: bool  #: preceded by the not-run marker
+
+    def __str__(self) -> str:
+        return f"{self.doc}:{self.line} ({self.language})"
+
+
+def blocks(path: Path) -> list[Block]:
+    lines = path.read_text(encoding="utf-8").split("\n")
+    found, index = [], 0
+    while index < len(lines):
+        match = re.match(r"^```(\S*)\s*$", lines[index])
+        if not match:
+            index += 1
+            continue
+        end = next(i for i in range(index + 1, len(lines)) if lines[i].startswith("```"))
+        before = next((lines[i] for i in range(index - 1, -1, -1) if lines[i].strip()), "")
+        found.append(
+            Block(
+                str(path.relative_to(ROOT)),
+                index + 1,
+                match.group(1),
+                "\n".join(lines[index + 1 : end]) + "\n",
+                before.strip() == NOT_RUN,
+            )
+        )
+        index = end + 1
+    return found
+
+
+ALL = [block for path in DOCS for block in blocks(path)]
+SNIPPETS = [b for b in ALL if b.language in SNIPPET]
+
+
+def commands(block: Block) -> list[str]:
+    """The block's commands, continuation lines joined, comments and blank lines left out."""
+    text = block.text.replace("\\\n", " ")
+    return [line.strip() for line in text.split("\n") if line.strip() and not line.startswith("#")]
+
+
+def is_cheap_cli(block: Block) -> bool:
+    return block.language in {"bash", "sh"} and all(
+        CHEAP.match(command) for command in commands(block)
+    )
+
+
+def readme(language: str, contains: str) -> Block:
+    (block,) = [
+        b
+        for b in ALL
+        if b.doc == "README.md" and b.language == language and contains in b.text and not b.marked
+    ]
+    return block
+
+
+#: the README blocks this file runs besides the cheap CLI ones
+API = readme("python", "hector.run(")
+OWN_BLOCK = readme("python", "class Doubler")
+OWN_SCENARIO = readme("yaml", "my_blocks:Doubler")
+OWN_RUN = readme("bash", "my_study.yaml")
+(FIGURE3,) = [b for b in SNIPPETS if b.doc == "docs/reproduction.md" and "figure3 --out" in b.text]
+RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3} | {b for b in SNIPPETS if is_cheap_cli(b)}
+
+
+def elsewhere(block: Block) -> tuple[str, str] | None:
+    for (doc, contains), test in RUN_ELSEWHERE.items():
+        if block.doc == doc and contains in block.text:
+            return test
+    return None
+
+
+def test_every_snippet_runs_in_a_test_or_is_marked_not_run():
+    unmarked = [
+        str(b) for b in SNIPPETS if not b.marked and b not in RUN_HERE and elsewhere(b) is None
+    ]
+    assert not unmarked, (
+        f"snippets that no test runs: {', '.join(unmarked)}; run them in a test, or put "
+        f"{NOT_RUN} on the line before the block"
+    )
+    # the README's first Python snippet is the API's, and it runs here
+    first_python = next(b for b in SNIPPETS if b.doc == "README.md" and b.language == "python")
+    assert first_python == API
+    for block in SNIPPETS:
+        where = elsewhere(block)
+        if where is not None and not block.marked:
+            test, evidence = where
+            assert evidence in (ROOT / test).read_text(), (str(block), test)
+
+
+def test_the_list_of_blocks_is_what_the_documents_hold():
+    """The blocks this test sees, by document, so that a parsing slip shows (at least the
+    README's quick start, its API, its own block and its checks)."""
+    by_doc = {}
+    for block in SNIPPETS:
+        by_doc.setdefault(block.doc, []).append(block)
+    assert len(by_doc["README.md"]) >= 5 and all(b.marked for b in by_doc["README.md"][:1])
+    assert {b.doc for b in RUN_HERE} == {"README.md", "docs/reproduction.md"}
+    assert any(is_cheap_cli(b) for b in by_doc["README.md"])
+
+
+def shell_env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    return env
+
+
+def in_checkout_copy(tmp_path: Path) -> Path:
+    """A folder that looks like the checkout for a snippet (scenarios, .venv, docs), so that
+    what a snippet writes lands in tmp_path, not in the repository."""
+    for name in ("scenarios", ".venv", "docs", "components", "experiments"):
+        (tmp_path / name).symlink_to(ROOT / name)
+    return tmp_path
+
+
+@pytest.mark.parametrize("block", [b for b in SNIPPETS if is_cheap_cli(b)], ids=str)
+def test_the_cheap_commands_run(block, tmp_path):
+    if not (ROOT / ".venv" / "bin" / "hector").exists():  # a venv elsewhere: the same CLI
+        text = block.text.replace(".venv/bin/hector", f"{sys.executable} -m orchestrator.cli")
+    else:
+        text = block.text
+    done = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", text],
+        cwd=in_checkout_copy(tmp_path),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=shell_env(),
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip()
+
+
+def test_the_readme_api_snippet_runs_as_it_stands(tmp_path):
+    """From the checkout's root, as a newcomer pastes it (a 2 s run: seconds, under a minute)."""
+    done = subprocess.run(
+        [sys.executable, "-c", API.text],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=shell_env(),
+    )
+    assert done.returncode == 0, done.stderr
+    first, second = done.stdout.strip().split("\n")
+    assert first.startswith("time_limit ") and first.endswith(" m")
+    assert "unknown parameter 'gian'" in second
+
+
+def test_the_readme_own_block_runs_in_its_scenario(tmp_path):
+    folder = in_checkout_copy(tmp_path)
+    (folder / "my_blocks.py").write_text(OWN_BLOCK.text)
+    (folder / "my_study.yaml").write_text(OWN_SCENARIO.text)
+    text = OWN_RUN.text
+    if not (ROOT / ".venv" / "bin" / "hector").exists():
+        text = text.replace(".venv/bin/hector", f"{sys.executable} -m orchestrator.cli")
+    done = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", text],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=shell_env(),
+    )
+    assert done.returncode == 0, done.stderr
+    import hector
+
+    run = hector.load_run(folder / "runs" / "my_study")
+    doubled, counted = run.signals("double.y").values, run.signals("count.count").values
+    assert run.outcome == "time_limit" and len(doubled) == 100
+    # y(t) = 2 u(t): each y is twice the count it was given (the same tick's sample)
+    assert (doubled[1:] == 2 * counted[1 : len(doubled)]).all()
+
+
+def test_the_documented_figure3_command_draws_fig3_from_the_committed_data(tmp_path):
+    """docs/reproduction.md's figure3 command, as it stands: Fig. 3A-F from the committed csvs
+    and trajectories, in seconds, each panel's count in its title."""
+    text = FIGURE3.text
+    if not (ROOT / ".venv" / "bin" / "python").exists():
+        text = text.replace(".venv/bin/python", sys.executable)
+    folder = in_checkout_copy(tmp_path)
+    done = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", text],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=shell_env(),
+    )
+    assert done.returncode == 0, done.stderr
+    assert (folder / "runs" / "fig3.png").stat().st_size > 50_000
+    printed = done.stdout
+    assert "A  630 runs (210 points x 3 trials)" in printed
+    assert "B  g 10, n0 0: 10/10 reach the goal (paper: 10/10)" in printed
+    assert "C  g 10, n0 20: 10/10 collide (paper: 10/10)" in printed
+    assert "D  g 1, n0 12: 10/10 reach the goal (paper: 10/10)" in printed
+    assert "E  cluttered room: 3/9 reach the goal (paper: 9/9)" in printed
+    assert "F  forest stand-in: 1/5 reach the goal (paper: 5/5)" in printed
+
+
+def test_docs_cli_md_is_the_parsers_help():
+    spec = importlib.util.spec_from_file_location(
+        "make_cli_doc", ROOT / "scripts" / "make_cli_doc.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    committed = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
+    assert committed == module.cli_markdown(), (
+        "docs/cli.md is stale: run `.venv/bin/python scripts/make_cli_doc.py`"
+    )
