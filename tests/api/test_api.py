@@ -210,3 +210,14 @@ def test_set_values_are_written_as_yaml():
         {"vision.gain": 2, "world.start.position": [-5, 0.5], "x": 1e300, "v.r": "camera"}
     ) == ["vision.gain=2", "world.start.position=[-5, 0.5]", "x=1.0e+300", "v.r=camera"]
     assert overrides_list(["stop_time=5"]) == ["stop_time=5"] and overrides_list(None) == []
+
+
+def test_a_bus_run_gives_the_in_process_result(write_scenario):
+    path = write_scenario(COUNTING)
+    with hector.run(path, execution="bus") as bus, hector.run(path) as here:
+        assert bus.summary["execution"] == "bus" and here.summary["execution"] == "in_process"
+        skip = (*PER_RUN, "execution", "batch_ticks")
+        assert {k: v for k, v in bus.summary.items() if k not in skip} == {
+            k: v for k, v in here.summary.items() if k not in skip
+        }
+        assert np.array_equal(bus.signals("c.count").values, here.signals("c.count").values)
