@@ -230,3 +230,57 @@ def test_anatomy_leaves_out_the_collisions_whose_run_folders_are_not_kept(tmp_pa
     assert "0 collisions" in printed
     assert "left out 2 collision runs whose run folder is not under" in printed
     assert "world3, world7" in printed
+
+
+def test_figure3_saves_only_the_fresh_paths_of_the_committed_runs(tmp_path):
+    """A fresh study's paths are kept (downsampled) only for the runs whose outcome, path length
+    and simulated time equal the committed csv's row; the figure then draws them."""
+    import json
+
+    import numpy as np
+
+    committed = tmp_path / "docs"
+    committed.mkdir()
+    fresh = tmp_path / "runs"
+    keys = list(reproduction.COLUMNS) + list(FIELDS) + ["run_dir", "error"]
+    name = reproduction.FIG3_STUDIES["claims"]
+    rows = {}
+    for seed, path_m in ((0, 11.5), (1, 11.2)):
+        rows[seed] = {
+            "study": name, "candidate": reproduction.FIG3_CANDIDATE, "scenario": "single_cylinder",
+            "point": "D", "seed": seed, "outcome": "goal_reached", "path_length_m": path_m,
+            "simulated_time_s": 68.0, "run_dir": f"/elsewhere/{name}/D/seed{seed}",
+        }  # fmt: skip
+    for kind, study in reproduction.FIG3_STUDIES.items():
+        with open(committed / f"{study}.csv", "w", newline="") as stream:
+            writer = csv.DictWriter(stream, fieldnames=keys, extrasaction="ignore")
+            writer.writeheader()
+            if kind == "claims":
+                writer.writerows(rows.values())
+    (fresh / name).mkdir(parents=True)
+    with open(fresh / name / "results.csv", "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        for seed, row in rows.items():
+            run_dir = fresh / name / "D" / f"seed{seed}"
+            run_dir.mkdir(parents=True)
+            t = np.arange(0.0, 2.0, 0.01)
+            with open(run_dir / "trajectory.csv", "w") as out:
+                out.write("t_s,x_m,y_m,yaw_rad\n")
+                out.writelines(f"{v:.9g},{v - 5:.9g},{0.1 * v:.9g},0\n" for v in t)
+            (run_dir / "summary.json").write_text(json.dumps({"outcome": row["outcome"]}))
+            # seed 1's fresh run differs from the committed row: not saved
+            fresh_row = dict(row, run_dir=str(run_dir))
+            if seed == 1:
+                fresh_row["path_length_m"] = 12.0
+            writer.writerow(fresh_row)
+    saved = tmp_path / "saved"
+    data = reproduction.figure3_data(fresh, saved, committed_dir=committed)
+    assert set(data["claims"].paths) == {("D", 0), ("D", 1)}  # both drawn from the runs
+    kept = reproduction.read_trajectories(saved / f"{name}.csv")
+    assert set(kept) == {("D", 0)}
+    assert len(kept["D", 0]) == 9  # every 0.25 s of 0-1.99 s, and the last sample
+    assert kept["D", 0][-1].tolist() == [1.99 - 5, 0.199]
+    titles = reproduction.draw_figure3(tmp_path / "fig3.png", data)
+    assert titles["D"] == "D  g 1, n0 12: 2/2 reach the goal (paper: 10/10)"
+    assert (tmp_path / "fig3.png").is_file()
