@@ -151,3 +151,131 @@ def test_vision_exported_as_fmi3_reproduces_the_recorded_run_bit_for_bit(
     assert len(commands) == 30
     assert np.array_equal(commands[0], [0.2, 0.0]) and commands[-1][1] != 0.0  # it turned
     assert len(np.unique(np.array(produced["can"]))) > 10  # CAN changed from frame to frame
+
+
+MASTER_C = r"""
+/* A minimal FMI 3.0 co-simulation master in C (no Python of its own): y = gain * u. */
+#include <dlfcn.h>
+#include <stdbool.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+typedef void *Inst;
+typedef void (*Log)(void *, int, const char *, const char *);
+static void logger(void *e, int s, const char *c, const char *m) { fprintf(stderr, "%s\n", m); }
+int main(int argc, char **argv) {
+  void *so = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+  if (!so) { printf("dlopen: %s\n", dlerror()); return 1; }
+  Inst (*inst)(const char *, const char *, const char *, bool, bool, bool, bool,
+               const uint32_t *, size_t, void *, Log, void *) =
+      dlsym(so, "fmi3InstantiateCoSimulation");
+  int (*enter)(Inst, bool, double, double, bool, double) =
+      dlsym(so, "fmi3EnterInitializationMode");
+  int (*leave)(Inst) = dlsym(so, "fmi3ExitInitializationMode");
+  int (*set)(Inst, const uint32_t *, size_t, const double *, size_t) =
+      dlsym(so, "fmi3SetFloat64");
+  int (*get)(Inst, const uint32_t *, size_t, double *, size_t) = dlsym(so, "fmi3GetFloat64");
+  int (*step)(Inst, double, double, bool, bool *, bool *, bool *, double *) =
+      dlsym(so, "fmi3DoStep");
+  Inst c = inst("gain", argv[2], argv[3], false, false, false, false, NULL, 0, NULL, logger,
+                NULL);
+  if (!c || enter(c, false, 0, 0, false, 0) || leave(c)) { printf("init failed\n"); return 1; }
+  uint32_t u = (uint32_t)atoi(argv[4]), y = (uint32_t)atoi(argv[5]);
+  bool event, terminate, early;
+  double last;
+  for (int k = 0; k < 3; k++) {
+    double value = k + 1.5, out = 0;
+    if (set(c, &u, 1, &value, 1) || step(c, k * 0.01, 0.01, true, &event, &terminate, &early,
+                                         &last) || get(c, &y, 1, &out, 1)) return 1;
+    printf("%.17g\n", out);
+  }
+  return 0;
+}
+"""
+
+
+def test_a_c_master_runs_an_exported_fmi3_fmu_with_libpython_preloaded(tmp_path):
+    """docs/fmu.md's recipe for a tool that is not Python: without libpython in the process the
+    FMU's binary does not load; with it preloaded (and Python's home and packages named) it
+    runs the component."""
+    import os
+    import site
+    import subprocess
+    import sys
+    import sysconfig
+    import zipfile
+
+    path = export_fmu(
+        "components.examples.component:Gain", tmp_path / "gain.fmu", fmi=3, parameters={"gain": 2.5}
+    )
+    folder = tmp_path / "gain"
+    zipfile.ZipFile(path).extractall(folder)
+    model = read_model_description(str(path))
+    refs = {v.name: str(v.valueReference) for v in model.modelVariables}
+    (tmp_path / "master.c").write_text(MASTER_C)
+    subprocess.run(
+        ["gcc", "-o", str(tmp_path / "master"), str(tmp_path / "master.c"), "-ldl"], check=True
+    )
+    argv = [
+        str(tmp_path / "master"),
+        str(folder / "binaries" / "x86_64-linux" / "Gain.so"),
+        model.guid,
+        f"{folder / 'resources'}/",
+        refs["u"],
+        refs["y"],
+    ]
+    bare = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    alone = subprocess.run(argv, capture_output=True, text=True, env=bare, cwd=tmp_path)
+    assert alone.returncode == 1 and "undefined symbol" in alone.stdout
+    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    env = {
+        **bare,
+        "LD_PRELOAD": str(libpython),
+        "PYTHONHOME": sys.base_prefix,
+        "PYTHONPATH": os.pathsep.join(site.getsitepackages()),
+    }
+    done = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert [float(line) for line in done.stdout.split()] == [2.5 * 1.5, 2.5 * 2.5, 2.5 * 3.5]
+
+
+DOUBLER = '''
+import numpy as np
+
+from components.protocol import Causality, Component, ComponentDescription, Variable
+
+
+class Doubler(Component):
+    """y = 2 u, for a 3-vector (feedthrough)."""
+
+    @classmethod
+    def describe(cls, parameters=None):
+        return ComponentDescription(
+            "doubler",
+            (
+                Variable("u", Causality.INPUT, "float64", (3,), start=[0.0, 0.0, 0.0]),
+                Variable("y", Causality.OUTPUT, "float64", (3,)),
+            ),
+            20_000_000,
+            feedthrough=True,
+        )
+
+    def step(self, t_ns, dt_ns, inputs):
+        return {"y": 2.0 * np.asarray(inputs["u"])}
+'''
+
+
+def test_a_class_of_ones_own_outside_the_project_exports_and_runs_from_its_resources(
+    tmp_path, monkeypatch
+):
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "my_fmu_blocks.py").write_text(DOUBLER)
+    monkeypatch.syspath_prepend(str(tmp_path / "src"))
+    path = export_fmu("my_fmu_blocks:Doubler", tmp_path / "doubler.fmu", fmi=3)
+    assert validate_fmu(str(path)) == []
+    (tmp_path / "src" / "my_fmu_blocks.py").unlink()  # the FMU runs its own copy
+    signal = np.zeros(6, dtype=[("time", float), ("u", float, (3,))])
+    signal["time"] = np.round(np.arange(6) * 0.02, 12)
+    signal["u"] = np.arange(18.0).reshape(6, 3)
+    result = simulate(str(path), input=signal, stop_time=0.1, output_interval=0.02, output=["y"])
+    assert np.array_equal(result["y"][1:], 2.0 * signal["u"][:5])
