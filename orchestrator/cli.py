@@ -672,10 +672,13 @@ def _free_running(args, component_class) -> int:
         session_ns = round(args.session_reset * 1e9)
     if not (math.isfinite(args.status_every) and args.status_every > 0):
         problems.append(Problem("--status-every", f"must be > 0 s, got {args.status_every}"))
-    if args.bit_depth is not None and "bit_depth" in parameters:
+    takes_bit_depth = "bit_depth" in component_class.describe({}).parameters
+    if args.bit_depth is not None and not takes_bit_depth:
+        problems.append(Problem("--bit-depth", f"{args.name} has no bit_depth parameter"))
+    elif args.bit_depth is not None and "bit_depth" in parameters:
         problems.append(Problem("--bit-depth", "also given as --param bit_depth", "give one"))
-    if component_class.__name__ == "Vision" and "bit_depth" not in parameters:
-        parameters["bit_depth"] = args.bit_depth or (16 if ros else 10)
+    elif takes_bit_depth and "bit_depth" not in parameters:  # ROS 2's mono16: full range
+        parameters["bit_depth"] = (16 if ros else 10) if args.bit_depth is None else args.bit_depth
     try:
         world = parse_goal(args.goal)
     except ValueError as error:
@@ -1145,7 +1148,7 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
 
     from components.problems import SalvageWarning
-    from orchestrator.faults import ComponentFault
+    from orchestrator.faults import ComponentFault, OutputsError, RecordingError
 
     warnings.simplefilter("always", SalvageWarning)  # _warning_line says each text once
     warnings.showwarning = _warning_line
@@ -1159,6 +1162,20 @@ def main(argv: list[str] | None = None) -> int:
     except ComponentFault as fault:
         if not getattr(fault, "reported", False):
             print(f"error: {fault}", file=sys.stderr)
+        if getattr(fault, "unwritten", ""):
+            print(f"error: could not write {fault.unwritten}", file=sys.stderr)
+        code = 1
+    except RecordingError as error:  # a full disk, a file system gone read-only
+        unwritten = getattr(error, "unwritten", "")
+        also = f"; could not write {unwritten} either" if unwritten else ""
+        print(
+            f"error: {error}{also} (free space there and run again; hector recover makes a "
+            "complete file of what the recording holds)",
+            file=sys.stderr,
+        )
+        code = 1
+    except OutputsError as error:
+        print(f"error: {error} (free space there and run again)", file=sys.stderr)
         code = 1
     except KeyboardInterrupt:
         print("interrupted: all components stopped", file=sys.stderr)

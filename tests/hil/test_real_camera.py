@@ -372,3 +372,19 @@ def test_a_restarted_ros_client_gets_commands_at_once(tmp_path, reap, spawn):
     assert "50 frames, 50 steps" in last and "1 lost on the way" in last
     assert "2 robot sessions" in last and "0 out of order" in last
     assert "intensities to 10-bit counts" in text and "at bit depth 10 x 1" in text
+
+
+@pytest.mark.parametrize(
+    ("flags", "why"),
+    [
+        (["--bit-depth", "17"], "bit_depth must be in 1..16, got 17"),
+        (["--bit-depth", "12", "--param", "bit_depth=10"], "also given as --param bit_depth"),
+        (["--period", "0"], "--period: must be a number of seconds > 0"),
+        (["--session-reset", "-1"], "--session-reset: must be a number of seconds > 0"),
+    ],
+)
+def test_bad_camera_flags_are_one_line_exit_2(hector, flags, why):
+    done = hector("component", "vision", "--free-running", "--camera-key", "c", "--pose-key",
+                  "p", "--command-key", "k", *flags)  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and why in done.stderr
