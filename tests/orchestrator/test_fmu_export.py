@@ -45,6 +45,26 @@ def test_every_builtin_exports_as_a_valid_fmi3_fmu(name, tmp_path):
     assert set(described.inputs) | set(described.outputs) <= names
 
 
+@pytest.mark.parametrize("name", sorted(BUILTIN_COMPONENTS))
+def test_every_builtin_exports_as_fmi2_or_names_each_port_fmi2_cannot_hold(name, tmp_path):
+    described = load_class_description(BUILTIN_COMPONENTS[name])
+    images = [
+        f"'{v.name}' ({v.type_signature()})" for v in described.variables if v.kind == "image"
+    ]
+    if not images:
+        path = export_component(name, tmp_path / f"{name}.fmu", fmi=2)
+        assert validate_fmu(str(path)) == []
+        assert read_model_description(str(path)).fmiVersion == "2.0"
+        return
+    with pytest.raises(ProblemsError) as refused:
+        export_component(name, tmp_path / f"{name}.fmu", fmi=2)
+    lines = str(refused.value).splitlines()
+    assert len(lines) == len(images)
+    for line, image in zip(lines, images, strict=True):
+        assert f"{image} is an image: FMI 2.0 has no array variables" in line
+    assert not (tmp_path / f"{name}.fmu").exists()
+
+
 def load_class_description(class_spec):
     from components.fmu.block import load_class
 
