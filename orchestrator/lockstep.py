@@ -22,7 +22,7 @@ import numpy as np
 from components import wire
 from components.samples import Sample
 from orchestrator.environment import software_environment
-from orchestrator.faults import ComponentFault, terminated_reason
+from orchestrator.faults import ComponentFault, RecordingError, terminated_reason
 from orchestrator.graph import Plan
 from orchestrator.history import History, setup_request, start_samples, world_to_json
 from orchestrator.recording import Recorder
@@ -347,6 +347,7 @@ class LockstepEngine:
     def run(self, stop_check: Callable[[int], tuple[str, str] | None] | None = None) -> RunResult:
         started = time.monotonic()
         outcome, reason, end, component = "fault", "", 0, None
+        unfinished: RecordingError | None = None
         try:
             self.start()
             outcome, reason, end = self.run_loop(stop_check or (lambda t: None))
@@ -362,6 +363,9 @@ class LockstepEngine:
                 if self.on_fault is not None:
                     self.on_fault(fault)
                 raise
+        except RecordingError as error:  # a full disk: the recording ends where it could
+            outcome, reason, end = "error", str(error), self.completed_ns
+            raise
         except KeyboardInterrupt:
             outcome, reason, end = (
                 "interrupted",
@@ -370,7 +374,12 @@ class LockstepEngine:
             )
             raise
         finally:
-            self.shutdown()
+            try:
+                self.shutdown()
+            except RecordingError as error:  # the file could not be finished (a full disk)
+                if outcome not in ("fault", "interrupted", "error"):
+                    outcome, reason = "error", str(error)
+                unfinished = error
             self.result = RunResult(
                 self.run_id,
                 outcome,
@@ -383,4 +392,6 @@ class LockstepEngine:
                 component,
                 self.worst_lag_s if self.realtime_speed else None,
             )
+        if unfinished is not None:  # the run itself ended well, its recording did not
+            raise unfinished
         return self.result

@@ -50,6 +50,7 @@ from components import wire
 from components.problems import SalvageWarning
 from components.protocol import ComponentDescription
 from components.samples import Sample
+from orchestrator.faults import RecordingError
 
 
 def topic(component: str, variable: str) -> str:
@@ -147,6 +148,7 @@ class Recorder:
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=2**62)
         self._waiting: list[tuple[int, int, tuple]] = []  # (log time, sequence, message)
         self._chunk_bytes = 0
+        self._complete_bytes = 0  # the file's size up to its last complete record, on disk
         self._writer.start(profile="", library="hector-cosim")
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
@@ -180,24 +182,32 @@ class Recorder:
         while True:
             item = self._pending.get()
             if item is None:  # close(): finish the file (index, summary), also after an error
+                if self._error is not None:
+                    return  # the file was cut back to its last complete record
                 try:
-                    if self._error is None:
-                        self._release(math.inf)
+                    self._release(math.inf)
                     self._writer.finish()
+                    self._stream.flush()
                 except BaseException as error:  # raised by close, see _check
-                    self._error = self._error or error
+                    self._error = error
+                    if isinstance(error, OSError):
+                        self._cut_to_complete()
                 return
             if self._error is not None:
                 continue  # keep draining so producers never block on a dead writer
             try:
                 if item[0] == "metadata":
                     self._writer.add_metadata(item[1], item[2])
+                    self._stream.flush()
+                    self._complete_bytes = self._stream.tell()
                 else:
                     for message in item[1]:
                         heapq.heappush(self._waiting, (message[1], message[4], message))
                     self._release(item[2])
             except BaseException as error:  # raised in the caller's thread, see _check
                 self._error = error
+                if isinstance(error, OSError):
+                    self._cut_to_complete()
 
     def _release(self, complete_ns: float) -> None:
         """Write the waiting messages stamped at or before ``complete_ns`` in log-time order,
@@ -213,10 +223,26 @@ class Recorder:
         if self._chunk_bytes >= CHUNK_BYTES:
             self._writer.flush()  # closes the chunk: complete through ``complete_ns``
             self._chunk_bytes = 0
+            self._complete_bytes = self._stream.tell()  # on disk (flush() flushed the stream)
+
+    def _cut_to_complete(self) -> None:
+        """After a failed write (a full disk): close the file and cut it back to its last
+        complete record, which frees the space the broken chunk took (room for the run's
+        summary) and leaves a file every reader takes up to that point."""
+        try:
+            self._stream.close()  # flushing what is buffered may fail again; closed anyway
+        except OSError:
+            pass
+        try:
+            os.truncate(self.path, self._complete_bytes)
+        except OSError:
+            pass
 
     def _check(self) -> None:
         if self._error is not None:
-            raise RuntimeError(f"writing {self.path} failed: {self._error}") from self._error
+            error = self._error
+            reason = getattr(error, "strerror", None) or str(error)
+            raise RecordingError(f"writing {self.path} failed: {reason}") from error
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         self._check()
@@ -265,7 +291,12 @@ class Recorder:
             self._closed = True
             self._pending.put(None)  # the writer thread finishes the file (index, summary)
             self._thread.join()
-            self._stream.close()
+            if not self._stream.closed:
+                try:
+                    self._stream.close()
+                except OSError as error:  # a full disk
+                    self._error = self._error or error
+                    self._cut_to_complete()
             self._check()
 
 

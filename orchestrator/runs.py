@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import shutil
 from pathlib import Path
 
 from orchestrator.engine import Orchestrator
-from orchestrator.faults import ComponentFault
+from orchestrator.faults import ComponentFault, OutputsError, RecordingError, describe_unwritten
 from orchestrator.graph import Plan
 from orchestrator.in_process import InProcessOrchestrator
 from orchestrator.metrics import RunMetrics, plot_trajectory, write_summary, write_trajectory
@@ -117,11 +119,12 @@ def run_scenario(
         options["parallel"] = parallel
         options["pipeline"] = pipeline
     orchestrator = engines[execution](plan, out_dir, **options)
-    fault = None
+    failure = None
+    unwritten: dict[str, str] = {}
     try:
         orchestrator.run(lambda t_ns: metrics.verdict(orchestrator.latest))
-    except ComponentFault as error:
-        fault = error
+    except (ComponentFault, RecordingError) as error:
+        failure = error
     finally:
         result = getattr(orchestrator, "result", None)
         if result is not None:
@@ -130,15 +133,37 @@ def run_scenario(
             summary["execution"] = execution
             if execution == "bus":
                 summary["batch_ticks"] = orchestrator.batch_ticks
-            write_summary(out_dir / "summary.json", summary)
-            if plan.scenario.robot.body_pose is not None:
-                write_trajectory(out_dir / "trajectory.csv", metrics)
-            plot_trajectory(
-                out_dir / "trajectory.png",
-                plan.scenario,
-                metrics,
-                f"{plan.scenario.name}: {result.outcome}",
-            )
-    if fault is not None:
-        raise fault
+            unwritten = _write_outputs(out_dir, plan, metrics, summary, result.outcome)
+    if failure is not None:  # what else is missing goes with it (the CLI's one line)
+        failure.unwritten = describe_unwritten(out_dir, unwritten) if unwritten else ""
+        raise failure
+    if unwritten:
+        raise OutputsError(out_dir, unwritten)
     return summary
+
+
+def _write_outputs(
+    out_dir: Path, plan: Plan, metrics: RunMetrics, summary: dict, outcome: str
+) -> dict[str, str]:
+    """Write summary.json, trajectory.csv (where the scenario has a body pose) and
+    trajectory.png, each to a hidden file beside it, then moved into place (a file is there
+    whole or not at all); every one is tried. The names that could not be written, with
+    the reason."""
+    writers = {"summary.json": lambda path: write_summary(path, summary)}
+    if plan.scenario.robot.body_pose is not None:
+        writers["trajectory.csv"] = lambda path: write_trajectory(path, metrics)
+    writers["trajectory.png"] = lambda path: plot_trajectory(
+        path, plan.scenario, metrics, f"{plan.scenario.name}: {outcome}"
+    )
+    unwritten = {}
+    for name, write in writers.items():
+        target = out_dir / name
+        partial = target.with_name(f".{target.stem}.partial{target.suffix}")  # same format
+        try:
+            write(partial)
+            os.replace(partial, target)
+        except OSError as error:
+            unwritten[name] = error.strerror or str(error)
+            with contextlib.suppress(OSError):
+                partial.unlink(missing_ok=True)
+    return unwritten
