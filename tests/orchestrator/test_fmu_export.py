@@ -43,6 +43,26 @@ def test_every_builtin_exports_as_a_valid_fmi3_fmu(name, tmp_path):
     assert float(model.defaultExperiment.stepSize) * 1e9 == described.period_ns
     names = {v.name for v in model.modelVariables}
     assert set(described.inputs) | set(described.outputs) <= names
+    # every numeric start value reads back as the component's own value, element for element
+    resolved = resolve_parameters(described, {})
+    starts = {v.name: v.start for v in model.modelVariables if v.start is not None}
+    checked = 0
+    for variable in described.variables:
+        if variable.dtype == "str" or variable.name not in starts:
+            continue
+        if variable.causality.value == "parameter":
+            expected = np.asarray(resolved[variable.name])
+        else:
+            expected = np.asarray(variable.start_array() if variable.start is not None else 0)
+        expected = np.broadcast_to(expected, variable.shape).reshape(-1)
+        words = starts[variable.name].split()
+        if expected.dtype.kind == "b":
+            parsed = np.array([w == "true" for w in words])
+        else:
+            parsed = np.array([float(w) for w in words])
+        assert np.array_equal(parsed, expected.astype(parsed.dtype), equal_nan=True), variable.name
+        checked += 1
+    assert checked >= len(described.inputs)
 
 
 @pytest.mark.parametrize("name", sorted(BUILTIN_COMPONENTS))
