@@ -6,12 +6,16 @@ free loopback port; each robot session opens its own Zenoh session (peer mode, t
 settings: shared memory on, as Zenoh's default), waits until the block's subscription is
 matched, streams ``--frames`` 400 x 400 mono16 frames (320 kB each) on the documented
 rmw_zenoh camera key in CDR, and closes. After each session the block's VmRSS is read from
-/proc. Why it grew before: a Zenoh peer with shared memory on hands every new session's
-16 MiB transport pool (``/dev/shm/*.zenoh``) to the block, which keeps it mapped after the
-session has gone; the block now opens its session with ``transport/shared_memory/enabled:
-false`` (components/free_running.py, BLOCK_ZENOH_SETTINGS), so large payloads come over TCP
-and nothing is kept per session. ``--shared-memory`` runs the block with it on
-(``--zenoh-shared-memory``), as it was before, for the comparison.
+/proc.
+
+Where the memory goes: a Zenoh peer with shared memory on hands every new session's 16 MiB
+transport pool (``/dev/shm/*.zenoh``) to a receiver that takes shared memory, which keeps it
+mapped and resident after the session has gone (Zenoh's receivers never detach an attached
+segment: eclipse-zenoh/zenoh issues 1700 and 2787; the amount is the sender's
+``transport/shared_memory/transport_optimization/pool_size``). So the block opens its session
+with ``transport/shared_memory/enabled: false`` (components/free_running.py,
+BLOCK_ZENOH_SETTINGS): large payloads come over TCP and nothing is kept per session.
+``--shared-memory`` runs the block with it on (``--zenoh-shared-memory``), for the comparison.
 
     python benchmarks/session_memory.py [--sessions 50] [--frames 10] [--shared-memory]
 
