@@ -45,6 +45,20 @@ def request_stop() -> bool:
     return already
 
 
+#: the longest a realtime run's wait sleeps at once [s]: a signal that another thread took is
+#: handled by the main thread only between two sleeps, so Ctrl-C is seen within this
+STOP_POLL_S = 0.05
+
+
+def _wait_unless_stopped(seconds: float) -> None:
+    """Sleep ``seconds`` (a realtime run's wait for its tick), waking within
+    :data:`STOP_POLL_S` of :func:`request_stop` (then KeyboardInterrupt)."""
+    deadline = time.monotonic() + seconds
+    while (remaining := deadline - time.monotonic()) > 0:
+        if _STOP_REQUESTED.wait(min(remaining, STOP_POLL_S)):
+            raise KeyboardInterrupt
+
+
 @dataclass
 class RunResult:
     run_id: str
@@ -327,7 +341,7 @@ class LockstepEngine:
             if self.realtime_speed:  # tick t starts at its wall-clock time, without drift
                 behind = time.monotonic() - (wall_start + t_ns / 1e9 / self.realtime_speed)
                 if behind < 0:
-                    time.sleep(-behind)
+                    _wait_unless_stopped(-behind)
                 else:
                     self.worst_lag_s = max(self.worst_lag_s, behind)
             self.step_tick(t_ns)

@@ -6,6 +6,11 @@ starts, or a run that writes where it says."""
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -124,3 +129,32 @@ def test_run_folder_helpers(tmp_path):
     assert run_files_in(folder) == list(RUN_FILES)
     clear_run_files(folder)
     assert run_files_in(folder) == [] and (folder / "keep.txt").exists()
+
+
+@pytest.mark.parametrize(
+    "signum,flags", [(signal.SIGINT, ["--in-process"]), (signal.SIGTERM, [])], ids=["int", "term"]
+)
+def test_a_realtime_run_waiting_for_its_next_tick_ends_on_the_first_signal(tmp_path, signum, flags):
+    """At --speed 1e-6 the second tick is due 10^4 s after the first: the run waits, and one
+    Ctrl-C (or SIGTERM) ends it there, with its summary (the wait used to sleep through it)."""
+    out = tmp_path / "run"
+    child = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", str(ROOT / "scenarios" / "walk.yaml"),
+         "--realtime", "--speed", "1e-6", "--quiet", "--out", str(out), *flags],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "recording.mcap").exists() or not (out / "recording.mcap").stat().st_size:
+            assert child.poll() is None and time.monotonic() < deadline, child.communicate()
+            time.sleep(0.05)
+        child.send_signal(signum)
+        stdout, stderr = child.communicate(timeout=30)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.wait()
+    assert child.returncode == 130, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "interrupted" and summary["simulated_time_s"] <= 0.01
