@@ -4,10 +4,11 @@ Its variables come from the FMU's ``modelDescription.xml``. Every variable with 
 ``parameter``, ``input`` or ``output`` of a type in :data:`FMI2_TYPES` / :data:`FMI3_TYPES`
 becomes a port (or parameter) of the same name: FMI 2.0 variables are scalars; FMI 3.0 variables
 keep their ``<Dimension>`` shape (fixed ``start`` dimensions, or a structural parameter's start
-value). Strings are parameters only; other types are not mapped. The default step period is the
-FMU's ``DefaultExperiment stepSize`` (else 10 ms). ``step(t, dt)`` sets the inputs, calls
-``doStep(t, dt)`` and returns the outputs, which are at ``t + dt`` (no feedthrough, the FMI
-convention). The extra parameter ``fmu`` is the FMU file path (the scenario's ``fmu:`` field).
+value); a 2-D UInt8 or UInt16 array is an image port (it connects to a camera's image), every
+other array a tensor. Strings are parameters only; other types are not mapped. The default step
+period is the FMU's ``DefaultExperiment stepSize`` (else 10 ms). ``step(t, dt)`` sets the
+inputs, calls ``doStep(t, dt)`` and returns the outputs, which are at ``t + dt`` (no
+feedthrough, the FMI convention). The extra parameter ``fmu`` is the FMU file path (the scenario's ``fmu:`` field).
 
 An FMU that ends the simulation ends the run (:class:`SimulationTerminated`, outcome
 ``terminated``): FMI 2.0 ``fmi2DoStep`` answering ``fmi2Discard`` with the status
@@ -69,6 +70,7 @@ class _Port:
     reference: int
     dtype: str
     shape: tuple[int, ...]
+    causality: str
 
     @property
     def size(self) -> int:
@@ -121,8 +123,23 @@ def _ports(model) -> list[tuple[Any, _Port]]:
         if v.causality != "parameter" and dtype in PARAMETER_ONLY:
             continue
         shape = tuple(int(s) for s in (v.shape or ())) if fmi3 else ()
-        ports.append((v, _Port(v.name, v.type, int(v.valueReference), dtype, shape)))
+        port = _Port(v.name, v.type, int(v.valueReference), dtype, shape, v.causality)
+        ports.append((v, port))
     return ports
+
+
+def _is_image(port: _Port) -> bool:
+    """A 2-D UInt8 / UInt16 port is an image (a camera frame: foxglove.RawImage on the bus),
+    so that it connects to an image port such as the renderer's."""
+    return (
+        port.causality != "parameter"
+        and len(port.shape) == 2
+        and port.dtype
+        in (
+            "uint8",
+            "uint16",
+        )
+    )
 
 
 class FmuComponent(Component):
@@ -150,6 +167,7 @@ class FmuComponent(Component):
                     unit=v.unit or (v.declaredType.unit if v.declaredType else None) or "1",
                     start=_parse_start(v.start, port.dtype, port.shape),
                     description=v.description or "",
+                    kind="image" if _is_image(port) else "tensor",
                 )
             )
         step = None

@@ -14,6 +14,7 @@ import pytest
 from components.fmu.check import check_fmu
 from components.fmu.component import FmuComponent
 from components.fmu.export import export_fmu
+from tests.orchestrator.c_fmu import build_image_stats
 from tests.orchestrator.fmpy_run import simulate
 
 STAIR2 = """
@@ -280,3 +281,59 @@ def test_unusable_fmi3_fmus_are_one_line_each(fmi3_fmus, tmp_path):
         "modelDescription.xml does not follow the FMI 3.0 schema: "
     )
     assert check_fmu(str(walk)) is None
+
+
+@pytest.fixture(scope="module")
+def image_stats(tmp_path_factory):
+    """An FMI 3.0 FMU written in C (tests/orchestrator/c_fmu.py): UInt16[4][6] in, Float32."""
+    return build_image_stats(tmp_path_factory.mktemp("c_fmu"))
+
+
+def test_a_c_written_fmi3_fmu_takes_a_uint16_image_and_gives_float32(
+    image_stats, write_scenario, run_scenario_file, read_recording, mcap_records, tmp_path
+):
+    from orchestrator.graph import check
+    from orchestrator.runs import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    described = FmuComponent.describe({"fmu": str(image_stats)})
+    image = described.inputs["image"]
+    assert (image.kind, image.dtype, image.shape) == ("image", "uint16", (4, 6))
+    assert described.parameters["scale"].dtype == "float32"
+    assert described.outputs["row_means"].dtype == "float32"
+    path = write_scenario(
+        "base_step: 0.01\nstop_time: 0.1\ncomponents:\n  sig: {component: signals}\n"
+        f"  stats: {{fmu: {image_stats}, parameters: {{scale: 0.25}}}}\n"
+        "connections:\n  - {from: sig.image, to: stats.image}\n"
+    )
+    run_scenario_file(path, tmp_path / "bus")
+    run_scenario(check(load_scenario(path)), tmp_path / "ip", execution="in_process")
+    bus = tmp_path / "bus" / "recording.mcap"
+    assert mcap_records(bus) == mcap_records(tmp_path / "ip" / "recording.mcap")
+    values = read_recording(bus)
+    images = {t: v for t, v in values["/sig/image"]}
+    totals = dict(values["/stats/total"])
+    rows = dict(values["/stats/row_means"])
+    peaks = dict(values["/stats/peak"])
+    for k in range(1, 10):  # the step at t = k dt saw the camera's frame stamped t
+        frame = images[k * 10_000_000].astype(np.float64)
+        stamp = (k + 1) * 10_000_000
+        assert totals[stamp] == np.float32(0.25) * frame.sum()
+        assert np.array_equal(rows[stamp], (frame.sum(axis=1) / 6.0).astype(np.float32))
+        assert peaks[stamp] == frame.max() and peaks[stamp].dtype == np.uint16
+    assert totals[20_000_000] == 0.25 * sum(range(24)) * 40
+
+
+def test_a_c_written_fmi3_fmu_that_ends_the_simulation(image_stats, write_scenario, tmp_path):
+    from orchestrator.graph import check
+    from orchestrator.runs import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    path = write_scenario(
+        f"base_step: 0.01\nstop_time: 1\ncomponents:\n  stats: {{fmu: {image_stats}, "
+        "parameters: {t_end: 0.05}}\n"
+    )
+    summary = run_scenario(check(load_scenario(path)), tmp_path / "run", execution="bus")
+    assert summary["outcome"] == "terminated"
+    assert summary["reason"] == "ImageStats reached t_end = 0.05 s"
+    assert summary["simulated_time_s"] == 0.05 and summary["steps"] == {"stats": 5}
