@@ -200,3 +200,35 @@ def test_reading_parameters_are_validated_and_reach_the_pipeline():
     ):
         with pytest.raises(ValueError, match=f"parameter '{name}' must be one of"):
             Vision().setup({name: bad}, 0, 0, None)
+
+
+def test_the_renderers_10_bit_counts_reach_the_emds_unscaled_and_other_depths_are_scaled():
+    """At the default bit depth the factor is exactly 1.0 (the closed loop's frames go in as
+    they are: the same nearness, bit for bit, as the stages run by hand); a uint8 frame and a
+    12-bit uint16 frame of the same scene give the same map up to their quantisation."""
+    from components.vision.component import intensity_factors
+    from components.vision.emd import EMDArray
+    from components.vision.retina import Retina
+
+    assert intensity_factors({})["uint16"] == 1.0
+    rng = np.random.default_rng(4)
+    texture = rng.integers(100, 900, (400, 400 + 20))
+    frames = [texture[:, k : k + 400].astype(np.uint16) for k in range(0, 20, 2)]
+    retina, emd = Retina(), EMDArray((116, 116))
+    by_hand = [emd.step(retina(f), DT).copy() for f in frames]
+    maps = {}
+    for label, parameters, make in (
+        ("10-bit", {}, lambda f: f),
+        ("12-bit", {"bit_depth": 12}, lambda f: np.round(f * (4095 / 1023)).astype(np.uint16)),
+        ("8-bit", {}, lambda f: np.round(f * (255 / 1023)).astype(np.uint8)),
+    ):
+        vision = Vision()
+        vision.setup(parameters, 0, 0, None)
+        maps[label] = [
+            vision.step(k * DT_NS, DT_NS, {"image": make(f), "body_pose": pose()})["nearness"]
+            for k, f in enumerate(frames)
+        ]
+    assert all(np.array_equal(a, b) for a, b in zip(maps["10-bit"], by_hand, strict=True))
+    mean = {label: float(np.mean(m[-1])) for label, m in maps.items()}
+    assert mean["12-bit"] == pytest.approx(mean["10-bit"], rel=0.002)
+    assert mean["8-bit"] == pytest.approx(mean["10-bit"], rel=0.05)
