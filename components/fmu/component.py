@@ -4,8 +4,9 @@ Its variables come from the FMU's ``modelDescription.xml``. Every variable with 
 ``parameter``, ``input`` or ``output`` of a type in :data:`FMI2_TYPES` / :data:`FMI3_TYPES`
 becomes a port (or parameter) of the same name: FMI 2.0 variables are scalars; FMI 3.0 variables
 keep their ``<Dimension>`` shape (fixed ``start`` dimensions, or a structural parameter's start
-value); a 2-D UInt8 or UInt16 array is an image port (it connects to a camera's image), every
-other array a tensor. Strings are parameters only; other types are not mapped. The default step
+value); a 2-D UInt8 or UInt16 array is an image port (it connects to a camera's image), and so
+is a 2-D integer array declared within 0..255 or 0..65535 (an image this project exported as
+Int32); every other array is a tensor. Strings are parameters only; other types are not mapped. The default step
 period is the FMU's ``DefaultExperiment stepSize`` (else 10 ms). ``step(t, dt)`` sets the
 inputs, calls ``doStep(t, dt)`` and returns the outputs, which are at ``t + dt`` (no
 feedthrough, the FMI convention). The extra parameter ``fmu`` is the FMU file path (the scenario's ``fmu:`` field).
@@ -123,9 +124,23 @@ def _ports(model) -> list[tuple[Any, _Port]]:
         if v.causality != "parameter" and dtype in PARAMETER_ONLY:
             continue
         shape = tuple(int(s) for s in (v.shape or ())) if fmi3 else ()
+        if len(shape) == 2 and dtype == "int32" and v.causality != "parameter":
+            dtype = _image_dtype(v) or dtype
         port = _Port(v.name, v.type, int(v.valueReference), dtype, shape, v.causality)
         ports.append((v, port))
     return ports
+
+
+def _image_dtype(variable) -> str | None:
+    """uint8 / uint16 for a 2-D integer array whose declared range is 0..255 / 0..65535 (how
+    this project's FMI 3.0 export writes an image: Int32 with min and max), else None."""
+    try:
+        low, high = int(variable.min), int(variable.max)
+    except (TypeError, ValueError):
+        return None
+    if low < 0:
+        return None
+    return "uint8" if high <= 255 else "uint16" if high <= 65535 else None
 
 
 def _is_image(port: _Port) -> bool:

@@ -2,8 +2,9 @@
 3.0 variable, an array port an array variable with one ``<Dimension start="n"/>`` per axis
 (row-major, the numpy order), e.g. the vision block's ``image`` input ``Int32[400][400]``.
 
-Types: float64 -> Float64; float32 -> Float64 (exact); int32, uint8, uint16 -> Int32
-(lossless); int64 (parameters) -> Int64; bool -> Boolean; str (parameters) -> String. The
+Types: float64 -> Float64; float32 -> Float64 (exact); int32 -> Int32; uint8, uint16 -> Int32
+with ``min="0"`` and ``max`` 255 / 65535 (lossless; the slot reads a 2-D one back as an
+image); int64 (parameters) -> Int64; bool -> Boolean; str (parameters) -> String. The
 widening is pythonfmu3's: its binary implements the accessors of Float64, Int32, Int64, UInt64,
 Boolean and String only. Parameters are ``fixed``, inputs carry their start values (every
 element), outputs are ``calculated``; start values are written as the shortest text that reads
@@ -144,6 +145,9 @@ class ComponentSlave3(Fmi3Slave):
                 continue
             if "start" in element.attrib:
                 element.set("start", start_text(self.block.values[variable.name]))
+            if variable.dtype in ("uint8", "uint16"):  # Int32 holding them: their range
+                element.set("min", "0")
+                element.set("max", str(np.iinfo(variable.dtype).max))
             if element.tag == "Float64" and variable.unit not in ("", "1"):
                 element.set("unit", variable.unit)
                 units.append(variable.unit)

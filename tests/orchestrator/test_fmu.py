@@ -153,7 +153,9 @@ def test_fmi3_description_keeps_array_shapes_and_types(fmi3_fmus):
     assert described.outputs["joint_targets"].shape == (18,)
     assert described.period_ns == 10_000_000  # the DefaultExperiment's stepSize
     outputs = FmuComponent.describe({"fmu": str(signals)}).outputs
-    assert (outputs["image"].dtype, outputs["image"].shape) == ("int32", (4, 6))
+    # a uint16 image travels as Int32 with min 0, max 65535, and reads back as that image
+    image = outputs["image"]
+    assert (image.kind, image.dtype, image.shape) == ("image", "uint16", (4, 6))
     assert (outputs["flags"].dtype, outputs["flags"].shape) == ("bool", (2,))
     assert (outputs["index"].dtype, outputs["index"].shape) == ("int32", ())
 
