@@ -206,14 +206,16 @@ MAX_SPEED = 1e6
 
 def cmd_run(args) -> int:
     from components.runner import PARENT_PID_ENV, die_with_parent
-
-    if PARENT_PID_ENV in os.environ:  # started by a sweep task: end with the worker, at once
-        die_with_parent(signal.SIGKILL)  # (a bus run's components then end with this process)
     from orchestrator.runs import run_scenario
 
     # Ctrl-C / SIGTERM end the run at the next tick boundary (a second one at once)
     signal.signal(signal.SIGINT, _stop_at_the_next_tick)
     signal.signal(signal.SIGTERM, _stop_at_the_next_tick)
+    if PARENT_PID_ENV in os.environ:  # started by a sweep task: end with the worker, at once
+        die_with_parent(signal.SIGKILL)  # (a bus run's components then end with this process)
+        # a terminal's Ctrl-C reaches the whole process group: the sweep answers it (it stops
+        # its workers, and their runs with them); a run that finishes meanwhile is kept
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     scenario, plan = _load(args)
     _check_endpoints(args.listen, args.connect)
@@ -457,13 +459,16 @@ def cmd_sweep(args) -> int:
     """Exit 0 when every run finished (goal, collision, time limit, a stop condition), 1 when
     any ended in ``fault`` or ``error`` (its row is written all the same), 2 invalid input
     (before anything runs), 130 Ctrl-C."""
-    from orchestrator.sweep import FAILED, Axis, check_sweep, run_sweep
+    from orchestrator.sweep import FAILED, Axis, check_sweep, run_sweep, sweep_size_problem
 
     # Ctrl-C cancels the queued runs, also where the shell started us with SIGINT ignored
     # (a background job of a non-interactive shell), as `hector run` does
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
     axes = [Axis.parse(text) for text in args.vary]
+    size = sweep_size_problem(axes, args.trials)  # before anything is built (10^9 points)
+    if size is not None:
+        raise ProblemsError([size])
     scenario, _ = _load(args)  # validate the scenario (with --set and --seed) before starting
     problems = []
     if args.trials < 1:
@@ -496,7 +501,13 @@ def cmd_sweep(args) -> int:
         )
     if problems:
         raise ProblemsError(problems)
-    check_sweep(Path(args.scenario), axes, args.set or [], scenario.seed, args.trials)
+    try:
+        check_sweep(Path(args.scenario), axes, args.set or [], scenario.seed, args.trials)
+    except KeyboardInterrupt:
+        print(
+            "interrupted while checking the sweep: no run started, nothing written", file=sys.stderr
+        )
+        return 130
     _check_out(args.out)
     try:
         rows = run_sweep(
@@ -1178,7 +1189,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error} (free space there and run again)", file=sys.stderr)
         code = 1
     except KeyboardInterrupt:
-        print("interrupted: all components stopped", file=sys.stderr)
+        stopped = "all components stopped" if args.command == "run" else "nothing left running"
+        print(f"interrupted: {stopped}", file=sys.stderr)
         code = 130
     except BrokenPipeError:  # `hector ... | head`: the reader left; no traceback
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit flush

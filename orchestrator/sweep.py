@@ -62,6 +62,10 @@ FIELDS = (
 )
 MARKER = "sweep_run.json"  # in each run's folder: {"key": ..., "row": ...} once the run is done
 FAILED = ("error", "fault")
+#: the most runs (grid points x trials) one sweep takes: 16 times the paper's 630-run grid; at a
+#: minute or more per run it is a week of a core, and checking an axis of that many values
+#: takes about a minute (orchestrator.sweep.check_sweep, 8-9 ms per value)
+MAX_SWEEP_RUNS = 10_000
 
 
 @dataclass(frozen=True)
@@ -90,11 +94,26 @@ class Axis:
                 raise ProblemsError(
                     [Problem(f"--vary {key}", f"{spec!r} is not START:STOP:STEP numbers")]
                 ) from None
+            if not all(math.isfinite(v) for v in (start, stop, step)):
+                raise ProblemsError(
+                    [Problem(f"--vary {key}", f"{spec!r} is not finite numbers", "e.g. 0:20:1")]
+                )
             if step <= 0 or stop < start:
                 raise ProblemsError(
                     [Problem(f"--vary {key}", "needs step > 0 and stop >= start", "e.g. 0:20:1")]
                 )
             count = int(math.floor((stop - start) / step + 1e-9)) + 1
+            if count > MAX_SWEEP_RUNS:  # before building them: 10^9 values would fill memory
+                raise ProblemsError(
+                    [
+                        Problem(
+                            f"--vary {key}",
+                            f"{spec} is {count:,} values; a sweep takes at most "
+                            f"{MAX_SWEEP_RUNS:,} runs",
+                            "use a larger step or a shorter range",
+                        )
+                    ]
+                )
             if all(_is_int(v) for v in parts):
                 values = tuple(int(start) + i * int(step) for i in range(count))
             else:
@@ -143,6 +162,32 @@ def _split_commas(spec: str) -> list[str]:
 def point_name(point: dict) -> str:
     text = "_".join(f"{key}={_yaml(value)}" for key, value in point.items())
     return text.replace("/", "-").replace(" ", "")
+
+
+def sweep_size_problem(axes: list[Axis], trials: int) -> Problem | None:
+    """The problem of a sweep of more than :data:`MAX_SWEEP_RUNS` runs (grid points x
+    trials), worked out from the axes' lengths before any point is built; None if it fits."""
+    points = math.prod(len(a.values) for a in axes)
+    runs = points * max(trials, 0)
+    if runs <= MAX_SWEEP_RUNS:
+        return None
+    shape = " x ".join(str(len(a.values)) for a in axes)
+    return Problem(
+        "--vary/--trials",
+        f"{shape} grid points x {trials:,} trials is {runs:,} runs; a sweep takes at most "
+        f"{MAX_SWEEP_RUNS:,}",
+        "use fewer values or trials, or split it into sweeps",
+    )
+
+
+def _value_key(value) -> tuple:
+    """What makes two swept values the same value: numbers by value (1 and 1.0), booleans
+    apart from numbers, anything else by its JSON text."""
+    if isinstance(value, bool):
+        return ("bool", value)
+    if isinstance(value, int | float):
+        return ("number", float(value))
+    return ("json", json.dumps(value, sort_keys=True))
 
 
 def grid(axes: list[Axis]) -> list[dict]:
@@ -238,9 +283,20 @@ def _value_problems(axis: Axis, found: list[list[Problem]]) -> list[Problem]:
 
 
 def _grid_problems(axes: list[Axis], trials: int) -> list[Problem]:
-    """Grid points that would share a folder; a sweep without runs."""
-    points = grid(axes)
+    """One value written two ways (``1,1.0``); grid points that would share a folder (a value
+    given twice); a sweep without runs or of too many."""
+    size = sweep_size_problem(axes, trials)
+    if size is not None:
+        return [size]
     problems = []
+    for axis in axes:
+        seen: dict[tuple, object] = {}
+        for value in axis.values:
+            earlier = seen.setdefault(_value_key(value), value)
+            if earlier is not value and _yaml(earlier) != _yaml(value):  # (same text: below)
+                message = f"{_yaml(earlier)} and {_yaml(value)} are the same value"
+                problems.append(Problem(f"--vary {axis.key}", message, "give each value once"))
+    points = grid(axes)
     if len({a.key for a in axes}) == len(axes):  # (a key varied twice collapses the points)
         names: dict[str, int] = {}
         for point in points:
@@ -389,8 +445,16 @@ class Attempt:
         finally:
             for folder in replaced:
                 shutil.rmtree(folder, ignore_errors=True)
-        for other in self.run_dir.parent.iterdir():
-            if other.name.startswith(self.prefix) and _is_dead_attempt(other):
+        remove_dead_attempts(self.run_dir)
+
+
+def remove_dead_attempts(run_dir: Path) -> None:
+    """Remove the folders of ``run_dir``'s attempts whose process ended without finishing
+    (:func:`_is_dead_attempt`; those under way are left alone)."""
+    prefix = f".{run_dir.name}.attempt-"
+    with contextlib.suppress(FileNotFoundError):
+        for other in run_dir.parent.iterdir():
+            if other.name.startswith(prefix) and _is_dead_attempt(other):
                 shutil.rmtree(other, ignore_errors=True)
 
 
@@ -460,6 +524,9 @@ def run_sweep(
     ``results.csv`` and the interrupt propagates.
     """
     scenario = Path(scenario).resolve()
+    size = sweep_size_problem(axes, trials)
+    if size is not None:
+        raise ProblemsError([size])
     if check:
         check_sweep(scenario, axes, overrides, seed, trials)
     out_dir = Path(out_dir).resolve()
@@ -495,6 +562,16 @@ def run_sweep(
         if todo:
             _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress)
     finally:
+        # a run that finished while the sweep was being stopped (Ctrl-C: its task could not
+        # be cancelled in time) has its folder in place: its row is taken from there, so
+        # results.csv and the folders agree
+        for index in todo:
+            if index not in rows:
+                point, trial, job = jobs[index]
+                stored = completed_row(Path(job["run_dir"]), job["key"])
+                if stored is not None:
+                    rows[index] = {**point, "trial": trial, **stored}
+                remove_dead_attempts(Path(job["run_dir"]))  # of runs stopped with their worker
         ordered = [rows[i] for i in sorted(rows)]
         results.rewrite(ordered)
     write_figures(out_dir, axes, ordered, scenario)
@@ -508,15 +585,23 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -
     try:
         if scheduler is None:
             import logging
+            import signal
 
-            cluster = LocalCluster(
-                n_workers=max(1, workers),
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
+            # the worker processes inherit an ignored SIGINT: a terminal's Ctrl-C (sent to the
+            # whole process group) is answered here, by stopping them, not by each of them
+            # with a traceback
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                cluster = LocalCluster(
+                    n_workers=max(1, workers),
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            finally:
+                signal.signal(signal.SIGINT, previous)
             client = Client(cluster)
         elif isinstance(scheduler, str):
             client = Client(scheduler, timeout=30)
@@ -562,7 +647,7 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -
                     log(line)
         except KeyboardInterrupt:
             client.cancel(list(futures))
-            log(f"interrupted: cancelled {len(jobs) - len(rows)} queued or running runs")
+            log("interrupted: cancelling the queued and running runs")
             raise
         finally:
             if bar is not None:

@@ -247,6 +247,12 @@ def forward_kinematics(leg: str, angles: np.ndarray) -> np.ndarray:
     return hector().leg(leg).forward_kinematics(angles)
 
 
-def standing_posture() -> np.ndarray:
-    """The nominal standing joint angles (18,) [rad] of the packaged model."""
+@lru_cache(maxsize=1)
+def _standing_posture() -> np.ndarray:
     return hector().standing_posture()
+
+
+def standing_posture() -> np.ndarray:
+    """The nominal standing joint angles (18,) [rad] of the packaged model (worked out once;
+    a fresh copy each call)."""
+    return _standing_posture().copy()

@@ -65,7 +65,7 @@ class Walknet(Component):
 
     @classmethod
     def describe(cls, parameters: Mapping[str, Any] | None = None) -> ComponentDescription:
-        standing = robot_model.hector().standing_posture()
+        standing = robot_model.standing_posture()
         variables = parameter_variables() + (
             Variable(
                 "command",

@@ -281,3 +281,9 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130(write_scenario, tmp_path):
     assert [r["stop_time"] for r in rows] == ["0.05"] and rows[0]["outcome"] == "time_limit"
     leftovers = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
     assert leftovers.stdout.strip() == ""  # no run of this sweep is left
+    # the folders agree with results.csv: no other run in place, no attempt left behind, and
+    # the workers took the group's SIGINT quietly (the sweep stopped them)
+    finished = sorted(str(p.parent) for p in out.glob("*/trial*/summary.json"))
+    assert finished == sorted(r["run_dir"] for r in rows)
+    assert not [p for p in out.glob("*/.*")], list(out.glob("*/.*"))
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr

@@ -263,3 +263,52 @@ def test_a_process_whose_parent_is_already_gone_ends_at_once():
         if child.poll() is None:
             os.killpg(child.pid, signal.SIGKILL)
             child.wait(timeout=10)
+
+
+def test_runaway_sweeps_are_refused_before_anything_is_built(hector, write_scenario, tmp_path):
+    path = write_scenario(COUNTING)
+    cases = {
+        ("--vary", "stop_time=1:1000000:0.001"): "is 999,999,001 values; a sweep takes at most",
+        ("--vary", "stop_time=1,2", "--trials", "100000000"): "is 200,000,000 runs",
+        ("--vary", "stop_time=1:200:1", "--vary", "c.noise=0:100:1"): "200 x 101 grid points",
+    }
+    for args, says in cases.items():
+        done = hector("sweep", path, *args, "--out", tmp_path / "out", timeout=30)
+        assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+        assert says in done.stderr and "10,000" in done.stderr, done.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_one_value_written_two_ways_is_given_twice(write_scenario):
+    path = write_scenario(COUNTING)
+    with pytest.raises(ProblemsError) as caught:
+        check_sweep(path, [Axis("stop_time", (1, 1.0, 2.5))])
+    (problem,) = caught.value.problems
+    assert problem.line() == (
+        "--vary stop_time: 1 and 1.0 are the same value (fix: give each value once)"
+    )
+    check_sweep(path, [Axis("c.noise", (1, True))])  # a boolean is not the number 1
+
+
+def test_a_run_that_lands_while_the_sweep_stops_is_in_results_csv(
+    write_scenario, tmp_path, monkeypatch
+):
+    """Ctrl-C while runs are still going: a run that finishes before its worker is stopped
+    moves its folder into place; the sweep takes its row from there, so results.csv and the
+    folders agree. (Here the interrupted run loop runs one job for real and is then cut.)"""
+    import orchestrator.sweep as sweep_module
+
+    path = write_scenario(COUNTING)
+
+    def interrupted(jobs, todo, rows, results, *args):
+        sweep_module.sweep_task(jobs[todo[1]][2])  # lands, but its row never reaches the loop
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep_module, "_run_on_dask", interrupted)
+    out = tmp_path / "sweep"
+    with pytest.raises(KeyboardInterrupt):
+        sweep_module.run_sweep(path, [Axis("stop_time", (0.05, 0.1, 0.15))], out, trials=1)
+    rows = _rows(out / "results.csv")
+    assert [(r["stop_time"], r["outcome"]) for r in rows] == [("0.1", "time_limit")]
+    finished = [str(p.parent) for p in out.glob("*/trial*/summary.json")]
+    assert finished == [rows[0]["run_dir"]]
