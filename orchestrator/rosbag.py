@@ -69,7 +69,71 @@ def export_rosbag(recording: str | Path, out: str | Path) -> ExportReport:
             value, stamp = wire.decode_with_time(variable.kind, payload)
             writer.write(connections[topic], log_time, ros2.encode(variable, value, stamp))
             report.messages[topic] += 1
+    _as_rosbag2_writes(out)
     return report
+
+
+#: the ROS 2 distribution whose message definitions and RIHS01 type hashes the bag uses (the
+#: typestore of :func:`components.ros2.typestore`)
+ROS_DISTRO = "jazzy"
+
+
+def _as_rosbag2_writes(bag: Path) -> None:
+    """What rosbag2's own MCAP storage writes and ``rosbags`` leaves out: each channel's
+    ``topic_type_hash`` (the RIHS01 hash that metadata.yaml gives as its topic's
+    ``type_description_hash``) and ``ros_distro`` naming the distribution of those hashes,
+    in metadata.yaml and in the MCAP file's ``rosbag2`` metadata record. The MCAP file is
+    rewritten record for record otherwise (header, schemas, channels, messages, metadata)."""
+    import yaml
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    metadata_path = bag / "metadata.yaml"
+    metadata = yaml.safe_load(metadata_path.read_text())
+    information = metadata["rosbag2_bagfile_information"]
+    information["ros_distro"] = ROS_DISTRO
+    hashes = {
+        entry["topic_metadata"]["name"]: entry["topic_metadata"].get("type_description_hash", "")
+        for entry in information["topics_with_message_count"]
+    }
+    text = yaml.safe_dump(metadata, sort_keys=False)
+    for name in information["relative_file_paths"]:
+        source = bag / name
+        partial = source.with_name(f".{source.name}.partial")
+        with open(source, "rb") as stream, open(partial, "wb") as target:
+            reader = make_reader(stream)
+            header, summary = reader.get_header(), reader.get_summary()
+            writer = Writer(target, compression=CompressionType.NONE)
+            writer.start(profile=header.profile, library=header.library)
+            schema_ids = {
+                schema.id: writer.register_schema(schema.name, schema.encoding, schema.data)
+                for schema in sorted(summary.schemas.values(), key=lambda s: s.id)
+            }
+            channel_ids = {}
+            for channel in sorted(summary.channels.values(), key=lambda c: c.id):
+                extra = {"topic_type_hash": hashes.get(channel.topic, "")}
+                channel_ids[channel.id] = writer.register_channel(
+                    channel.topic,
+                    channel.message_encoding,
+                    schema_ids[channel.schema_id],
+                    {**channel.metadata, **extra},
+                )
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                writer.add_message(
+                    channel_ids[channel.id],
+                    log_time=message.log_time,
+                    data=message.data,
+                    publish_time=message.publish_time,
+                    sequence=message.sequence,
+                )
+            for record in reader.iter_metadata():
+                data = dict(record.metadata)
+                if record.name == "rosbag2" and "serialized_metadata" in data:
+                    data["serialized_metadata"] = text
+                writer.add_metadata(record.name, data)
+            writer.finish()
+        partial.replace(source)
+    metadata_path.write_text(text)
 
 
 def read_bag(path: str | Path):

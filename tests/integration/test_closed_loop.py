@@ -104,6 +104,9 @@ def test_in_process_run_records_the_same_bytes_as_the_bus_run(tmp_path, mcap_rec
     assert metadata_names == ["run", "scenario", "descriptions", "periods_ns", "environment"]
     assert local_records == bus_records  # schemas, channels, every message, its times and bytes
     assert mcap_records(tmp_path / "batched" / "recording.mcap") == bus_records
+    # written in log-time order (mcap doctor --strict-message-order), the same in all five
+    log_times = [dict(r[1])["log_time"] for r in bus_records if r[0] == "Message"]
+    assert log_times == sorted(log_times)
     run_metadata = {
         name: read_metadata(tmp_path / name / "recording.mcap")["run"] for name in ("bus", "local")
     }
@@ -198,6 +201,23 @@ def test_the_recording_exports_to_a_ros2_bag_message_for_message(first_phase, tm
                 header = message.header.stamp
                 assert header.sec * 1_000_000_000 + header.nanosec == own_stamp
     types = {topic: m[0][0] for topic, m in seen.items()}
+    # as rosbag2's own MCAP storage writes it: each channel's RIHS01 hash, the distribution
+    import yaml
+    from mcap.reader import make_reader
+
+    (bag_file,) = (tmp_path / "bag").glob("*.mcap")
+    with open(bag_file, "rb") as stream:
+        bag_reader = make_reader(stream)
+        channels = bag_reader.get_summary().channels.values()
+        assert {c.topic: c.metadata["topic_type_hash"] for c in channels} == {
+            topic: ros2.type_hash(msgtype) for topic, msgtype in types.items()
+        }
+        (stored,) = [m for m in bag_reader.iter_metadata() if m.name == "rosbag2"]
+    for text in (
+        stored.metadata["serialized_metadata"],
+        (tmp_path / "bag/metadata.yaml").read_text(),
+    ):
+        assert yaml.safe_load(text)["rosbag2_bagfile_information"]["ros_distro"] == "jazzy"
     assert types["/vision/command"] == ros2.TWIST
     assert types["/dynamics/body_pose"] == ros2.POSE_STAMPED
     assert types["/vision/gamma"] == ros2.FLOAT64_ARRAY
