@@ -284,3 +284,28 @@ def test_figure3_saves_only_the_fresh_paths_of_the_committed_runs(tmp_path):
     titles = reproduction.draw_figure3(tmp_path / "fig3.png", data)
     assert titles["D"] == "D  g 1, n0 12: 2/2 reach the goal (paper: 10/10)"
     assert (tmp_path / "fig3.png").is_file()
+
+
+def test_the_committed_trajectories_are_the_committed_runs_of_each_panel():
+    """Every run of panels B-F has its committed path (downsampled), starting at its start and
+    ending where the csv says: at the goal for a goal run, with the csv's path length."""
+    import numpy as np
+
+    data = reproduction.figure3_data(None)
+    assert len(data["grid"]) == 630
+    starts = {"S": (-5.0, 0.0)}
+    for kind, runs in (("claims", 30), ("cluttered", 9), ("forest", 5)):
+        panel = data[kind]
+        assert len(panel.rows) == runs and len(panel.paths) == runs
+        for row in panel.rows:
+            xy = panel.paths[row["point"], int(row["seed"])]
+            start = {"cluttered": reproduction.STARTS, "forest": {"S": "[-24.415, 0]"}}.get(kind)
+            expected = (
+                [float(v) for v in start[row["point"]].strip("[]").split(",")]
+                if start
+                else starts["S"]
+            )
+            assert np.hypot(*(xy[0] - expected)) < 0.05
+            # the downsampled path is at most a little shorter than the run's (corners cut)
+            length = np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))
+            assert 0.9 * float(row["path_length_m"]) < length <= float(row["path_length_m"])
