@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from components.dynamics.component import Dynamics
+from components.protocol import set_up
 from components.robot import model as rm
 
 DT_NS = 10_000_000  # the component's default period
@@ -35,7 +36,7 @@ def walking_targets(t: float, frequency: float = 1.0) -> np.ndarray:
 
 def real_time_factor(pattern: str, parameters: dict | None = None) -> tuple[float, np.ndarray]:
     dynamics = Dynamics()
-    out = dynamics.setup(parameters or {}, 0, 0, None)
+    out = set_up(dynamics, parameters or {}, 0, 0, None)
     start = out["body_pose"][:3].copy()
     steps = round(SIM_SECONDS * 1e9 / DT_NS)
     t_ns = 0

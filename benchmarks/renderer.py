@@ -22,6 +22,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from components.protocol import set_up
 from components.renderer.component import Renderer  # noqa: E402
 from components.world import parse_world  # noqa: E402
 
@@ -38,7 +39,7 @@ def main() -> None:
     assert not problems, problems
     renderer = Renderer()
     started = time.perf_counter()
-    renderer.setup({}, seed=0, start_ns=0, world=world)
+    set_up(renderer, {}, seed=0, start_ns=0, world=world)
     setup_s = time.perf_counter() - started
     engine = renderer.engine
     print(f"GL renderer: {engine.renderer_name}; fisheye pass: {engine.fisheye_mode}")

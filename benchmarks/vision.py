@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from components.lens import EquisolidLens
+from components.protocol import set_up
 from components.vision.component import Vision
 from components.vision.controller import goal_direction, yaw_from_pose
 from components.vision.synthetic import FisheyeRayCaster, Scene, SolidTexture
@@ -49,7 +50,7 @@ def main() -> None:
 
     vision = Vision()
     world = World(goal=Goal((5.0, 0.0)))
-    vision.setup({}, 0, 0, world)
+    set_up(vision, {}, 0, 0, world)
     stages: dict[str, list[float]] = {
         "remap": [],
         "filter": [],

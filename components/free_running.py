@@ -66,7 +66,7 @@ from typing import Any
 import numpy as np
 
 from components import ros2, wire
-from components.protocol import Component, Variable, coerce, resolve_parameters
+from components.protocol import Component, Variable, coerce, host_parameters
 
 #: a frame later than this many nominal periods after the previous one is counted as a gap
 GAP_PERIODS = 1.5
@@ -149,13 +149,12 @@ class FreeRunner:
         codec: Codec = PROTOBUF,
         session_reset_ns: int = SESSION_RESET_NS,
     ):
-        self.description = component_class.describe(dict(parameters or {}))
+        self.description, self.parameters = host_parameters(component_class, parameters)
         if trigger not in self.description.inputs:
             raise ValueError(
                 f"trigger {trigger!r} is not an input of {self.description.name} "
                 f"(inputs: {', '.join(self.description.inputs)})"
             )
-        self.parameters = resolve_parameters(self.description, dict(parameters or {}))
         self.trigger = trigger
         unknown = sorted(set(outputs or []) - set(self.description.outputs))
         if unknown:

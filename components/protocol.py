@@ -251,15 +251,10 @@ class Component(abc.ABC):
         ]
 
     @classmethod
-    def checked_parameters(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        """The set-up steps every component shares: ``parameters`` with the defaults filled in
-        and the types coerced (:func:`resolve_parameters`), checked as ``hector validate``
-        checks them (:meth:`check_parameters`); one ValueError naming every problem."""
-        values = resolve_parameters(cls.describe(parameters), parameters)
-        problems = cls.check_parameters(values)
-        if problems:
-            raise ValueError(f"{cls.describe(values).name}: " + "; ".join(problems))
-        return values
+    def checked_parameters(cls, parameters: Mapping[str, Any] | None) -> dict[str, Any]:
+        """``parameters`` as :meth:`setup` receives them from every host
+        (:func:`host_parameters`)."""
+        return host_parameters(cls, parameters)[1]
 
     #: String parameters that take one of a few values: name -> the values. ``hector validate``
     #: checks them (``orchestrator.graph.check``) and the scenario schema lists them as an enum.
@@ -277,8 +272,14 @@ class Component(abc.ABC):
         start_ns: int,
         world: Any = None,
     ) -> Mapping[str, Any] | None:
-        """Initialise from parameter values (defaults filled in), the run's seed, the start time
-        and the scenario's :class:`components.world.World` (None if the scenario has none).
+        """Initialise from parameter values, the run's seed, the start time and the scenario's
+        :class:`components.world.World` (None if the scenario has none).
+
+        ``parameters`` are checked values (:func:`host_parameters`): every declared parameter
+        is present, of its declared type (a scalar as a Python number, an array as a numpy
+        array), finite unless declared ``nonfinite``, and passed :meth:`check_parameters`.
+        The host resolves them; a component does not resolve them again. To set a component up
+        by hand (a test, a notebook), call :func:`set_up`.
 
         Returns the initial values of (some of) the outputs at ``start_ns``, or None to use the
         outputs' start values.
@@ -346,6 +347,42 @@ def resolve_parameters(
     if problems:
         raise ValueError("; ".join(problems))
     return values
+
+
+def host_parameters(
+    component_class: type[Component], given: Mapping[str, Any] | None
+) -> tuple[ComponentDescription, dict[str, Any]]:
+    """The one place where a component's parameters are resolved for its :meth:`setup`, used by
+    every host (the bus runner and the in-process engine through
+    :class:`components.runner.ComponentHost`, the replay, the free-running block, an exported
+    FMU): the description for the scenario's values ``given``, and the values with the
+    defaults filled in, the types coerced and NaN/inf refused (:func:`resolve_parameters`),
+    then checked by the class's :meth:`Component.check_parameters` (choices, ranges).
+
+    Raises one ``ValueError`` naming every problem: the resolution's messages as they are,
+    the check's prefixed with the component's name (``"vision: gain must be ..."``).
+    """
+    given = dict(given or {})
+    description = component_class.describe(given)
+    values = resolve_parameters(description, given)
+    problems = component_class.check_parameters(values)
+    if problems:
+        raise ValueError(f"{description.name}: " + "; ".join(problems))
+    return description, values
+
+
+def set_up(
+    component: Component,
+    parameters: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    start_ns: int = 0,
+    world: Any = None,
+) -> Mapping[str, Any] | None:
+    """Set ``component`` up by hand as a host does: its parameters checked
+    (:func:`host_parameters`), then ``component.setup(values, seed, start_ns, world)``;
+    returns what that returns (its initial outputs, or None)."""
+    _, values = host_parameters(type(component), parameters)
+    return component.setup(values, seed, start_ns, world)
 
 
 def seconds_to_ns(seconds: float) -> int:

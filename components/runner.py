@@ -33,7 +33,7 @@ import numpy as np
 import zenoh
 
 from components import auth, bus, wire
-from components.protocol import Component, ComponentDescription, coerce, resolve_parameters
+from components.protocol import Component, ComponentDescription, coerce, host_parameters
 from components.samples import (
     Sample,
     SampleEnded,
@@ -62,8 +62,7 @@ class ComponentHost:
     def setup_samples(self, request: wire.SetupRequest) -> list[Sample]:
         """Set the component up; its initial outputs (those it gives), stamped ``start_ns``."""
         given = json.loads(request.parameters_json or "{}")
-        self.description = self.component_class.describe(given)
-        self.parameters = resolve_parameters(self.description, given)
+        self.description, self.parameters = host_parameters(self.component_class, given)
         world = world_from_dict(json.loads(request.world_json)) if request.world_json else None
         self._outputs = self.description.outputs  # name -> Variable, for output_samples
         self.component = self.component_class()

@@ -26,7 +26,6 @@ from components.protocol import (
     ComponentDescription,
     Variable,
     coerce,
-    resolve_parameters,
     seconds_to_ns,
 )
 from components.robot import model as rm
@@ -267,7 +266,7 @@ class Dynamics(Component):
         world: World | None = None,
     ) -> Mapping[str, Any]:
         description = self.describe(parameters)
-        config = DynamicsConfig.from_parameters(resolve_parameters(description, parameters))
+        config = DynamicsConfig.from_parameters(parameters)  # checked by the host
         self.config = config
         self.scene = world if world is not None else World()
         self.obstacle_names = self.scene.obstacle_names()

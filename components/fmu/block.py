@@ -8,7 +8,7 @@ the dtype and shape of the component's description), sets the component up when 
 initialisation mode and steps it on ``doStep``:
 
 * set-up: the parameters as the FMU holds them then (start values, or what the importer set),
-  resolved by :func:`components.protocol.resolve_parameters` as every host does; ``setup``'s
+  resolved and checked by :func:`components.protocol.host_parameters` as every host does; ``setup``'s
   initial outputs replace the outputs' start values;
 * ``doStep(t, h)``: ``step(round(t 1e9), round(h 1e9), inputs)``; its outputs are what the FMU
   reports after the step (at ``t + h``, the FMI convention; a feedthrough component's outputs of
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from components.protocol import ComponentDescription, Variable, coerce, resolve_parameters
+from components.protocol import ComponentDescription, Variable, coerce, host_parameters
 
 SPEC_FILE = "hector_export.json"
 
@@ -73,8 +73,8 @@ class Block:
     def __init__(self, resources: str | Path):
         self.spec = ExportSpec.read(Path(resources) / SPEC_FILE)
         self.component_class = load_class(self.spec.class_spec)
-        self.description: ComponentDescription = self.component_class.describe(self.spec.parameters)
-        resolved = resolve_parameters(self.description, self.spec.parameters)
+        self.description: ComponentDescription
+        self.description, resolved = host_parameters(self.component_class, self.spec.parameters)
         self.values: dict[str, Any] = {}
         for variable in self.description.variables:
             if variable.causality.value == "parameter":
@@ -98,8 +98,7 @@ class Block:
         return out
 
     def setup(self) -> None:
-        given = self.parameters()
-        description = self.component_class.describe(given)
+        description, values = host_parameters(self.component_class, self.parameters())
         if _signature(description) != _signature(self.description):
             raise ValueError(
                 "these parameter values change the component's ports or period; export the FMU "
@@ -111,9 +110,7 @@ class Block:
 
             world = world_from_dict(self.spec.world)
         self.component = self.component_class()
-        initial = self.component.setup(
-            resolve_parameters(description, given), int(self.spec.seed), self.start_ns, world
-        )
+        initial = self.component.setup(values, int(self.spec.seed), self.start_ns, world)
         self._store(initial or {})
 
     def step(self, t: float, h: float) -> None:

@@ -31,7 +31,7 @@ import numpy as np
 
 from components.fmu.block import SPEC_FILE, ExportSpec, load_class
 from components.problems import Problem, ProblemsError
-from components.protocol import ComponentDescription, resolve_parameters
+from components.protocol import ComponentDescription, host_parameters
 
 #: FMI versions ``export_fmu`` writes; the default is FMI 3.0, the current standard and the only
 #: one with array variables (FMI 2.0 is there for the many tools that import only FMI 2.0)
@@ -122,8 +122,7 @@ def export_fmu(
         raise ProblemsError([Problem("--fmi", f"FMI {fmi} is not written", "use 2 or 3", where)])
     try:
         component_class = load_class(class_spec)
-        description = component_class.describe(dict(parameters or {}))
-        resolve_parameters(description, dict(parameters or {}))
+        description, _ = host_parameters(component_class, parameters)
     except (ImportError, AttributeError, ValueError) as error:
         raise ProblemsError(
             [

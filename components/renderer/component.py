@@ -143,7 +143,7 @@ class Renderer(Component):
         start_ns: int,
         world: Any = None,
     ) -> Mapping[str, Any] | None:
-        values = self.checked_parameters(parameters)
+        values = parameters  # checked by the host (components.protocol.host_parameters)
         self.lens = EquisolidLens(values["width"], values["height"], values["fov_deg"])
         cache_setting = values["texture_cache"]
         if cache_setting.lower() == "none":

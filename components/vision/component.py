@@ -376,7 +376,7 @@ class Vision(Component):
         start_ns: int,
         world: Any = None,
     ) -> Mapping[str, Any] | None:
-        p = self.checked_parameters(parameters)  # the choices and the ranges (_configs)
+        p = parameters  # checked by the host, _configs' ranges included (check_parameters)
         self.params = p
         configs = _configs(p)
         self.lens = configs.lens

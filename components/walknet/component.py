@@ -55,6 +55,13 @@ def parameter_variables() -> tuple[Variable, ...]:
     return tuple(variables)
 
 
+def controller_parameters(parameters: Mapping[str, Any]) -> WalknetParameters:
+    """The controller's parameters from the component's (every one but the robot's URDF)."""
+    return WalknetParameters.from_mapping(
+        {name: value for name, value in parameters.items() if name != "robot_description"}
+    )
+
+
 def load_model(path: str) -> robot_model.RobotModel:
     """The robot model from ``path`` (empty: the packaged URDF, cached)."""
     return robot_model.parse_urdf(path) if path else robot_model.hector()
@@ -62,6 +69,14 @@ def load_model(path: str) -> robot_model.RobotModel:
 
 class Walknet(Component):
     """Walknet (Cruse, Schilling) for HECTOR as a co-simulation component; no feedthrough."""
+
+    @classmethod
+    def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
+        try:
+            controller_parameters(parameters).validate()
+        except ValueError as error:
+            return str(error).split("; ")
+        return []
 
     @classmethod
     def describe(cls, parameters: Mapping[str, Any] | None = None) -> ComponentDescription:
@@ -133,9 +148,8 @@ class Walknet(Component):
         start_ns: int,
         world: Any = None,
     ) -> Mapping[str, Any] | None:
-        values = {k: v for k, v in parameters.items() if k != "robot_description"}
-        self.parameters = WalknetParameters.from_mapping(values)
-        self.model = load_model(str(parameters.get("robot_description", "") or ""))
+        self.parameters = controller_parameters(parameters)  # checked by the host
+        self.model = load_model(parameters["robot_description"])
         self.controller = WalknetController(self.parameters, self.model)
         self._command = np.zeros(2)
         self._angles = self.controller.standing_targets()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from components.dynamics.component import Dynamics, quaternion_from_matrix
-from components.protocol import Causality, resolve_parameters
+from components.protocol import Causality, resolve_parameters, set_up
 from components.robot import model as rm
 from components.world import Cylinder, Mesh, Pose2D, Room, World
 
@@ -20,7 +20,7 @@ STANDING = rm.standing_posture()
 
 def make(parameters=None, seed=0, world=None) -> tuple[Dynamics, dict]:
     dynamics = Dynamics()
-    out = dynamics.setup(parameters or {}, seed, 0, world)
+    out = set_up(dynamics, parameters or {}, seed, 0, world)
     return dynamics, dict(out)
 
 
@@ -245,9 +245,9 @@ def test_bad_inputs_raise_clear_errors() -> None:
     with pytest.raises(ValueError, match="model is at"):
         dynamics.step(5 * DT, DT, {})
     with pytest.raises(ValueError, match="physics_step"):
-        Dynamics().setup({"physics_step": 0.0}, 0, 0, None)
+        set_up(Dynamics(), {"physics_step": 0.0}, 0, 0, None)
     with pytest.raises(ValueError, match="collision_detector"):
-        Dynamics().setup({"collision_detector": "nope"}, 0, 0, None)
+        set_up(Dynamics(), {"collision_detector": "nope"}, 0, 0, None)
 
 
 def _drive_forward(dynamics: Dynamics, steps: int, speed: float = 0.5) -> dict | None:

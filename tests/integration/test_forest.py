@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from components.dynamics.component import Dynamics
+from components.protocol import set_up
 from components.world import Pose2D
 from orchestrator.graph import check
 from orchestrator.runs import run_scenario
@@ -126,7 +127,7 @@ def test_the_dynamics_collides_with_a_trunk(world, trunks):
     x, y = first.center
     start = dataclasses.replace(world, start=Pose2D((x - 2.0, y), 0.0))
     dynamics = Dynamics()
-    out = dynamics.setup({}, 0, 0, start)
+    out = set_up(dynamics, {}, 0, 0, start)
     assert not out["collision"]
     t, dt = dynamics.t_ns, 10_000_000
     for _ in range(300):

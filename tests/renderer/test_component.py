@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from components.lens import direction_from_angles
-from components.protocol import Causality
+from components.protocol import Causality, set_up
 from components.renderer.component import Renderer
 from components.renderer.engine import GLUnavailableError
 from components.world import parse_world
@@ -40,7 +40,7 @@ def room_renderer_world():
 @pytest.fixture(scope="module")
 def room_renderer():
     renderer = Renderer()
-    renderer.setup(FAST, seed=0, start_ns=0, world=room_renderer_world())
+    set_up(renderer, FAST, seed=0, start_ns=0, world=room_renderer_world())
     yield renderer
     renderer.terminate()
 
@@ -61,11 +61,11 @@ def test_description_follows_parameters():
 def test_bad_parameters_give_one_clear_error():
     renderer = Renderer()
     with pytest.raises(ValueError) as error:
-        renderer.setup({"fov_deg": 400.0, "cube_face_px": 4, "fisheye_pass": "magic"}, 0, 0)
+        set_up(renderer, {"fov_deg": 400.0, "cube_face_px": 4, "fisheye_pass": "magic"}, 0, 0)
     message = str(error.value)
     assert "fov_deg" in message and "cube_face_px" in message and "fisheye_pass" in message
     with pytest.raises(ValueError, match="unknown parameter 'colour'"):
-        renderer.setup({"colour": 1}, 0, 0)
+        set_up(renderer, {"colour": 1}, 0, 0)
     with pytest.raises(ValueError, match="width"):
         Renderer.describe({"width": 3.5})
     assert renderer.engine is None
@@ -74,7 +74,7 @@ def test_bad_parameters_give_one_clear_error():
 def test_missing_gl_stack_names_what_to_install():
     renderer = Renderer()
     with pytest.raises(GLUnavailableError) as error:
-        renderer.setup({**FAST, "libegl": "libEGL-does-not-exist.so.1"}, 0, 0)
+        set_up(renderer, {**FAST, "libegl": "libEGL-does-not-exist.so.1"}, 0, 0)
     message = str(error.value)
     assert "libegl1" in message and "libgl1-mesa-dri" in message and "libgbm1" in message
 
@@ -111,7 +111,7 @@ def test_same_pose_gives_identical_images(room_renderer):
     assert np.array_equal(first[0], second[0]) and np.array_equal(first[1], second[1])
     assert first[0].std() > 50  # a textured view, not a blank one
     other = Renderer()  # a fresh instance (textures regenerated) renders the same bytes
-    other.setup(FAST, seed=0, start_ns=0, world=room_renderer_world())
+    set_up(other, FAST, seed=0, start_ns=0, world=room_renderer_world())
     try:
         third = other.render(pose)
     finally:
@@ -165,7 +165,7 @@ def test_renders_a_mesh_from_an_obj_file(tmp_path):
     obj.write_text("\n".join(lines) + "\n")
     world = _world({"meshes": [{"path": str(obj), "position": [2.5, -0.5, 0.5], "scale": 1.0}]})
     renderer = Renderer()
-    renderer.setup(FAST, 0, 0, world)
+    set_up(renderer, FAST, 0, 0, world)
     try:
         image, distance = renderer.render(_pose(-0.5, 0.0, 1.0))
         cx, cy = (int(round(c)) for c in renderer.lens.center_px)
@@ -178,7 +178,7 @@ def test_renders_a_mesh_from_an_obj_file(tmp_path):
 
 def test_no_world_renders_a_textured_ground_under_a_plain_sky():
     renderer = Renderer()
-    renderer.setup({**FAST, "sky_intensity": 0.25}, 0, 0, world=None)
+    set_up(renderer, {**FAST, "sky_intensity": 0.25}, 0, 0, world=None)
     try:
         image, distance = renderer.render(_pose(0.0, 0.0, 0.5))
     finally:
@@ -205,7 +205,7 @@ def test_every_surface_shows_the_solid_noise_at_its_world_point():
         }
     )
     renderer = Renderer()
-    renderer.setup(FAST, 0, 0, world)
+    set_up(renderer, FAST, 0, 0, world)
     pose = np.array([-1.0, -0.5, 1.6, 0.0, 0.0, 0.0, 1.0])
     pitch_down = np.array([0.0, math.sin(0.25), 0.0, math.cos(0.25)])  # 28.6 deg down
     pose[3:] = pitch_down

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from components.protocol import set_up
 from components.renderer.component import Renderer
 from components.renderer.scene import SceneOptions, build_scene, grained_tile
 from components.renderer.textures import NoiseSpec, TextureCache, periodic_tile, tile_cells
@@ -96,7 +97,7 @@ def _slab_world(tmp_path, texture: dict | None):
 
 def _render_centre(world) -> np.ndarray:
     renderer = Renderer()
-    renderer.setup(FAST, 0, 0, world)
+    set_up(renderer, FAST, 0, 0, world)
     try:
         image, distance = renderer.render(np.array([0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 1.0]))
         cx, cy = (int(round(c)) for c in renderer.lens.center_px)

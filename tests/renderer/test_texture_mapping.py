@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from components.protocol import set_up
 from components.renderer.component import Renderer
 from components.renderer.engine import quaternion_matrix
 from components.renderer.scene import SceneOptions, build_scene
@@ -208,7 +209,7 @@ def _cells_around_in_frame(image, distance, lens, pose, centre, radius) -> float
 
 def _render(world, fisheye_pass: str) -> tuple[list, object]:
     renderer = Renderer()
-    renderer.setup({"texture_cache": "none", "fisheye_pass": fisheye_pass}, 0, 0, world)
+    set_up(renderer, {"texture_cache": "none", "fisheye_pass": fisheye_pass}, 0, 0, world)
     try:
         return [renderer.render(pose) for pose in POSES], renderer.lens
     finally:
@@ -269,7 +270,7 @@ def test_the_world_mapping_renders_as_before_and_ignores_cells_per_object():
     images = []
     for world in (omitted, explicit):
         renderer = Renderer()
-        renderer.setup({"texture_cache": "none", "texels_per_m": 32.0}, 0, 0, world)
+        set_up(renderer, {"texture_cache": "none", "texels_per_m": 32.0}, 0, 0, world)
         images.append(renderer.render(pose)[0])
         renderer.terminate()
     assert np.array_equal(images[0], images[1]) and images[0].std() > 100
@@ -305,7 +306,7 @@ def test_per_object_noise_is_deterministic_and_each_object_its_own():
     for _ in range(2):
         TextureCache._memory.clear()
         renderer = Renderer()
-        renderer.setup({"texture_cache": "none", "texels_per_m": 16.0}, 0, 0, world)
+        set_up(renderer, {"texture_cache": "none", "texels_per_m": 16.0}, 0, 0, world)
         images.append(renderer.render(pose)[0])
         renderer.terminate()
     assert np.array_equal(images[0], images[1]) and images[0].std() > 100

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from components.protocol import Causality, resolve_parameters
+from components.protocol import Causality, resolve_parameters, set_up
 from components.vision.component import Vision
 from components.world import Goal, World
 
@@ -46,9 +46,9 @@ def test_description():
 
 def test_bad_parameters_are_named():
     with pytest.raises(ValueError, match="comanv_reduction"):
-        Vision().setup({"comanv_reduction": "median"}, 0, 0, None)
+        set_up(Vision(), {"comanv_reduction": "median"}, 0, 0, None)
     with pytest.raises(ValueError, match="unknown parameter 'gian'"):
-        Vision().setup({"gian": 2.0}, 0, 0, None)
+        set_up(Vision(), {"gian": 2.0}, 0, 0, None)
 
 
 def run_closed_loop(vision, frames, yaw0=0.0, position_of=None):
@@ -66,7 +66,7 @@ def run_closed_loop(vision, frames, yaw0=0.0, position_of=None):
 
 def test_phases_averaging_window_and_centring():
     vision = Vision()
-    vision.setup({}, 0, 0, World(goal=Goal((10.0, 0.0))))
+    set_up(vision, {}, 0, 0, World(goal=Goal((10.0, 0.0))))
     # alpha = +40 deg for the first 20 translation frames, +10 deg for the last 60
     tan40, tan10 = math.tan(math.radians(40)), math.tan(math.radians(10))
 
@@ -102,7 +102,7 @@ def test_phases_averaging_window_and_centring():
 
 def test_turns_right_for_negative_heading():
     vision = Vision()
-    vision.setup({"max_turn_rate": 0.3}, 0, 0, World(goal=Goal((10.0, -10.0))))
+    set_up(vision, {"max_turn_rate": 0.3}, 0, 0, World(goal=Goal((10.0, -10.0))))
     log = run_closed_loop(vision, 140)
     assert math.degrees(float(log[80]["gamma_mean"])) == pytest.approx(-45.0)
     turn = np.array([e["command"][1] for e in log[80:] if int(e["phase"]) == 1])
@@ -112,7 +112,7 @@ def test_turns_right_for_negative_heading():
 
 def test_goal_outside_view_means_can_zero_in_the_component():
     vision = Vision()
-    vision.setup({}, 0, 0, World(goal=Goal((-10.0, 1.0))))  # behind the robot
+    set_up(vision, {}, 0, 0, World(goal=Goal((-10.0, 1.0))))  # behind the robot
     rng = np.random.default_rng(0)
     base = rng.integers(100, 900, (400, 400)).astype(np.uint16)
     for k in range(6):  # a moving image so that the measured CAN is large
@@ -167,7 +167,8 @@ def test_averaging_readings_over_a_flipping_head_on_obstacle():
 
 def test_reading_parameters_are_validated_and_reach_the_pipeline():
     vision = Vision()
-    vision.setup(
+    set_up(
+        vision,
         {"cad_reading": "opposite_scaled", "averaging": "comanv", "filters": "recursive"},
         0,
         0,
@@ -177,7 +178,8 @@ def test_reading_parameters_are_validated_and_reach_the_pipeline():
     assert vision.gaze.config.averaging == "comanv"
     assert vision.emd.config.discretisation == "recursive"
     vision = Vision()
-    vision.setup(
+    set_up(
+        vision,
         {
             "comanv_azimuth": "stretched",
             "nearness_transform": "log1p",
@@ -199,7 +201,7 @@ def test_reading_parameters_are_validated_and_reach_the_pipeline():
         ("nearness_normalisation", "zscore"),
     ):
         with pytest.raises(ValueError, match=f"parameter '{name}' must be one of"):
-            Vision().setup({name: bad}, 0, 0, None)
+            set_up(Vision(), {name: bad}, 0, 0, None)
 
 
 def test_the_renderers_10_bit_counts_reach_the_emds_unscaled_and_other_depths_are_scaled():
@@ -223,7 +225,7 @@ def test_the_renderers_10_bit_counts_reach_the_emds_unscaled_and_other_depths_ar
         ("8-bit", {}, lambda f: np.round(f * (255 / 1023)).astype(np.uint8)),
     ):
         vision = Vision()
-        vision.setup(parameters, 0, 0, None)
+        set_up(vision, parameters, 0, 0, None)
         maps[label] = [
             vision.step(k * DT_NS, DT_NS, {"image": make(f), "body_pose": pose()})["nearness"]
             for k, f in enumerate(frames)

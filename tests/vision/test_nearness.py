@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from components.protocol import set_up
 from components.vision.synthetic import Scene, SolidTexture
 
 SPEED, DT = 0.2, 0.05
@@ -73,7 +74,7 @@ def test_component_turns_away_from_an_obstacle_in_the_way(caster):
 
     scene = Scene.room(cylinders=[(0.0, 0.5, 1.0, 10.0)], texture=TEXTURE, floor_textured=False)
     vision = Vision()
-    vision.setup({}, 0, 0, World(goal=Goal((6.0, 0.0))))
+    set_up(vision, {}, 0, 0, World(goal=Goal((6.0, 0.0))))
     x, dt_ns = -3.6, 50_000_000
     for k in range(81):
         pose = np.array([x, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0])

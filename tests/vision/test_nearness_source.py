@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from components.lens import EquisolidLens
-from components.protocol import resolve_parameters
+from components.protocol import resolve_parameters, set_up
 from components.vision.component import Vision
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder_true_nearness.yaml"
@@ -70,7 +70,7 @@ def test_the_true_sources_add_their_inputs_only_when_chosen():
 
 def test_true_nearness_is_the_scaled_inverse_distance_and_turns_away():
     vision = Vision()
-    vision.setup({"nearness_source": "true_nearness", "true_nearness_scale": 10.0}, 0, 0)
+    set_up(vision, {"nearness_source": "true_nearness", "true_nearness_scale": 10.0}, 0, 0)
     out = step(vision, 0, wall_distance("left", 2.0), 0.0)
     nearness = out["nearness"]
     column = 20  # azimuth +56.25 deg (left), elevation row 58 = -0.75 deg: d = 2 / sin(az) / cos
@@ -84,7 +84,7 @@ def test_true_nearness_is_the_scaled_inverse_distance_and_turns_away():
 
 def test_true_flow_is_zero_at_rest_and_grows_with_speed():
     vision = Vision()
-    vision.setup({"nearness_source": "true_flow", "true_flow_scale": 100.0}, 0, 0)
+    set_up(vision, {"nearness_source": "true_flow", "true_flow_scale": 100.0}, 0, 0)
     distance = wall_distance("left", 2.0)
     first = step(vision, 0, distance, 0.0)["nearness"].copy()
     assert np.all(first == 0.0)  # no motion seen yet
