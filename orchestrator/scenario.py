@@ -67,22 +67,13 @@ from components.problems import (
     number_fix,
 )
 from components.world import WORLD_FIELDS, World, parse_world
+from orchestrator import registry
 from orchestrator.recording import ZSTD_LEVEL, ZSTD_LEVELS, zstd_level_problem
 
-#: Built-in components: instance type name -> (module run with ``python -m``, class spec).
-BUILTIN_COMPONENTS: dict[str, str] = {
-    "dynamics": "components.dynamics.component:Dynamics",
-    "renderer": "components.renderer.component:Renderer",
-    "vision": "components.vision.component:Vision",
-    "walknet": "components.walknet.component:Walknet",
-    "null": "components.examples.component:Null",
-    "counter": "components.examples.component:Counter",
-    "gain": "components.examples.component:Gain",
-    "faulty": "components.examples.component:Faulty",
-    "signals": "components.examples.component:Signals",
-    "schedule": "components.examples.component:Schedule",
-    "sink": "components.examples.component:Sink",
-}
+#: Component types a scenario names with ``component: NAME``: type name -> class spec
+#: (``module:Class``), the entry points of group ``hector.components`` (this project's, declared
+#: in its pyproject.toml, and those of every other installed package; orchestrator.registry).
+BUILTIN_COMPONENTS: dict[str, str] = registry.component_types()
 #: Built-ins that have a package of their own, served with ``python -m components.<name>``.
 PACKAGED = ("dynamics", "renderer", "vision", "walknet")
 
@@ -657,7 +648,8 @@ def parse_scenario(
                 report(
                     f"{where}.component",
                     f"unknown component {target!r}",
-                    f"use one of {', '.join(BUILTIN_COMPONENTS)} or class: module:Class",
+                    f"use one of the registered types ({registry.GROUP} entry points: "
+                    f"{registry.listing()}) or class: module:Class",
                 )
                 continue
         elif kind_key == "class":
