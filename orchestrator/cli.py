@@ -820,6 +820,19 @@ def cmd_export_rosbag(args) -> int:
     return 0
 
 
+def cmd_check_component(args) -> int:
+    from components.check import CheckFailed
+    from orchestrator.check_component import run_check
+
+    try:
+        spec, report = run_check(args.name, args.set, args.refuse, args.seed, args.steps)
+    except CheckFailed as failed:
+        print(f"check-component: {args.name}: {failed}", file=sys.stderr)
+        return 1
+    print(f"{spec}: {report.line()}")
+    return 0
+
+
 def cmd_export_fmu(args) -> int:
     from orchestrator.fmu_export import export_component
 
@@ -1137,6 +1150,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, help="the seed setup gets (with --scenario: its seed)")
     p.set_defaults(func=cmd_export_fmu)
+    p = sub.add_parser(
+        "check-component",
+        help="check a component class against the protocol (as Gymnasium's check_env does)",
+        description="Describe, set up and step a component (two instances, the same seed) and "
+        "check it against the protocol: a pure describe, units and start values, every output "
+        "of its exact dtype and shape and nothing else, inputs left alone, the same outputs "
+        "for the same seed, bad parameters refused before setup. Prints the step's wall time; "
+        "exit 1 with one line naming the first problem.",
+    )
+    p.add_argument("name", help="registered type (vision, ...) or package.module:Class")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter value (YAML)")
+    p.add_argument(
+        "--refuse",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a parameter value the component must refuse before setup (out of range)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="the seed both instances get (0)")
+    p.add_argument("--steps", type=int, default=3, help="steps per instance (3)")
+    p.set_defaults(func=cmd_check_component)
     return parser
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from components.protocol import Causality, Component, ComponentDescription, Variable
 
 P, I, O = Causality.PARAMETER, Causality.INPUT, Causality.OUTPUT
+IDENTITY = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]  # a pose at the origin, unrotated
 
 
 class Null(Component):
@@ -177,16 +178,14 @@ class Signals(Component):
         return ComponentDescription(
             "signals",
             (
-                Variable("pose", O, "float64", (7,), "m", kind="pose"),
-                Variable("image", O, "uint16", (4, 6), kind="image"),
-                Variable("depth", O, "float32", (4, 6), "m", kind="image"),
-                Variable("vector", O, "float64", (3,)),
-                Variable("flags", O, "bool", (2,)),
-                Variable("index", O, "int32"),
-                Variable(
-                    "pose_in", I, "float64", (7,), "m", start=[0, 0, 0, 0, 0, 0, 1], kind="pose"
-                ),
-                Variable("echo_pose", O, "float64", (7,), "m", kind="pose"),
+                Variable("pose", O, "float64", (7,), "m", start=IDENTITY, kind="pose"),
+                Variable("image", O, "uint16", (4, 6), start=0, kind="image"),
+                Variable("depth", O, "float32", (4, 6), "m", start=0.0, kind="image"),
+                Variable("vector", O, "float64", (3,), start=0.0),
+                Variable("flags", O, "bool", (2,), start=False),
+                Variable("index", O, "int32", start=0),
+                Variable("pose_in", I, "float64", (7,), "m", start=IDENTITY, kind="pose"),
+                Variable("echo_pose", O, "float64", (7,), "m", start=IDENTITY, kind="pose"),
             ),
             10_000_000,
         )
@@ -195,13 +194,13 @@ class Signals(Component):
         k = t_ns // 10_000_000
         angle = 0.01 * k
         return {
-            "pose": [0.1 * k, -0.2, 0.4, 0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2)],
+            "pose": np.array([0.1 * k, -0.2, 0.4, 0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2)]),
             "image": (np.arange(24, dtype=np.uint16).reshape(4, 6) * 40 + k) % 1024,
             "depth": np.full((4, 6), 1.5 + k, dtype=np.float32),
-            "vector": [k, k * 0.5, -k],
-            "flags": [k % 2 == 0, True],
-            "index": k,
-            "echo_pose": inputs["pose_in"],
+            "vector": np.array([k, k * 0.5, -k], dtype=np.float64),
+            "flags": np.array([k % 2 == 0, True]),
+            "index": np.int32(k),
+            "echo_pose": np.array(inputs["pose_in"], dtype=np.float64),
         }
 
 
