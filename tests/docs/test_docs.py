@@ -30,6 +30,20 @@ RUN_ELSEWHERE = {
     ("docs/protocol.md", "import zenoh"): ("tests/hil/test_protocol_doc.py", "protocol.md"),
     # opt-in (-m slow): the first cargo build takes ~10 minutes
     ("docs/protocol.md", "cargo build"): ("tests/hil/test_rust_client.py", "rust_client"),
+    # the guide's controller, its check, its unit test, its run and its comparison
+    **{
+        ("docs/writing-a-component.md", contains): (
+            "tests/docs/test_writing_a_component.py",
+            "writing-a-component.md",
+        )
+        for contains in (
+            "class Centring",
+            "set_up(block",
+            "check-component",
+            "hector run",
+            "compare.py",
+        )
+    },
 }
 #: the CLI commands cheap enough to run here (a second or two each)
 CHEAP = re.compile(r"^(\.venv/bin/)?hector (validate|graph|schema)\b")
