@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -337,6 +336,4 @@ def _run(
             record.append(_copy(result))
     finally:
         component.terminate()
-    if not math.isfinite(sum(step_s)):
-        step_s = [0.0]
     return record, (setup_s, step_s)

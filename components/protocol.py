@@ -30,6 +30,10 @@ Port kinds (``Variable.kind``):
   last) in the world frame; on the bus a ``foxglove.PoseInFrame``.
 
 Parameters are plain JSON values (float, int, bool, str, or lists of them) given in the scenario.
+The host resolves and checks them once (:func:`host_parameters`: defaults, types, NaN/inf, the
+class's ``check_parameters``) before ``setup``, which receives only checked values; to set a
+component up by hand, use :func:`set_up`. :mod:`components.check` checks a class against this
+protocol (``hector check-component``).
 """
 
 from __future__ import annotations
