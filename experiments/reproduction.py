@@ -783,12 +783,13 @@ def cmd_posture(args) -> None:
     translation phase, over seeds (dynamics + walknet only, scripted straight walk)."""
 
     from components.dynamics.component import Dynamics
+    from components.protocol import set_up
     from components.world import World, yaw_from_pose
 
     yaws = []
     for seed in range(args.seed, args.seed + args.seeds):
         dynamics = Dynamics()
-        outputs = dynamics.setup({}, seed, 0, World())
+        outputs = set_up(dynamics, {}, seed, 0, World())
         yaws.append(math.degrees(yaw_from_pose(np.asarray(outputs["body_pose"]))))
         dynamics.terminate()
     spread = np.std(yaws)

@@ -33,6 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from components.protocol import set_up  # noqa: E402
 from components.vision.component import Vision  # noqa: E402
 from components.vision.true_nearness import TrueNearness  # noqa: E402
 from components.world import quaternion_matrix  # noqa: E402
@@ -67,7 +68,7 @@ def measure(out: Path, seed: int) -> dict[str, dict]:
     can_emd = dict(signals["/vision/can_measured"])
     phase = dict(signals["/vision/phase"])
     vision = Vision()
-    vision.setup({}, seed, 0)  # the defaults: lens, receptor grid, eq. 2-3 readings
+    set_up(vision, {}, seed, 0)  # the defaults: lens, receptor grid, eq. 2-3 readings
     controller = vision.controller  # eq. 2 exactly as the vision block computes it
     true = TrueNearness(vision.lens, vision.retina.config)
     ratios: dict[str, list[tuple[float, float]]] = {"true_nearness": [], "true_flow": []}
