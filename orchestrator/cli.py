@@ -388,7 +388,7 @@ def cmd_run(args) -> int:
             live.start()
         except RuntimeError as error:
             raise ProblemsError([Problem("--live-port", str(error), "pick a free port")]) from None
-        print(f"live view: {live.url} (Foxglove: Open connection, Foxglove WebSocket)", flush=True)
+        print(f"live view: {live.url} ({live.PROTOCOL_NOTE})", flush=True)
     try:
         summary = run_scenario(
             plan,

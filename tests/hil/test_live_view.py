@@ -7,14 +7,18 @@ import base64
 import contextlib
 import json
 import os
+import re
 import signal
+import socket
 import struct
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from google.protobuf import descriptor_pool, message_factory
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
 from components import bus
@@ -128,6 +132,167 @@ def test_a_viewer_that_never_reads_does_not_hold_the_run_back(write_scenario, tm
                 pass
         print(f"received {received} of 20000")
         assert 0 < received < 20000 // 2, received
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+
+
+BLOB = '''
+import numpy as np
+
+from components.protocol import Causality, Component, ComponentDescription, Variable
+
+
+class Blob(Component):
+    """A 256 x 256 uint8 image every 10 ms (64 KiB a sample): fills a socket in a moment."""
+
+    @classmethod
+    def describe(cls, parameters=None):
+        image = Variable("image", Causality.OUTPUT, "uint8", (256, 256), start=0, kind="image")
+        return ComponentDescription("blob", (image,), 10_000_000)
+
+    def step(self, t_ns, dt_ns, inputs):
+        return {"image": np.full((256, 256), t_ns // 10_000_000 % 256, dtype=np.uint8)}
+'''
+
+IMAGES = """
+base_step: 0.01
+stop_time: {stop_time}
+components:
+  b: {{class: "blob_component:Blob"}}
+"""
+
+
+def blob_run(tmp_path, stop_time, *flags) -> tuple[subprocess.Popen, int]:
+    """``hector run --live`` of the Blob component for ``stop_time`` [s] simulated, in its own
+    process group, on a free loopback port; (run, port)."""
+    (tmp_path / "blob_component.py").write_text(BLOB)
+    (tmp_path / "blob.yaml").write_text(IMAGES.format(stop_time=stop_time))
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(root)])}
+    port = bus.free_loopback_port()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", str(tmp_path / "blob.yaml"),
+         "--out", str(tmp_path / "out"), *flags, "--live", "--live-port", str(port), "--quiet"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, env=env, cwd=root,
+    )  # fmt: skip
+    return run, port
+
+
+def masked_text_frame(text: str) -> bytes:
+    """One client-to-server WebSocket text frame (masked, as RFC 6455 requires)."""
+    data, mask = text.encode(), os.urandom(4)
+    assert len(data) < 65536
+    head = b"\x81" + (bytes([0x80 | len(data)]) if len(data) < 126 else
+                      bytes([0x80 | 126]) + struct.pack(">H", len(data)))  # fmt: skip
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data))
+
+
+def stalled_viewer(run, port, topic) -> socket.socket:
+    """A raw TCP client with a 4 KiB receive buffer: it opens the WebSocket, subscribes to
+    ``topic`` and from then on reads nothing, so the server's socket to it fills."""
+    deadline = time.monotonic() + 60
+    while True:
+        client = socket.socket()
+        client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        client.settimeout(10)
+        try:
+            client.connect(("127.0.0.1", port))
+            break
+        except OSError:
+            client.close()
+            assert run.poll() is None, run.communicate()
+            assert time.monotonic() < deadline, "the live view did not come up"
+            time.sleep(0.05)
+    key = base64.b64encode(os.urandom(16)).decode()
+    client.sendall(
+        f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+        f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+        "Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n".encode()
+    )
+    received = b""
+    while f'"topic":"{topic}"'.encode() not in received:  # the advertise lists it
+        chunk = client.recv(65536)
+        assert chunk, received
+        received += chunk
+    assert received.startswith(b"HTTP/1.1 101"), received[:200]
+    before = received[: received.index(f'"topic":"{topic}"'.encode())]
+    channel = int(re.findall(rb'"id":(\d+)', before)[-1])
+    client.sendall(masked_text_frame(json.dumps(
+        {"op": "subscribe", "subscriptions": [{"id": 1, "channelId": channel}]})))  # fmt: skip
+    return client
+
+
+def test_a_viewer_that_stops_reading_does_not_keep_the_run_from_exiting(tmp_path):
+    """A client subscribes to a 64 KiB image channel and reads nothing more: the run (20 s
+    simulated, not paced) still ends with its outcome, its "wrote" line and exit code 0 (the
+    close cuts the connection instead of waiting on it), and stderr has at most one line
+    about that client."""
+    run, port = blob_run(tmp_path, 20.0, "--in-process")
+    client = None
+    try:
+        client = stalled_viewer(run, port, "/b/image")
+        stdout, stderr = run.communicate(timeout=60)  # hung for ever before (SDK stop())
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+        if client is not None:
+            client.close()
+    print(stdout, stderr)
+    assert run.returncode == 0, stderr
+    assert "time_limit: reached stop_time 20 s at t = 20.00 s" in stdout
+    assert f"wrote {tmp_path / 'out'}/recording.mcap" in stdout
+    assert "subprotocol foxglove.sdk.v1" in stdout.splitlines()[0]
+    assert len([line for line in stderr.splitlines() if "client" in line]) <= 1, stderr
+
+
+def test_a_stalled_viewer_reset_mid_run_costs_one_line(tmp_path):
+    """A client that stopped reading is reset (RST) while the run goes on: the SDK fails one
+    send per message it had queued for it (256 lines before); stderr has exactly one."""
+    run, port = blob_run(tmp_path, 3.0, "--in-process", "--realtime")
+    try:
+        client = stalled_viewer(run, port, "/b/image")
+        time.sleep(1.0)  # 100 images of 64 KiB: the sockets and the SDK's queue are full
+        client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        client.close()  # with linger 0: a reset
+        stdout, stderr = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    print(stderr)
+    assert run.returncode == 0, stderr
+    assert "time_limit" in stdout
+    lost = [line for line in stderr.splitlines() if "client" in line]
+    assert len(lost) == 1 and "live view: lost client 127.0.0.1:" in lost[0], stderr
+
+
+def test_a_client_offering_only_the_old_subprotocol_is_refused(write_scenario, tmp_path):
+    """What the start line and docs/live.md say: ``foxglove.websocket.v1`` alone gets HTTP 400,
+    ``foxglove.sdk.v1`` (also after the old name) is served."""
+    run, port = live_run(write_scenario(COUNTING), tmp_path / "out", "--realtime")
+    try:
+        answers = {}
+        for offered in (["foxglove.websocket.v1"], ["foxglove.websocket.v1", "foxglove.sdk.v1"]):
+            deadline = time.monotonic() + 60
+            while True:
+                try:
+                    with connect(f"ws://127.0.0.1:{port}", subprotocols=offered,
+                                 open_timeout=5) as socket_:  # fmt: skip
+                        answers[offered[-1]] = socket_.subprotocol
+                    break
+                except InvalidStatus as refused:
+                    answers[offered[-1]] = refused.response.status_code
+                    break
+                except OSError:
+                    assert run.poll() is None, run.communicate()
+                    assert time.monotonic() < deadline, "the live view did not come up"
+                    time.sleep(0.1)
+        assert answers == {"foxglove.websocket.v1": 400, "foxglove.sdk.v1": "foxglove.sdk.v1"}
+        run.communicate(timeout=60)
     finally:
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)
