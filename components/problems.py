@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass
 from decimal import Decimal
@@ -177,3 +178,26 @@ class Field:
 class SalvageWarning(UserWarning):
     """A recording without its end (a killed run, a full disk) was read up to its last
     complete chunk; the message says how much that is (``orchestrator.recording``)."""
+
+
+def writable_folder(folder, field: str = "--out"):
+    """``folder`` made (with its parents) if need be and checked writable; returned as a
+    Path. A file in its place, a folder that cannot be made or written: one
+    :class:`ProblemsError` naming ``field`` (``--out`` in the CLI, ``out`` in the API)."""
+    from pathlib import Path
+
+    path = Path(folder)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        reason = error.strerror or str(error)
+        if path.exists() and not path.is_dir():
+            reason = "it is a file, not a directory"
+        raise ProblemsError(
+            [Problem(field, f"cannot create the directory {folder}: {reason}", "name a directory")]
+        ) from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise ProblemsError(
+            [Problem(field, f"the directory {folder} is not writable", "name a writable directory")]
+        )
+    return path

@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import shutil
 import tempfile
 import weakref
@@ -35,7 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from components.problems import Problem, ProblemsError
+from components.problems import Problem, ProblemsError, writable_folder
 from orchestrator.faults import ComponentFault
 from orchestrator.scenario import Scenario
 
@@ -302,21 +301,7 @@ def _out_folder(out: str | Path | None, prefix: str) -> tuple[Path, bool]:
     ``out`` (created; a one-line problem if it cannot be, as the CLI's ``--out``)."""
     if out is None:
         return Path(tempfile.mkdtemp(prefix=prefix)), True
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        reason = error.strerror or str(error)
-        if path.exists() and not path.is_dir():
-            reason = "it is a file, not a directory"
-        raise ProblemsError(
-            [Problem("out", f"cannot create the directory {out}: {reason}", "name a directory")]
-        ) from None
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise ProblemsError(
-            [Problem("out", f"the directory {out} is not writable", "name a writable directory")]
-        )
-    return path, False
+    return writable_folder(out, "out"), False
 
 
 def run(

@@ -13,7 +13,7 @@ import signal
 import sys
 from pathlib import Path
 
-from components.problems import SEED_MAX, Problem, ProblemsError
+from components.problems import SEED_MAX, Problem, ProblemsError, writable_folder
 
 
 def _load(args) -> tuple:
@@ -69,20 +69,7 @@ def cmd_graph(args) -> int:
 def _check_out(out: str) -> None:
     """``--out`` must be (or become) a writable directory: a one-line problem, not a traceback
     after the run has started."""
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        reason = error.strerror or str(error)
-        if path.exists() and not path.is_dir():
-            reason = "it is a file, not a directory"
-        raise ProblemsError(
-            [Problem("--out", f"cannot create the directory {out}: {reason}", "name a directory")]
-        ) from None
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise ProblemsError(
-            [Problem("--out", f"the directory {out} is not writable", "name a writable directory")]
-        )
+    writable_folder(out, "--out")
 
 
 def _run_out(args, scenario) -> Path:

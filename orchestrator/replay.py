@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from components import wire
-from components.problems import Problem, ProblemsError
+from components.problems import Problem, ProblemsError, writable_folder
 from components.runner import ComponentHost, load_class
 from orchestrator.graph import check
 from orchestrator.history import History, setup_request, start_payloads, world_to_json
@@ -111,22 +110,7 @@ def _check_out_dir(out_dir: Path) -> None:
         raise ProblemsError(
             [Problem("--out", f"{out_dir} is a file", "give a folder (replay.mcap goes in it)")]
         )
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ProblemsError(
-            [
-                Problem(
-                    "--out",
-                    f"cannot create the folder {out_dir}: {error.strerror or error}",
-                    "give a writable folder",
-                )
-            ]
-        ) from None
-    if not os.access(out_dir, os.W_OK | os.X_OK):
-        raise ProblemsError(
-            [Problem("--out", f"the folder {out_dir} is not writable", "give a writable folder")]
-        )
+    writable_folder(out_dir, "--out")
 
 
 def replay(
