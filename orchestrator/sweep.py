@@ -558,10 +558,22 @@ def run_sweep(
     log(f"{len(jobs)} runs: {len(rows)} already complete, {len(todo)} to run")
     results = ResultsFile(out_dir / "results.csv", axes)
     results.start([rows[i] for i in sorted(rows)])
+    from orchestrator.sweep_gate import Gate
+
+    gate = Gate(out_dir)  # runs land in out_dir only while the sweep is there to record them
+    gate.open()
     try:
         if todo:
-            _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress)
+            _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress, gate)
     finally:
+        # from here on no run folder lands (a run still going on a worker cut off from a lost
+        # scheduler removes its own): the scan below is the final word
+        left_running = gate.close()
+        if left_running:
+            log(
+                f"{len(left_running)} runs still going on workers the sweep lost were "
+                "abandoned: they land nothing in the output folder"
+            )
         # a run that finished while the sweep was being stopped (Ctrl-C: its task could not
         # be cancelled in time) has its folder in place: its row is taken from there, so
         # results.csv and the folders agree
@@ -578,13 +590,18 @@ def run_sweep(
     return ordered
 
 
-def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -> None:
+def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress, gate) -> None:
+    import logging
+
     from distributed import Client, LocalCluster, as_completed
+    from distributed.client import FutureCancelledError
+
+    from orchestrator.sweep_gate import gated_sweep_task
 
     cluster = client = None
+    quiet: dict[str, int] = {}  # distributed's loggers silenced once the scheduler is lost
     try:
         if scheduler is None:
-            import logging
             import signal
 
             # the worker processes inherit an ignored SIGINT: a terminal's Ctrl-C (sent to the
@@ -607,11 +624,12 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -
             client = Client(scheduler, timeout=30)
         else:
             client = scheduler
+        address = getattr(client.scheduler, "address", "")
         futures = {}
         for index in todo:
             future = client.submit(
-                sweep_task,
-                jobs[index][2],
+                gated_sweep_task,
+                gate.staged(jobs[index][2]),
                 key=f"hector-run-{index}-{jobs[index][2]['key'][:16]}",
                 pure=False,
             )
@@ -627,6 +645,21 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -
                 except Exception as error:  # noqa: BLE001 - e.g. a worker that died (KilledWorker)
                     row = {"seed": job["seed"], "run_dir": job["run_dir"], "outcome": "error"}
                     row.update(key=job["key"], error=f"{type(error).__name__}: {error}")
+                    if (
+                        isinstance(error, FutureCancelledError)
+                        and error.reason == "scheduler-connection-lost"
+                    ):
+                        row["error"] = "the Dask scheduler was lost before the run finished"
+                        if not quiet:
+                            # the client's reconnection attempt ends in a traceback: this
+                            # line says it instead
+                            for name in ("distributed", "distributed.client"):
+                                quiet[name] = logging.getLogger(name).level
+                                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+                            log(
+                                f"error: lost the Dask scheduler {address}: "
+                                "the runs not finished are recorded as error"
+                            )
                 row = {**point, "trial": trial, **row}
                 rows[index] = row
                 results.append(row)
@@ -657,6 +690,8 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress) -
             client.close()
         if cluster is not None:
             cluster.close()
+        for name, level in quiet.items():
+            logging.getLogger(name).setLevel(level)
 
 
 def _progress_bar(total: int, initial: int, progress: bool):

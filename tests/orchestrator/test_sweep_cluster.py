@@ -1,0 +1,120 @@
+"""hector sweep on a real Dask cluster (``dask scheduler`` + ``dask worker`` processes on
+loopback) whose scheduler is lost mid-run: results.csv and the run folders agree at exit and
+after the runs left on the worker have ended."""
+
+import contextlib
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+COUNTING = """
+base_step: 0.01
+stop_time: 1.0
+components:
+  c: {component: counter}
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _reap(process: subprocess.Popen) -> None:
+    """End ``process``'s group (SIGTERM, then SIGKILL) and wait for it."""
+    if process.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+
+
+def _agreement(out: Path) -> tuple[dict, dict]:
+    """({stop_time: outcome} of results.csv, {stop_time: outcome} of the run folders in place,
+    read from their markers); run folders are ``stop_time=<v>/trial0``."""
+    with open(out / "results.csv") as stream:
+        table = {row["stop_time"]: row["outcome"] for row in csv.DictReader(stream)}
+    folders = {}
+    for marker in out.glob("stop_time=*/trial0/sweep_run.json"):
+        folders[marker.parent.parent.name.split("=", 1)[1]] = json.loads(marker.read_text())["row"][
+            "outcome"
+        ]
+    return table, folders
+
+
+@pytest.mark.parametrize("kill", [signal.SIGTERM, signal.SIGKILL])
+def test_a_lost_scheduler_leaves_results_and_folders_in_agreement(write_scenario, tmp_path, kill):
+    """One quick run finishes, two long ones (~10 s) are under way on the worker when the
+    scheduler is killed: the sweep exits 1 at once with one line about the scheduler (no
+    traceback); results.csv holds the quick run as finished and the two as errors, and no
+    folder of theirs is in place, neither at exit nor once the worker has finished them."""
+    from distributed import Client
+
+    path = write_scenario(COUNTING)
+    out = tmp_path / "sweep"
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    common = {"cwd": ROOT, "env": env, "start_new_session": True, "stdin": subprocess.DEVNULL}
+    processes = []
+    try:
+        scheduler = subprocess.Popen(
+            [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
+             "--port", str(port), "--dashboard-address", "127.0.0.1:0"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **common,
+        )  # fmt: skip
+        processes.append(scheduler)
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "dask", "worker", address, "--nthreads", "2",
+             "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0",
+             "--local-directory", str(tmp_path / "scratch")],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **common,
+        )  # fmt: skip
+        processes.append(worker)
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(1, timeout=60)
+        sweep = subprocess.Popen(
+            [sys.executable, "-m", "orchestrator.cli", "sweep", str(path), "--out", str(out),
+             "--vary", "stop_time=0.05,1000,1001", "--trials", "1", "--scheduler", address],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **common,
+        )  # fmt: skip
+        processes.append(sweep)
+        deadline = time.monotonic() + 120
+        results = out / "results.csv"
+        while not (results.is_file() and len(results.read_text().splitlines()) >= 2):
+            assert sweep.poll() is None, sweep.communicate()
+            assert time.monotonic() < deadline, "the quick run did not finish"
+            time.sleep(0.1)
+        time.sleep(1.0)  # the long runs are under way
+        assert list(out.rglob(".trial0.attempt-*")), "the long runs did not start"
+        os.killpg(scheduler.pid, kill)
+        stdout, stderr = sweep.communicate(timeout=120)
+        at_exit = _agreement(out)
+        worker.wait(timeout=120)  # it ends once the long runs are over (~10 s)
+        after = _agreement(out)
+    finally:
+        for process in reversed(processes):
+            _reap(process)
+    print(stdout, stderr)
+    table = {"0.05": "time_limit", "1000": "error", "1001": "error"}
+    assert at_exit == (table, {"0.05": "time_limit"}), at_exit
+    assert after == at_exit, after  # before: the long runs landed as time_limit meanwhile
+    assert sweep.returncode == 1, stderr
+    assert "Traceback" not in stdout + stderr, stderr
+    assert (stdout + stderr).count("lost the Dask scheduler") == 1, stdout
+    assert not (out / ".staging").exists()  # the abandoned runs removed their own folders
