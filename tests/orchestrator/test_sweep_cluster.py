@@ -118,3 +118,82 @@ def test_a_lost_scheduler_leaves_results_and_folders_in_agreement(write_scenario
     assert "Traceback" not in stdout + stderr, stderr
     assert (stdout + stderr).count("lost the Dask scheduler") == 1, stdout
     assert not (out / ".staging").exists()  # the abandoned runs removed their own folders
+
+
+def _listening(group: int) -> list[tuple[str, int]]:
+    """(address, port) of every listening TCP socket of the processes in process group
+    ``group`` (from /proc: each process's socket inodes, matched in /proc/net/tcp{,6})."""
+    inodes = set()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) != group:  # the 5th field of stat: the process group
+                continue
+            for fd in (entry / "fd").iterdir():
+                link = os.readlink(fd)
+                if link.startswith("socket:["):
+                    inodes.add(link[8:-1])
+        except OSError:
+            continue  # gone meanwhile
+    found = []
+    for table, width in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 16)):
+        for line in Path(table).read_text().splitlines()[1:]:
+            parts = line.split()
+            if parts[3] != "0A" or parts[9] not in inodes:  # 0A: LISTEN
+                continue
+            address, port = parts[1].split(":")
+            raw = bytes.fromhex(address)
+            if width == 4:
+                host = socket.inet_ntop(socket.AF_INET, raw[::-1])
+            else:  # four little-endian 32-bit words
+                words = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
+                host = socket.inet_ntop(socket.AF_INET6, words)
+            found.append((host, int(port, 16)))
+    return found
+
+
+def _recipe_lines() -> list[str]:
+    """The ``dask`` commands of docs/cluster.md's loopback block, continuation lines joined."""
+    text = (ROOT / "docs" / "cluster.md").read_text()
+    block = text.split("## On one machine, on loopback", 1)[1].split("```bash\n", 1)[1]
+    block = block.split("```", 1)[0].replace("\\\n", " ")
+    return [line.strip().rstrip("&").strip() for line in block.splitlines() if " dask " in
+            f" {line.replace('.venv/bin/', '')}"]  # fmt: skip
+
+
+def test_the_loopback_recipe_listens_on_loopback_only(tmp_path):
+    """docs/cluster.md's scheduler and worker lines (its ports replaced by free ones): every
+    listening socket of theirs (scheduler, dashboards, nannies, workers) is on 127.0.0.1."""
+    from distributed import Client
+
+    scheduler_line, worker_line = _recipe_lines()
+    port, dashboard = _free_port(), _free_port()
+    common = {"cwd": ROOT, "env": {**os.environ, "PYTHONPATH": str(ROOT)},
+              "start_new_session": True, "stdin": subprocess.DEVNULL,
+              "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}  # fmt: skip
+
+    def command(line: str) -> list[str]:
+        line = line.replace("8786", str(port)).replace("8787", str(dashboard))
+        line = line.replace("/tmp/dask-hector", str(tmp_path / "scratch"))
+        words = line.split()
+        assert words[0] == ".venv/bin/dask", line
+        return [sys.executable, "-m", "dask", *words[1:]]
+
+    processes = []
+    try:
+        processes.append(subprocess.Popen(command(scheduler_line), **common))
+        processes.append(subprocess.Popen(command(worker_line), **common))
+        with Client(f"tcp://127.0.0.1:{port}", timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+        listening = {process.pid: _listening(process.pid) for process in processes}
+    finally:
+        for process in reversed(processes):
+            _reap(process)
+    print(listening)
+    scheduler, workers = listening[processes[0].pid], listening[processes[1].pid]
+    assert {p for _, p in scheduler} >= {port, dashboard}, scheduler
+    # 2 nannies and 2 workers, each worker with its dashboard: 6 sockets at least
+    assert len(workers) >= 6, workers
+    assert {host for host, _ in scheduler + workers} == {"127.0.0.1"}, listening
