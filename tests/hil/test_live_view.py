@@ -297,3 +297,66 @@ def test_a_client_offering_only_the_old_subprotocol_is_refused(write_scenario, t
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)
             run.wait()
+
+
+CLOSE_SCRIPT = """
+import base64, json, os, signal, socket, sys, threading
+
+sys.path[:0] = [sys.argv[2], sys.argv[3]]
+from blob_component import Blob
+from test_live_view import masked_text_frame
+from orchestrator.live import LiveView
+
+live = LiveView({"b": Blob.describe()}, port=0)
+live.start()
+client = socket.socket()
+client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+client.connect(("127.0.0.1", live.port))
+key = base64.b64encode(os.urandom(16)).decode()
+client.sendall(f"GET / HTTP/1.1\\r\\nHost: h\\r\\nUpgrade: websocket\\r\\nConnection: Upgrade\\r\\n"
+               f"Sec-WebSocket-Key: {key}\\r\\nSec-WebSocket-Version: 13\\r\\n"
+               "Sec-WebSocket-Protocol: foxglove.sdk.v1\\r\\n\\r\\n".encode())
+received = b""
+while b"/b/image" not in received:
+    received += client.recv(65536)
+client.sendall(masked_text_frame(json.dumps(
+    {"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 1}]})))
+for k in range(400):  # 25 MiB for a client that reads nothing
+    live.publish("b", "image", bytes(65536) + k.to_bytes(4, "little"), k * 10_000_000)
+    threading.Event().wait(0.002)
+live._cut_connections = lambda: 0  # a connection the close cannot cut: stop() never returns
+if sys.argv[1] == "interrupt":
+    threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
+try:
+    live.close()
+    print("closed", flush=True)
+except KeyboardInterrupt:
+    print("interrupted in close", flush=True)
+"""
+
+
+def test_the_close_is_bounded_and_ctrl_c_ends_it(tmp_path):
+    """A live view whose stalled client cannot be cut (the SDK's stop() then never returns):
+    close() still returns, saying so, and the process exits; SIGINT during the close ends it
+    at once with KeyboardInterrupt (the old close sat in stop() through both)."""
+    (tmp_path / "blob_component.py").write_text(BLOB)
+    (tmp_path / "close.py").write_text(CLOSE_SCRIPT)
+    root = Path(__file__).resolve().parents[2]
+    outputs = {}
+    for mode in ("wait", "interrupt"):
+        process = subprocess.Popen(
+            [sys.executable, str(tmp_path / "close.py"), mode, str(tmp_path),
+             str(Path(__file__).parent)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            start_new_session=True, cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
+        )  # fmt: skip
+        try:
+            outputs[mode] = process.communicate(timeout=60)
+        finally:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+        assert process.returncode == 0, outputs[mode]
+    assert outputs["wait"][0] == "closed\n", outputs
+    assert "did not stop within 2 s" in outputs["wait"][1], outputs
+    assert outputs["interrupt"][0] == "interrupted in close\n", outputs
