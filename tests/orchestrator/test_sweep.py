@@ -209,15 +209,16 @@ def test_a_separate_scheduler_and_worker_give_the_local_rows(write_scenario, tmp
     env = {**os.environ, "PYTHONPATH": str(root)}
     common = {"cwd": root, "env": env, "start_new_session": True, "stdout": subprocess.DEVNULL,
               "stderr": subprocess.DEVNULL}  # fmt: skip
-    processes = []
+    processes = []  # every port on loopback (--no-dashboard still listens on 0.0.0.0:8787)
     try:
         processes.append(subprocess.Popen(
             [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
-             "--port", str(port), "--no-dashboard"], **common,
+             "--port", str(port), "--dashboard-address", "127.0.0.1:0"], **common,
         ))  # fmt: skip
         processes.append(subprocess.Popen(
             [sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
-             "--no-dashboard", "--local-directory", str(tmp_path / "scratch")], **common,
+             "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0",
+             "--local-directory", str(tmp_path / "scratch")], **common,
         ))  # fmt: skip
         with Client(address, timeout=60) as client:
             client.wait_for_workers(1, timeout=60)
