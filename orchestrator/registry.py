@@ -14,8 +14,9 @@ after which a scenario may say ``component: my_block``. The classes are not impo
 only the names and the ``module:Class`` text are read (an entry point's class is imported when
 a scenario uses it).
 
-Where the project runs from a checkout whose installed metadata predates its entry points
-(``pip install -e .`` not run again), the project's own are read from its ``pyproject.toml``.
+In a checkout the project's own types keep the order of its ``pyproject.toml`` (the installed
+metadata lists them by name), and where the installed metadata predates its entry points
+(``pip install -e .`` not run again) they are read from there.
 A name registered twice keeps the project's class, then the first distribution's in name order.
 """
 
@@ -71,8 +72,12 @@ def registrations() -> list[Registration]:
         distribution = entry.dist.name if entry.dist is not None else "?"
         target = own if _normal(distribution) == PROJECT else others
         target.append(Registration(entry.name, entry.value, distribution))
+    declared = _from_pyproject()
     if not own:  # stale metadata of a checkout
-        own = _from_pyproject()
+        own = declared
+    else:  # installed metadata lists them by name: a checkout keeps its pyproject.toml's order
+        order = {r.name: i for i, r in enumerate(declared)}
+        own.sort(key=lambda r: (order.get(r.name, len(order)), r.name))
     others.sort(key=lambda r: (_normal(r.distribution), r.name))
     found: dict[str, Registration] = {}
     for registration in own + others:
