@@ -135,6 +135,20 @@ class Block:
             component.terminate()
 
 
+def python_type(dtype: str) -> type:
+    """The Python type an FMI getter returns for a port of ``dtype``: float, bool or int."""
+    if dtype.startswith("float"):
+        return float
+    return bool if dtype == "bool" else int
+
+
+def variable_text(variable: Variable) -> str:
+    """A variable's FMI description with its unit and type, e.g. ``measured joint angle [rad]
+    (float64[18])``."""
+    unit = f" [{variable.unit}]" if variable.unit not in ("", "1") else ""
+    return f"{variable.description}{unit} ({variable.type_signature()})".strip()
+
+
 def add_unit_definitions(root, units) -> None:
     """Declare ``units`` (names, as the variables use them) in the modelDescription ``root``'s
     ``<UnitDefinitions>``, which the schemas place right after ``<CoSimulation>``. The units

@@ -25,7 +25,13 @@ from pythonfmu import (
     String,
 )
 
-from components.fmu.block import Block, add_unit_definitions, double_text
+from components.fmu.block import (
+    Block,
+    add_unit_definitions,
+    double_text,
+    python_type,
+    variable_text,
+)
 
 #: port dtype -> pythonfmu variable class (the FMI 2.0 type)
 TYPES = {
@@ -75,7 +81,7 @@ class ComponentSlave2(Fmi2Slave):
         for variable in self.block.variables:
             kind = TYPES[variable.dtype]
             causality = Fmi2Causality[variable.causality.value]
-            options = {"causality": causality, "description": _text(variable)}
+            options = {"causality": causality, "description": variable_text(variable)}
             if causality is Fmi2Causality.parameter:
                 options["variability"] = Fmi2Variability.fixed
             elif kind is not Real:
@@ -93,11 +99,7 @@ class ComponentSlave2(Fmi2Slave):
         values, name = self.block.values, variable.name
         if variable.dtype == "str":
             return (lambda: values[name]), (lambda v: values.__setitem__(name, str(v)))
-        python = (
-            float
-            if variable.dtype.startswith("float")
-            else (bool if variable.dtype == "bool" else int)
-        )
+        python = python_type(variable.dtype)
 
         def get():
             return python(values[name][index])
@@ -142,9 +144,3 @@ class ComponentSlave2(Fmi2Slave):
                 unknowns.append(unknowns.makeelement("Unknown", {"index": str(position)}))
             structure.append(unknowns)
         return root
-
-
-def _text(variable) -> str:
-    """A variable's description with its unit and dtype, e.g. ``measured joint angle [rad]``."""
-    unit = f" [{variable.unit}]" if variable.unit not in ("", "1") else ""
-    return f"{variable.description}{unit} ({variable.type_signature()})".strip()

@@ -29,7 +29,13 @@ from pythonfmu3 import (
     String,
 )
 
-from components.fmu.block import Block, add_unit_definitions, double_text
+from components.fmu.block import (
+    Block,
+    add_unit_definitions,
+    double_text,
+    python_type,
+    variable_text,
+)
 
 #: port dtype -> pythonfmu3 variable class (the FMI 3.0 type)
 TYPES = {
@@ -82,7 +88,7 @@ class ComponentSlave3(Fmi3Slave):
         for variable in self.block.variables:
             kind = TYPES[variable.dtype]
             causality = Fmi3Causality[variable.causality.value]
-            options = {"causality": causality, "description": _text(variable)}
+            options = {"causality": causality, "description": variable_text(variable)}
             if causality is Fmi3Causality.parameter:
                 options["variability"] = Fmi3Variability.fixed
             elif kind is not Float64:
@@ -100,11 +106,7 @@ class ComponentSlave3(Fmi3Slave):
         values, name = self.block.values, variable.name
         if variable.dtype == "str":
             return (lambda: values[name]), (lambda v: values.__setitem__(name, str(v)))
-        python = (
-            float
-            if variable.dtype.startswith("float")
-            else (bool if variable.dtype == "bool" else int)
-        )
+        python = python_type(variable.dtype)
         shape, dtype = variable.shape, variable.dtype
         if shape:
 
@@ -153,10 +155,3 @@ class ComponentSlave3(Fmi3Slave):
                 units.append(variable.unit)
         add_unit_definitions(root, units)
         return root
-
-
-def _text(variable) -> str:
-    """A variable's description with its unit and dtype, e.g. ``camera image (image
-    uint16[400x400])``."""
-    unit = f" [{variable.unit}]" if variable.unit not in ("", "1") else ""
-    return f"{variable.description}{unit} ({variable.type_signature()})".strip()
