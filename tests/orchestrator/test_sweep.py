@@ -1,12 +1,10 @@
 """Parameter sweeps: the grid, seeds per trial, parallel runs through the real CLI, results."""
 
-import contextlib
 import csv
 import math
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from components import bus
 from components.problems import ProblemsError
 from orchestrator.recording import read_metadata
 from orchestrator.sweep import Axis, grid, mean_path_lengths, run_sweep
@@ -180,30 +179,12 @@ def test_a_failing_run_is_a_row_and_the_others_finish(write_scenario, tmp_path):
     assert all(r["error"] for r in table if r["outcome"] == "fault")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _reap(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGTERM)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=10)
-
-
-def test_a_separate_scheduler_and_worker_give_the_local_rows(write_scenario, tmp_path):
+def test_a_separate_scheduler_and_worker_give_the_local_rows(write_scenario, tmp_path, reap):
     from distributed import Client
 
     path = write_scenario(COUNTING)
     local = run_sweep(path, GRID, tmp_path / "local", trials=1, workers=1, log=lambda line: None)
-    port = _free_port()
+    port = bus.free_loopback_port()
     address = f"tcp://127.0.0.1:{port}"
     root = Path(__file__).resolve().parents[2]
     env = {**os.environ, "PYTHONPATH": str(root)}
@@ -228,7 +209,7 @@ def test_a_separate_scheduler_and_worker_give_the_local_rows(write_scenario, tmp
             assert client.scheduler_info()["workers"]
     finally:
         for process in reversed(processes):
-            _reap(process)
+            reap(process)
     keys = ("c.initial", "c.noise", "trial", "seed", "outcome", "path_length_m", "simulated_time_s")
     assert [[r[k] for k in keys] for r in remote] == [[r[k] for k in keys] for r in local]
     assert [r["key"] for r in remote] == [r["key"] for r in local]
@@ -244,7 +225,6 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130(write_scenario, tmp_path):
     """One quick run finishes, the others are still running: SIGINT to the sweep's process
     group cancels them, keeps the finished row in results.csv, exits 130, leaves no run."""
     import os
-    import signal
     import subprocess
     import sys
     import time

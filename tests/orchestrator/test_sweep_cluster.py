@@ -2,7 +2,6 @@
 loopback) whose scheduler is lost mid-run: results.csv and the run folders agree at exit and
 after the runs left on the worker have ended."""
 
-import contextlib
 import csv
 import json
 import os
@@ -15,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from components import bus
+
 ROOT = Path(__file__).resolve().parents[2]
 
 COUNTING = """
@@ -23,25 +24,6 @@ stop_time: 1.0
 components:
   c: {component: counter}
 """
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def _reap(process: subprocess.Popen) -> None:
-    """End ``process``'s group (SIGTERM, then SIGKILL) and wait for it."""
-    if process.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGTERM)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=10)
 
 
 def _agreement(out: Path) -> tuple[dict, dict]:
@@ -58,7 +40,9 @@ def _agreement(out: Path) -> tuple[dict, dict]:
 
 
 @pytest.mark.parametrize("kill", [signal.SIGTERM, signal.SIGKILL])
-def test_a_lost_scheduler_leaves_results_and_folders_in_agreement(write_scenario, tmp_path, kill):
+def test_a_lost_scheduler_leaves_results_and_folders_in_agreement(
+    write_scenario, tmp_path, kill, reap
+):
     """One quick run finishes, two long ones (~10 s) are under way on the worker when the
     scheduler is killed: the sweep exits 1 at once with one line about the scheduler (no
     traceback); results.csv holds the quick run as finished and the two as errors, and no
@@ -67,7 +51,7 @@ def test_a_lost_scheduler_leaves_results_and_folders_in_agreement(write_scenario
 
     path = write_scenario(COUNTING)
     out = tmp_path / "sweep"
-    port = _free_port()
+    port = bus.free_loopback_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     common = {"cwd": ROOT, "env": env, "start_new_session": True, "stdin": subprocess.DEVNULL}
@@ -109,7 +93,7 @@ def test_a_lost_scheduler_leaves_results_and_folders_in_agreement(write_scenario
         after = _agreement(out)
     finally:
         for process in reversed(processes):
-            _reap(process)
+            reap(process)
     print(stdout, stderr)
     table = {"0.05": "time_limit", "1000": "error", "1001": "error"}
     assert at_exit == (table, {"0.05": "time_limit"}), at_exit
@@ -163,13 +147,13 @@ def _recipe_lines() -> list[str]:
             f" {line.replace('.venv/bin/', '')}"]  # fmt: skip
 
 
-def test_the_loopback_recipe_listens_on_loopback_only(tmp_path):
+def test_the_loopback_recipe_listens_on_loopback_only(tmp_path, reap):
     """docs/cluster.md's scheduler and worker lines (its ports replaced by free ones): every
     listening socket of theirs (scheduler, dashboards, nannies, workers) is on 127.0.0.1."""
     from distributed import Client
 
     scheduler_line, worker_line = _recipe_lines()
-    port, dashboard = _free_port(), _free_port()
+    port, dashboard = bus.free_loopback_port(), bus.free_loopback_port()
     common = {"cwd": ROOT, "env": {**os.environ, "PYTHONPATH": str(ROOT)},
               "start_new_session": True, "stdin": subprocess.DEVNULL,
               "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}  # fmt: skip
@@ -190,7 +174,7 @@ def test_the_loopback_recipe_listens_on_loopback_only(tmp_path):
         listening = {process.pid: _listening(process.pid) for process in processes}
     finally:
         for process in reversed(processes):
-            _reap(process)
+            reap(process)
     print(listening)
     scheduler, workers = listening[processes[0].pid], listening[processes[1].pid]
     assert {p for _, p in scheduler} >= {port, dashboard}, scheduler
