@@ -559,19 +559,6 @@ def cmd_component(args) -> int:
     _check_zenoh_config(args.zenoh_config)
     _check_listen(args.listen, args.zenoh_config)
     if args.free_running:
-        missing = _unreachable(args.connect, args.zenoh_config)
-        if missing:
-            raise ProblemsError(
-                [
-                    Problem(
-                        "--connect",
-                        f"{endpoint}: no Zenoh peer answered within {CONNECT_PROBE_S:g} s, and "
-                        "a free-running block has nothing else to talk to",
-                        "start the robot's side first, or check the endpoint",
-                    )
-                    for endpoint in missing
-                ]
-            )
         return _free_running(args, load_class(spec))
     if not args.run_id:
         raise ProblemsError(
@@ -684,6 +671,19 @@ def _free_running(args, component_class) -> int:
         world = None
     if problems:
         raise ProblemsError(problems)
+    missing = _unreachable(args.connect, args.zenoh_config)  # once the flags are right
+    if missing:
+        raise ProblemsError(
+            [
+                Problem(
+                    "--connect",
+                    f"{endpoint}: no Zenoh peer answered within {CONNECT_PROBE_S:g} s, and "
+                    "a free-running block has nothing else to talk to",
+                    "start the robot's side first, or check the endpoint",
+                )
+                for endpoint in missing
+            ]
+        )
     try:
         runner = FreeRunner(
             component_class,

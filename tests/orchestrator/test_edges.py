@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from components import bus
 from components.problems import ProblemsError
 from components.protocol import Causality, ComponentDescription, Variable, resolve_parameters
 from orchestrator.graph import check
@@ -158,3 +159,15 @@ def test_a_realtime_run_waiting_for_its_next_tick_ends_on_the_first_signal(tmp_p
     assert child.returncode == 130, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "interrupted" and summary["simulated_time_s"] <= 0.01
+
+
+def test_a_free_running_blocks_flags_are_checked_before_its_endpoint_is_probed(hector):
+    """A bad ROS 2 name is said at once, not hidden behind the 3 s probe of an endpoint where
+    nothing listens yet (the robot's side may start later)."""
+    nowhere = f"tcp/127.0.0.1:{bus.free_loopback_port()}"
+    done = hector(
+        "component", "vision", "--free-running", "--encoding", "ros2", "--camera-topic",
+        "/camera/image_raw", "--command-topic", "/cmd__vel", "--connect", nowhere,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert done.stderr.startswith("command topic: '/cmd__vel' is not a ROS 2 topic name")
