@@ -33,6 +33,7 @@ import json
 import math
 import os
 import queue
+import struct
 import threading
 import warnings
 from collections.abc import Iterator
@@ -66,8 +67,11 @@ def topic(component: str, variable: str) -> str:
 ZSTD_LEVEL = 1
 #: the levels a recording may use (zstd's standard levels; 20-22 need far more memory)
 ZSTD_LEVELS = range(1, 20)
-#: a chunk is closed at the first tick at which it holds this many message bytes
+#: a chunk is closed at the first tick at which it holds this many message bytes, or spans
+#: :data:`CHUNK_SPAN_NS` of simulated time (a run without images writes ~50 kB per simulated
+#: second: a killed one keeps all but its last 10 s, not nothing)
 CHUNK_BYTES = 4 * 1024 * 1024
+CHUNK_SPAN_NS = 10_000_000_000
 
 
 def zstd_level_problem(level) -> str | None:
@@ -148,6 +152,7 @@ class Recorder:
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=2**62)
         self._waiting: list[tuple[int, int, tuple]] = []  # (log time, sequence, message)
         self._chunk_bytes = 0
+        self._chunk_start_ns: int | None = None  # the log time of the chunk's first message
         self._complete_bytes = 0  # the file's size up to its last complete record, on disk
         self._writer.start(profile="", library="hector-cosim")
         self._schemas: dict[str, int] = {}
@@ -211,7 +216,8 @@ class Recorder:
 
     def _release(self, complete_ns: float) -> None:
         """Write the waiting messages stamped at or before ``complete_ns`` in log-time order,
-        then close the chunk if it has grown past :data:`CHUNK_BYTES` (writer thread)."""
+        then close the chunk if it has grown past :data:`CHUNK_BYTES` or
+        :data:`CHUNK_SPAN_NS` (writer thread)."""
         while self._waiting and self._waiting[0][0] <= complete_ns:
             channel, log_time, data, publish_time, sequence = heapq.heappop(self._waiting)[2]
             if not isinstance(data, bytes):  # a Sample encoded here, off the
@@ -220,9 +226,16 @@ class Recorder:
                 channel, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence
             )
             self._chunk_bytes += len(data)
-        if self._chunk_bytes >= CHUNK_BYTES:
+            if self._chunk_start_ns is None:
+                self._chunk_start_ns = log_time
+        long = (
+            self._chunk_start_ns is not None
+            and math.isfinite(complete_ns)  # (write(): no tick to close a chunk at)
+            and complete_ns - self._chunk_start_ns >= CHUNK_SPAN_NS
+        )
+        if self._chunk_bytes >= CHUNK_BYTES or long:
             self._writer.flush()  # closes the chunk: complete through ``complete_ns``
-            self._chunk_bytes = 0
+            self._chunk_bytes, self._chunk_start_ns = 0, None
             self._complete_bytes = self._stream.tell()  # on disk (flush() flushed the stream)
 
     def _cut_to_complete(self) -> None:
@@ -404,7 +417,7 @@ def salvage(path: str | Path) -> Salvage:
                     read_bytes = stream.tell()
                 else:
                     read_bytes = max(read_bytes, stream.tell())
-        except (McapError, EOFError, ValueError, KeyError, zstandard.ZstdError):
+        except (McapError, EOFError, ValueError, KeyError, struct.error, zstandard.ZstdError):
             pass  # the file ends inside a record (or a chunk is damaged): stop before it
     return Salvage(path, messages, metadata, channels, read_bytes, size)
 

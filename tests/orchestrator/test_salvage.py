@@ -181,3 +181,35 @@ def test_replay_names_what_is_wrong_with_its_input_and_its_out(killed, tmp_path)
         errors = [line for line in done.stderr.splitlines() if not line.startswith("warning:")]
         assert done.returncode == 2 and len(errors) == 1, (name, done.stderr)
         assert says in errors[0] and "Traceback" not in done.stderr, (name, done.stderr)
+
+
+def test_small_samples_close_a_chunk_every_10_simulated_seconds(tmp_path):
+    """A run without images fills 4 MB in minutes: its chunks also close once they span 10 s of
+    simulated time (at a tick), so a killed run keeps all but its last seconds."""
+    from components.protocol import Causality, ComponentDescription, Variable
+    from components.samples import Sample
+    from orchestrator.recording import CHUNK_SPAN_NS, Recorder
+
+    value = Variable("x", Causality.OUTPUT)
+    recorder = Recorder(tmp_path / "r.mcap", {"c": ComponentDescription("c", (value,), 10**7)})
+    for tick in range(2501):  # 25 s of 10 ms ticks, one small sample each, stamped a tick on
+        t_ns = tick * 10**7
+        sample = Sample(value, t_ns + 10**7, array=np.array(float(tick)))
+        recorder.write_many([("c", "x", sample, t_ns + 10**7, t_ns)], t_ns)
+    recorder.close()
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "r.mcap", "rb") as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    spans = [(c.message_start_time, c.message_end_time) for c in chunks]
+    assert len(spans) == 3, spans
+    for start, end in spans[:-1]:  # closed at the first tick 10 s after their first sample
+        assert end - start == CHUNK_SPAN_NS
+    inside_the_last = chunks[-1].chunk_start_offset + chunks[-1].chunk_length // 2
+    cut = _cut(tmp_path / "r.mcap", tmp_path / "cut.mcap", inside_the_last)
+    assert salvage(cut).through_ns == spans[1][1]  # the two complete chunks: up to 20.02 s
+    # cut inside the summary section (a record's length field cut short): every message read
+    size = (tmp_path / "r.mcap").stat().st_size
+    assert (
+        len(salvage(_cut(tmp_path / "r.mcap", tmp_path / "end.mcap", size - 100)).messages) == 2501
+    )
