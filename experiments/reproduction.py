@@ -194,8 +194,14 @@ def run_row(scenario: Path, run_dir: Path, seed: int, overrides: list[str]) -> d
     one line; a run that could not start is outcome ``error``)."""
     row: dict = {"seed": seed, "run_dir": str(run_dir)}
     try:
-        result = hector.run(
-            scenario, seed=seed, set=overrides, out=run_dir, record_images=False, isolate=True
+        result = hector.run(  # a run the study does again replaces its folder
+            scenario,
+            seed=seed,
+            set=overrides,
+            out=run_dir,
+            record_images=False,
+            isolate=True,
+            force=True,
         )
     except hector.ComponentFault as fault:
         result = getattr(fault, "result", None)

@@ -304,6 +304,16 @@ def _out_folder(out: str | Path | None, prefix: str) -> tuple[Path, bool]:
     return writable_folder(out, "out"), False
 
 
+def _run_folder(out: str | Path | None, force: bool) -> tuple[Path, bool]:
+    """A run's folder (:func:`_out_folder`); one that holds another run is refused unless
+    ``force`` clears that run's files first, as ``hector run --out ... --force``."""
+    if out is None:
+        return _out_folder(None, "hector-run-")
+    from orchestrator.runs import claim_run_folder
+
+    return claim_run_folder(Path(out), force, "out", "force=True"), False
+
+
 def run(
     scenario: str | Path,
     *,
@@ -314,6 +324,7 @@ def run(
     record_images: bool = True,
     isolate: bool = False,
     progress=None,
+    force: bool = False,
 ) -> RunResult:
     """Run a scenario file, as ``hector run``; return its :class:`RunResult`.
 
@@ -326,6 +337,8 @@ def run(
     maps out of the recording (``record.images=false``, as studies run). ``isolate``: run in a
     fresh child process (its models, GL context and memory go with it; what a study of many
     runs uses); the result is the same. ``progress(t_ns, stop_ns)`` is called as the run goes.
+    An ``out`` that holds another run is refused unless ``force`` (its run's files removed
+    first), as ``hector run --out DIR --force``.
 
     Invalid input is a :class:`ProblemsError` (the CLI's lines) before anything is written; a
     component fault is a :class:`~orchestrator.faults.ComponentFault` whose ``result`` holds
@@ -337,7 +350,7 @@ def run(
         )
     overrides = overrides_list(set) + ([] if record_images else ["record.images=false"])
     plan = _plan(scenario, overrides, seed)  # every problem before a folder is made
-    folder, owned = _out_folder(out, "hector-run-")
+    folder, owned = _run_folder(out, force)
     try:
         if isolate:
             _run_in_child(str(scenario), overrides, seed, execution, folder)

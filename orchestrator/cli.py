@@ -75,7 +75,7 @@ def _check_out(out: str) -> None:
 def _run_out(args, scenario) -> Path:
     """The run's folder: ``--out`` (refused if it holds another run's files, unless ``--force``
     clears them), else a new numbered folder ``runs/<scenario>/NNN`` (printed)."""
-    from orchestrator.runs import clear_run_files, new_run_folder, run_files_in
+    from orchestrator.runs import claim_run_folder, new_run_folder
 
     if args.out is None:
         if args.force:
@@ -97,27 +97,7 @@ def _run_out(args, scenario) -> Path:
             ) from None
         print(f"run folder: {out}", flush=True)
         return out
-    found = run_files_in(Path(args.out))
-    if found and not args.force:
-        raise ProblemsError(
-            [
-                Problem(
-                    "--out",
-                    f"{args.out} holds another run ({', '.join(found)})",
-                    "give a new folder, leave out --out for a new numbered one, or add --force "
-                    "to clear that run first",
-                )
-            ]
-        )
-    _check_out(args.out)
-    if found:
-        try:
-            clear_run_files(Path(args.out))
-        except OSError as error:
-            raise ProblemsError(
-                [Problem("--force", f"cannot clear {args.out}: {error.strerror or error}")]
-            ) from None
-    return Path(args.out)
+    return claim_run_folder(Path(args.out), args.force)
 
 
 def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> None:

@@ -34,6 +34,36 @@ def clear_run_files(folder: Path) -> None:
             path.unlink()
 
 
+def claim_run_folder(
+    folder: Path, force: bool, field: str = "--out", force_name: str = "--force"
+) -> Path:
+    """``folder`` made ready for a run: created and writable, and refused (one
+    :class:`ProblemsError` naming ``field``) if it holds another run's files
+    (:data:`RUN_FILES`) unless ``force``, which removes those files (nothing else) first.
+    ``force_name`` is how the caller spells ``force`` (``--force``, ``force=True``)."""
+    from components.problems import Problem, ProblemsError, writable_folder
+
+    found = run_files_in(folder)
+    if found and not force:
+        raise ProblemsError(
+            [
+                Problem(
+                    field,
+                    f"{folder} holds another run ({', '.join(found)})",
+                    f"give a new folder, or {force_name} to clear that run first",
+                )
+            ]
+        )
+    path = writable_folder(folder, field)
+    try:
+        clear_run_files(path)
+    except OSError as error:
+        raise ProblemsError(
+            [Problem(force_name, f"cannot clear {folder}: {error.strerror or error}")]
+        ) from None
+    return path
+
+
 def new_run_folder(parent: Path) -> Path:
     """Create and return the next numbered run folder ``parent/001``, ``002``, ... (one past
     the highest number there; created atomically, so two runs started at once never share

@@ -221,3 +221,17 @@ def test_a_bus_run_gives_the_in_process_result(write_scenario):
             k: v for k, v in here.summary.items() if k not in skip
         }
         assert np.array_equal(bus.signals("c.count").values, here.signals("c.count").values)
+
+
+def test_an_out_that_holds_another_run_is_refused_unless_forced(write_scenario, tmp_path):
+    path = write_scenario(COUNTING)
+    out = tmp_path / "run"
+    hector.run(path, out=out).close()
+    first = (out / "summary.json").read_text()
+    with pytest.raises(hector.ProblemsError) as caught:
+        hector.run(path, out=out, seed=4)
+    (problem,) = caught.value.problems
+    assert problem.line().startswith(f"out: {out} holds another run (recording.mcap, summary")
+    assert "force=True" in problem.line() and (out / "summary.json").read_text() == first
+    with hector.run(path, out=out, seed=4, force=True) as again:
+        assert again.summary["seed"] == 4 and again.folder == out
