@@ -768,7 +768,7 @@ def cmd_recover(args) -> int:
     through = found.through_ns
     until = "" if through is None else f" (every one up to t = {through / 1e9:.3f} s)"
     print(
-        f"wrote {out}: {len(found.messages)} messages{until}, {found.read_bytes} of "
+        f"wrote {out}: {found.message_count} messages{until}, {found.read_bytes} of "
         f"{found.size_bytes} bytes of {recording} read"
     )
     return 0

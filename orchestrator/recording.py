@@ -321,30 +321,26 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 class Salvage:
     """What a recording cut short still holds: its records up to the last complete chunk.
 
-    ``messages`` (topic, schema name, log time [ns], payload, publish time [ns], sequence) in
-    file order, which is log-time order for this project's recordings; ``metadata`` by name;
-    ``channels`` (topic, message encoding, schema name, schema encoding, schema data, channel
-    metadata) by channel id; ``read_bytes`` of ``size_bytes`` are those records."""
+    ``message_count`` messages, the last stamped ``through_ns`` [ns] (None if none); of them,
+    ``messages`` keeps those of the topics asked for (topic, schema name, log time [ns],
+    payload, publish time [ns], sequence) in file order, which is log-time order for this
+    project's recordings; ``metadata`` by name; ``read_bytes`` of ``size_bytes`` are those
+    records."""
 
     path: Path
     messages: list[tuple[str, str, int, bytes, int, int]]
+    message_count: int
+    through_ns: int | None
     metadata: dict[str, dict[str, str]]
-    channels: dict[int, tuple[str, str, str, str, bytes, dict[str, str]]]
     read_bytes: int
     size_bytes: int
 
-    @property
-    def through_ns(self) -> int | None:
-        """The log time [ns] of the last message read (None if none was)."""
-        return max((m[2] for m in self.messages), default=None)
-
     def describe(self) -> str:
         """One line: what was read of the file, and how to make it complete."""
-        through = self.through_ns
         read = (
             "no complete chunk"
-            if through is None
-            else f"{len(self.messages)} messages, every one up to t = {through / 1e9:.3f} s"
+            if self.through_ns is None
+            else f"{self.message_count} messages, every one up to t = {self.through_ns / 1e9:.3f} s"
         )
         return (
             f"{self.path} has no end (its run was killed, or its disk filled): read {read} "
@@ -365,67 +361,73 @@ def is_finished(path: str | Path) -> bool:
         return stream.read() == MCAP_MAGIC
 
 
-def salvage(path: str | Path) -> Salvage:
-    """Read an MCAP file record by record up to the end of its last complete record (the
-    complete chunks of a recording cut short; the whole of a finished one). ValueError if it
-    is not an MCAP file at all."""
+def _complete_records(stream: BinaryIO, read_bytes: list[int]) -> Iterator:
+    """The MCAP records of ``stream`` (from its start) up to the end of its last complete one,
+    chunks opened into their records; ``read_bytes[0]`` is kept at the end of the last
+    complete record read (a chunk's messages end where the chunk ends). ValueError if it is
+    not an MCAP file at all."""
     from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.records import Message
     from mcap.stream_reader import StreamReader
 
+    if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+        raise ValueError(f"{stream.name}: not an MCAP file (it does not start with MCAP's magic)")
+    stream.seek(0)
+    try:
+        for record in StreamReader(stream, validate_crcs=True).records:
+            if isinstance(record, Message):
+                read_bytes[0] = max(read_bytes[0], stream.tell())
+            else:
+                read_bytes[0] = stream.tell()
+            yield record
+    except (McapError, EOFError, ValueError, KeyError, struct.error, zstandard.ZstdError):
+        return  # the file ends inside a record (or a chunk is damaged): stop before it
+
+
+def _schema_fields(schemas: dict, channel) -> tuple[str, str, bytes]:
+    """(name, encoding, data) of a channel's schema among those read so far."""
+    schema = schemas.get(channel.schema_id)
+    return (schema.name, schema.encoding, schema.data) if schema else ("", "", b"")
+
+
+def salvage(path: str | Path, topics: list[str] | None = None) -> Salvage:
+    """Read an MCAP file record by record up to the end of its last complete record (the
+    complete chunks of a recording cut short; the whole of a finished one), keeping the
+    messages of ``topics`` (None: all; ``[]``: none, only their count and last stamp).
+    ValueError if it is not an MCAP file at all."""
+    from mcap.records import Channel, Message, Metadata, Schema
+
     path = Path(path)
-    size = path.stat().st_size
+    wanted = None if topics is None else set(topics)
     schemas: dict[int, Schema] = {}
-    channels: dict[int, tuple[str, str, str, str, bytes, dict[str, str]]] = {}
+    channels: dict[int, tuple[str, str]] = {}  # id -> (topic, schema name)
     messages: list[tuple[str, str, int, bytes, int, int]] = []
     metadata: dict[str, dict[str, str]] = {}
-    read_bytes = 0
+    count, through, read_bytes = 0, None, [0]
     with open(path, "rb") as stream:
-        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise ValueError(f"{path}: not an MCAP file (it does not start with MCAP's magic)")
-        stream.seek(0)
-        records = StreamReader(stream, validate_crcs=True).records
-        try:
-            for record in records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    schema = schemas.get(record.schema_id)
-                    channels[record.id] = (
-                        record.topic,
-                        record.message_encoding,
-                        schema.name if schema else "",
-                        schema.encoding if schema else "",
-                        schema.data if schema else b"",
-                        dict(record.metadata),
-                    )
-                elif isinstance(record, Message):
-                    channel = channels[record.channel_id]
+        for record in _complete_records(stream, read_bytes):
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = (record.topic, _schema_fields(schemas, record)[0])
+            elif isinstance(record, Message) and record.channel_id in channels:
+                count += 1
+                through = record.log_time if through is None else max(through, record.log_time)
+                name, schema = channels[record.channel_id]
+                if wanted is None or name in wanted:
                     messages.append(
-                        (
-                            channel[0],
-                            channel[2],
-                            record.log_time,
-                            bytes(record.data),
-                            record.publish_time,
-                            record.sequence,
-                        )
-                    )
-                elif isinstance(record, Metadata):
-                    metadata[record.name] = dict(record.metadata)
-                if not isinstance(record, Message):  # a chunk's messages end at its end
-                    read_bytes = stream.tell()
-                else:
-                    read_bytes = max(read_bytes, stream.tell())
-        except (McapError, EOFError, ValueError, KeyError, struct.error, zstandard.ZstdError):
-            pass  # the file ends inside a record (or a chunk is damaged): stop before it
-    return Salvage(path, messages, metadata, channels, read_bytes, size)
+                        (name, schema, record.log_time, bytes(record.data),
+                         record.publish_time, record.sequence)
+                    )  # fmt: skip
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+    return Salvage(path, messages, count, through, metadata, read_bytes[0], path.stat().st_size)
 
 
-def _salvaged(path: str | Path, stacklevel: int = 3) -> Salvage:
+def _salvaged(path: str | Path, topics: list[str] | None, stacklevel: int = 3) -> Salvage:
     """:func:`salvage` of a file that :func:`is_finished` says has no end, with its one-line
     :class:`SalvageWarning`."""
-    found = salvage(path)
+    found = salvage(path, topics)
     warnings.warn(found.describe(), SalvageWarning, stacklevel=stacklevel)
     return found
 
@@ -436,8 +438,7 @@ def read_messages(
     """Yield (topic, schema name, log_time [ns], payload bytes) in log-time order. A file
     without its end is read up to its last complete chunk (:class:`SalvageWarning`)."""
     if not is_finished(path):
-        wanted = None if topics is None else set(topics)
-        found = [m for m in _salvaged(path).messages if wanted is None or m[0] in wanted]
+        found = _salvaged(path, topics).messages
         found.sort(key=lambda m: m[2])  # stable: ties in file order, as the indexed reader
         for name, schema, log_time, data, _, _ in found:
             yield name, schema, log_time, data
@@ -451,56 +452,65 @@ def read_messages(
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     """The metadata records by name; of a file without its end, those before its cut."""
     if not is_finished(path):
-        return _salvaged(path).metadata
+        return _salvaged(path, []).metadata
     with open(path, "rb") as stream:
         reader = make_reader(stream)
         return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
 
 
 def recover(path: str | Path, out: str | Path) -> Salvage:
-    """Write what a recording cut short still holds (:func:`salvage`) as a complete MCAP file
-    ``out``: the same channels, schemas, metadata and messages (log time, publish time,
-    sequence, bytes) in log-time order, plus a metadata record ``recovered`` saying from what.
-    Returns what was read."""
-    found = salvage(path)
-    out = Path(out)
-    with open(out, "wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD, chunk_size=CHUNK_BYTES)
+    """Write what a recording cut short still holds as a complete MCAP file ``out``: the same
+    channels, schemas, metadata and messages (log time, publish time, sequence, bytes), in
+    the file's order (log-time order for this project's recordings), chunk by chunk as they
+    are read, plus a metadata record ``recovered`` saying from what. Returns what was read
+    (its messages not kept)."""
+    from mcap.records import Channel, Message, Metadata, Schema
+
+    path, out = Path(path), Path(out)
+    schemas: dict[int, Schema] = {}
+    schema_ids: dict[tuple[str, str, bytes], int] = {}
+    channel_ids: dict[int, int] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    count, through, read_bytes = 0, None, [0]
+    with open(path, "rb") as stream, open(out, "wb") as target:
+        writer = Writer(target, compression=CompressionType.ZSTD, chunk_size=CHUNK_BYTES)
         writer.start(profile="", library="hector-cosim")
-        schema_ids: dict[tuple[str, str, bytes], int] = {}
-        channel_ids: dict[str, int] = {}
-        for _, (name, encoding, schema, schema_encoding, data, meta) in sorted(
-            found.channels.items()
-        ):
-            key = (schema, schema_encoding, data)
-            if key not in schema_ids:
-                schema_ids[key] = writer.register_schema(schema, schema_encoding, data)
-            channel_ids[name] = writer.register_channel(name, encoding, schema_ids[key], meta)
-        for name, data in found.metadata.items():
-            writer.add_metadata(name, data)
-        through = found.through_ns
+        for record in _complete_records(stream, read_bytes):
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                key = _schema_fields(schemas, record)
+                if key not in schema_ids:
+                    schema_ids[key] = writer.register_schema(*key)
+                channel_ids[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, schema_ids[key], dict(record.metadata)
+                )
+            elif isinstance(record, Message) and record.channel_id in channel_ids:
+                count += 1
+                through = record.log_time if through is None else max(through, record.log_time)
+                writer.add_message(
+                    channel_ids[record.channel_id],
+                    log_time=record.log_time,
+                    data=bytes(record.data),
+                    publish_time=record.publish_time,
+                    sequence=record.sequence,
+                )
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+                writer.add_metadata(record.name, metadata[record.name])
+        size = path.stat().st_size
         writer.add_metadata(
             "recovered",
             {
-                "from": str(Path(path).name),
-                "messages": str(len(found.messages)),
+                "from": path.name,
+                "messages": str(count),
                 "through_ns": "" if through is None else str(through),
-                "read_bytes": str(found.read_bytes),
-                "size_bytes": str(found.size_bytes),
+                "read_bytes": str(read_bytes[0]),
+                "size_bytes": str(size),
             },
         )
-        for name, _, log_time, data, publish_time, sequence in sorted(
-            found.messages, key=lambda m: m[2]
-        ):
-            writer.add_message(
-                channel_ids[name],
-                log_time=log_time,
-                data=data,
-                publish_time=publish_time,
-                sequence=sequence,
-            )
         writer.finish()
-    return found
+    return Salvage(path, [], count, through, metadata, read_bytes[0], size)
 
 
 def descriptions_from_recording(path: str | Path) -> dict[str, ComponentDescription]:
