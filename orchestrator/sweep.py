@@ -218,9 +218,9 @@ def check_sweep(
     (:func:`orchestrator.scenario.load_scenario` and :func:`orchestrator.graph.check`); a
     problem that every value of an axis has (an unknown key) is one line for the axis, one
     that some values have names them. Also: no key varied twice or also given with ``--set``,
-    no two grid points that would write the same folder, at least one run. Combinations of
-    values of different axes are not checked together (a pair that is only wrong together is
-    an ``error`` row)."""
+    no two grid points that would write the same folder, at least one run and at most
+    :data:`MAX_SWEEP_RUNS` (checked first). Combinations of values of different axes are not
+    checked together (a pair that is only wrong together is an ``error`` row)."""
     from orchestrator.graph import check
     from orchestrator.scenario import load_scenario
 
@@ -231,6 +231,9 @@ def check_sweep(
             return error.problems
         return []
 
+    size = sweep_size_problem(axes, trials)
+    if size is not None:  # before checking each value (8-9 ms each) or building a point
+        raise ProblemsError([size])
     base = list(overrides or [])
     problems = problems_of(base)
     if problems:  # every run has them: report them as `hector validate` does
@@ -284,10 +287,7 @@ def _value_problems(axis: Axis, found: list[list[Problem]]) -> list[Problem]:
 
 def _grid_problems(axes: list[Axis], trials: int) -> list[Problem]:
     """One value written two ways (``1,1.0``); grid points that would share a folder (a value
-    given twice); a sweep without runs or of too many."""
-    size = sweep_size_problem(axes, trials)
-    if size is not None:
-        return [size]
+    given twice); a sweep without runs (its size is checked first, by :func:`check_sweep`)."""
     problems = []
     for axis in axes:
         seen: dict[tuple, object] = {}
@@ -524,11 +524,10 @@ def run_sweep(
     ``results.csv`` and the interrupt propagates.
     """
     scenario = Path(scenario).resolve()
-    size = sweep_size_problem(axes, trials)
-    if size is not None:
-        raise ProblemsError([size])
     if check:
         check_sweep(scenario, axes, overrides, seed, trials)
+    elif (size := sweep_size_problem(axes, trials)) is not None:  # never build a runaway grid
+        raise ProblemsError([size])
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
