@@ -458,32 +458,44 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
         return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
 
 
-def recover(path: str | Path, out: str | Path) -> Salvage:
-    """Write what a recording cut short still holds as a complete MCAP file ``out``: the same
-    channels, schemas, metadata and messages (log time, publish time, sequence, bytes), in
-    the file's order (log-time order for this project's recordings), chunk by chunk as they
-    are read, plus a metadata record ``recovered`` saying from what. Returns what was read
-    (its messages not kept)."""
-    from mcap.records import Channel, Message, Metadata, Schema
+def copy_mcap(
+    source: Path,
+    target: BinaryIO,
+    compression: CompressionType = CompressionType.ZSTD,
+    channel_metadata=None,
+    metadata=None,
+) -> tuple[Writer, Salvage]:
+    """Copy the MCAP file ``source`` up to the end of its last complete record (all of it if
+    it is finished) to ``target``, record by record as they are read: header, schemas,
+    channels, messages (log time, publish time, sequence, bytes) in the file's order, and
+    metadata, chunked anew with ``compression``. ``channel_metadata(topic)`` gives entries to
+    add to a channel's metadata; ``metadata(name, data)`` what to write for a metadata record
+    (None: leave it out). Returns the writer, not finished (the caller may add records, then
+    calls its ``finish()``), and what was read (its messages not kept)."""
+    from mcap.records import Channel, Header, Message, Metadata, Schema
 
-    path, out = Path(path), Path(out)
     schemas: dict[int, Schema] = {}
     schema_ids: dict[tuple[str, str, bytes], int] = {}
     channel_ids: dict[int, int] = {}
-    metadata: dict[str, dict[str, str]] = {}
+    found: dict[str, dict[str, str]] = {}
     count, through, read_bytes = 0, None, [0]
-    with open(path, "rb") as stream, open(out, "wb") as target:
-        writer = Writer(target, compression=CompressionType.ZSTD, chunk_size=CHUNK_BYTES)
-        writer.start(profile="", library="hector-cosim")
+    writer = Writer(target, compression=compression, chunk_size=CHUNK_BYTES)
+    with open(source, "rb") as stream:
         for record in _complete_records(stream, read_bytes):
-            if isinstance(record, Schema):
+            if isinstance(record, Header):
+                writer.start(profile=record.profile, library=record.library)
+            elif isinstance(record, Schema):
                 schemas[record.id] = record
-            elif isinstance(record, Channel):
-                key = _schema_fields(schemas, record)
+            elif isinstance(record, Channel) and record.id not in channel_ids:  # (the summary
+                key = _schema_fields(schemas, record)  # repeats a finished file's channels)
                 if key not in schema_ids:
                     schema_ids[key] = writer.register_schema(*key)
+                extra = channel_metadata(record.topic) if channel_metadata else {}
                 channel_ids[record.id] = writer.register_channel(
-                    record.topic, record.message_encoding, schema_ids[key], dict(record.metadata)
+                    record.topic,
+                    record.message_encoding,
+                    schema_ids[key],
+                    {**record.metadata, **extra},
                 )
             elif isinstance(record, Message) and record.channel_id in channel_ids:
                 count += 1
@@ -496,21 +508,34 @@ def recover(path: str | Path, out: str | Path) -> Salvage:
                     sequence=record.sequence,
                 )
             elif isinstance(record, Metadata):
-                metadata[record.name] = dict(record.metadata)
-                writer.add_metadata(record.name, metadata[record.name])
-        size = path.stat().st_size
+                found[record.name] = dict(record.metadata)
+                data = metadata(record.name, found[record.name]) if metadata else found[record.name]
+                if data is not None:
+                    writer.add_metadata(record.name, data)
+    size = Path(source).stat().st_size
+    return writer, Salvage(Path(source), [], count, through, found, read_bytes[0], size)
+
+
+def recover(path: str | Path, out: str | Path) -> Salvage:
+    """Write what a recording cut short still holds as a complete MCAP file ``out``
+    (:func:`copy_mcap`: the same channels, schemas, metadata and messages in the file's order,
+    which is log-time order for this project's recordings, chunk by chunk as they are read),
+    plus a metadata record ``recovered`` saying from what. Returns what was read."""
+    path = Path(path)
+    with open(out, "wb") as target:
+        writer, found = copy_mcap(path, target)
         writer.add_metadata(
             "recovered",
             {
                 "from": path.name,
-                "messages": str(count),
-                "through_ns": "" if through is None else str(through),
-                "read_bytes": str(read_bytes[0]),
-                "size_bytes": str(size),
+                "messages": str(found.message_count),
+                "through_ns": "" if found.through_ns is None else str(found.through_ns),
+                "read_bytes": str(found.read_bytes),
+                "size_bytes": str(found.size_bytes),
             },
         )
         writer.finish()
-    return Salvage(path, [], count, through, metadata, read_bytes[0], size)
+    return found
 
 
 def descriptions_from_recording(path: str | Path) -> dict[str, ComponentDescription]:

@@ -85,8 +85,9 @@ def _as_rosbag2_writes(bag: Path) -> None:
     in metadata.yaml and in the MCAP file's ``rosbag2`` metadata record. The MCAP file is
     rewritten record for record otherwise (header, schemas, channels, messages, metadata)."""
     import yaml
-    from mcap.reader import make_reader
-    from mcap.writer import CompressionType, Writer
+    from mcap.writer import CompressionType
+
+    from orchestrator.recording import copy_mcap
 
     metadata_path = bag / "metadata.yaml"
     metadata = yaml.safe_load(metadata_path.read_text())
@@ -97,40 +98,23 @@ def _as_rosbag2_writes(bag: Path) -> None:
         for entry in information["topics_with_message_count"]
     }
     text = yaml.safe_dump(metadata, sort_keys=False)
+
+    def stored(name: str, data: dict[str, str]) -> dict[str, str]:
+        if name == "rosbag2" and "serialized_metadata" in data:
+            return {**data, "serialized_metadata": text}
+        return data
+
     for name in information["relative_file_paths"]:
         source = bag / name
         partial = source.with_name(f".{source.name}.partial")
-        with open(source, "rb") as stream, open(partial, "wb") as target:
-            reader = make_reader(stream)
-            header, summary = reader.get_header(), reader.get_summary()
-            writer = Writer(target, compression=CompressionType.NONE)
-            writer.start(profile=header.profile, library=header.library)
-            schema_ids = {
-                schema.id: writer.register_schema(schema.name, schema.encoding, schema.data)
-                for schema in sorted(summary.schemas.values(), key=lambda s: s.id)
-            }
-            channel_ids = {}
-            for channel in sorted(summary.channels.values(), key=lambda c: c.id):
-                extra = {"topic_type_hash": hashes.get(channel.topic, "")}
-                channel_ids[channel.id] = writer.register_channel(
-                    channel.topic,
-                    channel.message_encoding,
-                    schema_ids[channel.schema_id],
-                    {**channel.metadata, **extra},
-                )
-            for _, channel, message in reader.iter_messages(log_time_order=False):
-                writer.add_message(
-                    channel_ids[channel.id],
-                    log_time=message.log_time,
-                    data=message.data,
-                    publish_time=message.publish_time,
-                    sequence=message.sequence,
-                )
-            for record in reader.iter_metadata():
-                data = dict(record.metadata)
-                if record.name == "rosbag2" and "serialized_metadata" in data:
-                    data["serialized_metadata"] = text
-                writer.add_metadata(record.name, data)
+        with open(partial, "wb") as target:
+            writer, _ = copy_mcap(
+                source,
+                target,
+                CompressionType.NONE,  # as rosbags writes it
+                channel_metadata=lambda topic: {"topic_type_hash": hashes.get(topic, "")},
+                metadata=stored,
+            )
             writer.finish()
         partial.replace(source)
     metadata_path.write_text(text)
