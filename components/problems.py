@@ -138,6 +138,7 @@ FIELD_KINDS = (
     "duration",  # seconds, > 0 (>= 0 with minimum=0), whole ns, int64 ns (check_duration)
     "number_or_boolean",  # a number or true/false (not NaN)
     "choice",  # one of ``choices``
+    "choices",  # a list of distinct items of ``choices``
     "vector",  # a list of ``length`` finite numbers
     "vectors",  # a list of such lists
     "signal",  # "component.output"

@@ -22,6 +22,7 @@ Scenario YAML (every field optional except where noted)::
       start: {position: [-5, 0], yaw: 0}          # robot body, yaw in degrees in YAML
       goal: {position: [5, 0], radius: 0.5}
       collision_margin: 0.5   # camera closer than this to an obstacle surface = collision
+      obstacles: physical     # or rendered: drawn and measured, but not in the dynamics
 
 ``yaw`` values are given in degrees in YAML and stored in radians. Every number must be finite;
 seeds are integers 0 .. 2**63 - 1. Mesh paths are resolved relative to the scenario file, and
@@ -37,6 +38,13 @@ cylinder get their own noise with ``cells_per_object`` lattice cells across each
 surface (a cylinder: around its circumference and along its height; its top cap continues the
 side's cells), whatever the surface's size; ``frequency`` is then unused there. The ground
 without a room and meshes keep the world mapping. See ``components/renderer/README.md``.
+
+``obstacles`` says where the obstacles (walls, cylinders, meshes) live. ``physical`` (the
+default): they are static collision bodies in the dynamics, so a leg or the body touching one
+is a contact and is pushed back. ``rendered``: they exist only in the rendered world and the
+run metrics (as the paper's Panda3D scenes beside its ODE robot simulation most likely did);
+the dynamics has the ground alone, legs and body pass through, and the dynamics reports how
+deep a robot link overlaps an obstacle from the same geometry. See :data:`OBSTACLE_READINGS`.
 """
 
 from __future__ import annotations
@@ -140,6 +148,9 @@ class Texture:
 
 #: how the world texture is laid onto surfaces (see :class:`Texture`)
 TEXTURE_MAPPINGS = ("world", "per_object")
+#: where the obstacles live (``world.obstacles``): static bodies in the dynamics, or only in
+#: the rendered world and the run metrics
+OBSTACLE_READINGS = ("physical", "rendered")
 
 
 @dataclass(frozen=True)
@@ -165,6 +176,12 @@ class World:
     start: Pose2D = field(default_factory=lambda: Pose2D((0.0, 0.0), 0.0))
     goal: Goal | None = None
     collision_margin: float = 0.5
+    obstacles: str = "physical"  # one of OBSTACLE_READINGS
+
+    @property
+    def physical_obstacles(self) -> bool:
+        """True when the obstacles are collision bodies in the dynamics."""
+        return self.obstacles == "physical"
 
     # ----------------------------------------------------------------- geometry helpers
     def obstacle_names(self) -> list[str]:
@@ -287,6 +304,8 @@ class World:
             out["room"] = {"size": list(self.room.size), "center": list(self.room.center)}
         if self.goal is not None:
             out["goal"] = {"position": list(self.goal.position), "radius": self.goal.radius}
+        if self.obstacles != World.obstacles:  # a world that leaves it out keeps its dict
+            out["obstacles"] = self.obstacles
         return out
 
 
@@ -567,6 +586,13 @@ WORLD_FIELDS: dict[str, Field] = {
         "m",
         minimum=0.0,
     ),
+    "obstacles": Field(
+        "choice",
+        "where walls, cylinders and meshes live: physical (collision bodies in the dynamics) "
+        "or rendered (drawn and measured only; legs and body pass through)",
+        "physical",
+        choices=OBSTACLE_READINGS,
+    ),
 }
 
 
@@ -838,6 +864,14 @@ def parse_world(
         reader.problem("ground.texture", f"must be true or false, got {ground_textured!r}")
         ground_textured = True
     margin = reader.field(data, WORLD_FIELDS, "collision_margin", "")
+    obstacles = data.get("obstacles", WORLD_FIELDS["obstacles"].default)
+    if not isinstance(obstacles, str) or obstacles not in OBSTACLE_READINGS:
+        reader.problem(
+            "obstacles",
+            f"must be one of {', '.join(OBSTACLE_READINGS)}, got {obstacles!r}",
+            "physical: collision bodies in the dynamics; rendered: drawn and measured only",
+        )
+        obstacles = WORLD_FIELDS["obstacles"].default
 
     world = World(
         room=room,
@@ -849,6 +883,7 @@ def parse_world(
         start=start,
         goal=goal,
         collision_margin=margin,
+        obstacles=obstacles,
     )
     points = [("start.position", start.position)]
     if goal is not None:

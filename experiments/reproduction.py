@@ -215,6 +215,19 @@ def run_row(scenario: Path, run_dir: Path, seed: int, overrides: list[str]) -> d
     return row
 
 
+#: the runs of Fig. 3E/F and the random worlds stop on physical contact or the camera touching
+#: an obstacle; the scenario's 0.5 m margin (Fig. 3A-D's rule) and the body's overlap are
+#: reported for every run (summary ``collision_rules``, csv columns)
+CLUTTER_RULES = "robot.collision_rules=[contact, camera_touch]"
+
+
+def study_overrides(args) -> list[str]:
+    """The overrides every run of a study gets: ``--obstacles`` (where the obstacles live,
+    ``world.obstacles``), then the ``--set`` items."""
+    obstacles = getattr(args, "obstacles", None)
+    return ([f"world.obstacles={obstacles}"] if obstacles else []) + list(args.set)
+
+
 def _num(value) -> str:
     try:
         return f"{float(value):.2f}"
@@ -322,7 +335,7 @@ def cmd_screen(args) -> None:
     if args.stop_time is not None:  # a longer limit than the scenario's 240 s (claim B)
         for job in jobs:
             job["overrides"] = job["overrides"] + [f"stop_time={args.stop_time:g}"]
-    study = Study(args.out, args.study, args.set)
+    study = Study(args.out, args.study, study_overrides(args))
     study.run(jobs, args.workers)
     print_table(read_rows(study.results))
 
@@ -353,7 +366,7 @@ def cmd_grid(args) -> None:
     # coarse to fine, trial by trial, so that a study cut short has the whole grid's shape;
     # n0 = 0 (W = 1 whatever the gain: the same run at every g) last
     jobs.sort(key=lambda j: grid_priority(j["gain"], j["threshold"], j["seed"] - args.seed))
-    study = Study(args.out, args.study, args.set)
+    study = Study(args.out, args.study, study_overrides(args))
     study.run(jobs, args.workers)
 
 
@@ -500,8 +513,8 @@ def grid_cell(members: list[dict], trials: int = 1) -> str:
 
 
 def cmd_cluttered(args) -> None:
-    """Fig. 3E: starts S1-S3 x trials; the run stops on physical contact only
-    (collision_margin 0), and the summary's camera clearance gives the 0.5 m camera rule."""
+    """Fig. 3E: starts S1-S3 x trials; the run stops on physical contact or the camera touching
+    an obstacle (:data:`CLUTTER_RULES`); every other rule is reported."""
     jobs = []
     for candidate in args.candidates or ["negated_gamma"]:
         for start, position in STARTS.items():
@@ -519,10 +532,10 @@ def cmd_cluttered(args) -> None:
                         "scenario": scenario_for(candidate, CLUTTERED, args.out / args.study),
                         "run_dir": args.out / args.study / candidate / start / f"seed{seed}",
                         "overrides": overrides_of(candidate)
-                        + [f"world.start.position={position}", "world.collision_margin=0.0"],
+                        + [f"world.start.position={position}", CLUTTER_RULES],
                     }
                 )
-    study = Study(args.out, args.study, args.set)
+    study = Study(args.out, args.study, study_overrides(args))
     study.run(jobs, args.workers)
     print_cluttered(read_rows(study.results))
 
@@ -544,10 +557,10 @@ def cmd_forest(args) -> None:
                     "seed": seed,
                     "scenario": scenario_for(candidate, FOREST, args.out / args.study),
                     "run_dir": args.out / args.study / candidate / f"seed{seed}",
-                    "overrides": overrides_of(candidate) + ["world.collision_margin=0.0"],
+                    "overrides": overrides_of(candidate) + [CLUTTER_RULES],
                 }
             )
-    study = Study(args.out, args.study, args.set)
+    study = Study(args.out, args.study, study_overrides(args))
     study.run(jobs, args.workers)
     print_cluttered(read_rows(study.results))
 
@@ -570,15 +583,12 @@ def cmd_worlds(args) -> None:
                     "scenario": scenario_for(candidate, CLUTTERED, args.out / args.study),
                     "run_dir": args.out / args.study / candidate / f"world{world_seed}",
                     "overrides": overrides_of(candidate)
-                    + [
-                        f"world.random_cylinders.seed={world_seed}",
-                        "world.collision_margin=0.0",
-                    ],
+                    + [f"world.random_cylinders.seed={world_seed}", CLUTTER_RULES],
                 }
             )
     # interleave the candidates so that a study cut short has both
     jobs.sort(key=lambda j: (j["point"], j["candidate"]))
-    study = Study(args.out, args.study, args.set)
+    study = Study(args.out, args.study, study_overrides(args))
     study.run(jobs, args.workers)
     print_worlds(read_rows(study.results))
 
@@ -1126,6 +1136,12 @@ def main() -> None:
         default=[],
         metavar="KEY=VALUE",
         help="an override added to every run of the study (repeatable; name the study after it)",
+    )
+    parser.add_argument(
+        "--obstacles",
+        choices=("physical", "rendered"),
+        help="where every run's obstacles live (world.obstacles; default: the scenario's, "
+        "physical); name the study after it",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     for name in ("screen", "claims"):

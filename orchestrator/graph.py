@@ -205,6 +205,7 @@ def check(scenario: Scenario) -> Plan:
             ("robot.body_pose", scenario.robot.body_pose),
             ("robot.camera_pose", scenario.robot.camera_pose),
             ("robot.contact", scenario.robot.contact),
+            ("robot.overlap", scenario.robot.overlap),
         )
         + tuple((f"stop_when[{i}].signal", s.signal) for i, s in enumerate(scenario.stop_when))
         + tuple((f"record.exclude[{i}]", ref) for i, ref in enumerate(scenario.record.exclude))

@@ -267,6 +267,7 @@ class LockstepEngine:
             s.robot.body_pose,
             s.robot.camera_pose,
             s.robot.contact,
+            s.robot.overlap,
         ]
         return {(r.component, r.variable) for r in refs if r is not None}
 

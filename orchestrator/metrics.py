@@ -1,9 +1,20 @@
-"""Run metrics: trajectory, goal, collision and the run's summary and plot.
+"""Run metrics: trajectory, goal, every collision rule, and the run's summary and plot.
 
-Collision (paper, Fig. 3): the camera comes within ``world.collision_margin`` of an obstacle's
-surface (for the paper's r = 1 m cylinder and margin 0.5 m: within 1.5 m of its centre), or the
-scenario's ``robot.contact`` signal (physical contact in the dynamics) turns true. Goal reached:
-the body centre comes within ``world.goal.radius`` of the goal.
+Every run reports each collision rule (:data:`orchestrator.scenario.COLLISION_RULES`), whether
+or not it stops the run:
+
+- ``contact``: the scenario's ``robot.contact`` signal (physical contact in the dynamics)
+  turns true; only where the obstacles are physical (``world.obstacles``).
+- ``camera_touch``: the camera's horizontal distance to an obstacle surface reaches 0.
+- ``camera_margin``: the camera comes within ``world.collision_margin`` of an obstacle's
+  surface (paper, Fig. 3A-D: for the r = 1 m cylinder and margin 0.5 m, within 1.5 m of its
+  centre).
+- ``body_overlap``: the ``robot.overlap`` signal (how deep a robot link overlaps an obstacle
+  [m], from the dynamics' geometry) is above 0; reported with its deepest value and how long
+  it lasted (the sum of the sample periods with an overlap).
+
+``robot.collision_rules`` names the rules that end a run (with ``stop_on_collision``). Goal
+reached: the body centre comes within ``world.goal.radius`` of the goal.
 """
 
 from __future__ import annotations
@@ -17,7 +28,15 @@ import numpy as np
 
 from components.world import yaw_from_pose
 from orchestrator.environment import software_environment
-from orchestrator.scenario import Scenario
+from orchestrator.scenario import COLLISION_RULES, Scenario
+
+
+@dataclass
+class RuleHit:
+    """The first time [ns] a collision rule held, and the obstacle it names ("" if none)."""
+
+    t_ns: int
+    obstacle: str = ""
 
 
 @dataclass
@@ -29,8 +48,10 @@ class RunMetrics:
     camera_track: list[tuple[float, float]] = field(default_factory=list)
     min_clearance: float = math.inf
     nearest_obstacle: str = ""
-    collided_with: str = ""
-    contact: bool = False
+    hits: dict[str, RuleHit] = field(default_factory=dict)  # rule -> its first hit
+    overlap_max_m: float = 0.0
+    overlap_ns: int = 0  # how long a robot link overlapped an obstacle
+    _overlap_last_ns: int | None = None
 
     def observe(self, component: str, variable: str, t_ns: int, value: np.ndarray) -> None:
         robot = self.scenario.robot
@@ -45,11 +66,66 @@ class RunMetrics:
                 distance, name = world.clearance_at(*point)
                 if distance < self.min_clearance:
                     self.min_clearance, self.nearest_obstacle = distance, name
-                if distance < world.collision_margin and not self.collided_with:
-                    self.collided_with = name
+                if distance < world.collision_margin:
+                    self._hit("camera_margin", t_ns, name)
+                if distance <= 0.0:
+                    self._hit("camera_touch", t_ns, name)
         if robot.contact and ref == (robot.contact.component, robot.contact.variable):
             if bool(np.any(value)):
-                self.contact = True
+                self._hit("contact", t_ns)
+        if robot.overlap and ref == (robot.overlap.component, robot.overlap.variable):
+            depth = float(np.max(value)) if np.size(value) else 0.0
+            if depth > 0.0:
+                self._hit("body_overlap", t_ns)
+                self.overlap_max_m = max(self.overlap_max_m, depth)
+                if self._overlap_last_ns is not None:
+                    self.overlap_ns += t_ns - self._overlap_last_ns
+            self._overlap_last_ns = t_ns
+
+    def _hit(self, rule: str, t_ns: int, obstacle: str = "") -> None:
+        if rule not in self.hits:
+            self.hits[rule] = RuleHit(t_ns, obstacle)
+
+    #: which rule names a collision when several first hold at one tick (the camera's
+    #: obstacle before a bare contact flag)
+    NAMING_ORDER = ("camera_margin", "camera_touch", "contact", "body_overlap")
+
+    def first_stop(self) -> tuple[str, RuleHit] | None:
+        """The stopping rule that held first (ties: :attr:`NAMING_ORDER`) and its hit."""
+        held = [
+            (self.hits[rule].t_ns, self.NAMING_ORDER.index(rule), rule)
+            for rule in self.stopping_rules()
+            if rule in self.hits
+        ]
+        if not held:
+            return None
+        _, _, rule = min(held)
+        return rule, self.hits[rule]
+
+    @property
+    def collided_with(self) -> str:
+        """What the first stopping rule that held names: the obstacle the camera came too
+        near, ``contact`` (physical) or ``body_overlap``; "" while none held."""
+        first = self.first_stop()
+        if first is None:
+            return ""
+        rule, hit = first
+        return hit.obstacle or rule
+
+    def stopping_rules(self) -> tuple[str, ...]:
+        """The rules that end this run (``robot.collision_rules``), in COLLISION_RULES order."""
+        chosen = self.scenario.robot.collision_rules
+        return tuple(rule for rule in COLLISION_RULES if rule in chosen)
+
+    def available(self, rule: str) -> bool:
+        """Whether this run can report ``rule``: contact needs a contact signal and physical
+        obstacles, the camera rules a camera pose and a world, body_overlap an overlap signal."""
+        robot, world = self.scenario.robot, self.scenario.world
+        if rule == "contact":
+            return robot.contact is not None and (world is None or world.physical_obstacles)
+        if rule in ("camera_touch", "camera_margin"):
+            return robot.camera_pose is not None and world is not None
+        return robot.overlap is not None
 
     def goal_reached(self) -> bool:
         world = self.scenario.world
@@ -67,8 +143,13 @@ class RunMetrics:
     def verdict(self, latest: dict) -> tuple[str, str] | None:
         """Stop reason (outcome, text) once a stop condition holds, else None."""
         robot = self.scenario.robot
-        if robot.stop_on_collision and (self.collided_with or self.contact):
-            what = self.collided_with or "an obstacle (physical contact)"
+        first = self.first_stop() if robot.stop_on_collision else None
+        if first is not None:
+            rule, hit = first
+            what = {
+                "contact": "an obstacle (physical contact)",
+                "body_overlap": "an obstacle (a robot link overlaps it)",
+            }.get(rule, hit.obstacle)
             return "collision", f"collision with {what}"
         if robot.stop_on_goal and self.goal_reached():
             return "goal_reached", "reached the goal"
@@ -78,10 +159,35 @@ class RunMetrics:
                 return "stop_condition", f"stop condition {condition} holds"
         return None
 
+    def rule_report(self) -> dict[str, dict | None]:
+        """Per collision rule: None where the run cannot tell, else whether it held, when
+        first [s] and at what; body_overlap also its deepest overlap [m] and duration [s]."""
+        report: dict[str, dict | None] = {}
+        for rule in COLLISION_RULES:
+            if not self.available(rule):
+                report[rule] = None
+                continue
+            hit = self.hits.get(rule)
+            entry = {
+                "hit": hit is not None,
+                "t_s": hit.t_ns / 1e9 if hit else None,
+                "obstacle": (hit.obstacle or None) if hit else None,
+                "stops_run": rule in self.stopping_rules(),
+            }
+            if rule == "camera_margin":
+                entry["margin_m"] = self.scenario.world.collision_margin
+            if rule == "body_overlap":
+                entry["max_depth_m"] = self.overlap_max_m
+                entry["duration_s"] = self.overlap_ns / 1e9
+            report[rule] = entry
+        return report
+
     def summary(self, result) -> dict:
         world = self.scenario.world
         start = world.start.position if world else (0.0, 0.0)
         final = self.trajectory[-1][1:3] if self.trajectory else None
+        rules = self.rule_report()
+        collided_with = self.collided_with
         out = {
             "scenario": self.scenario.name,
             "run_id": result.run_id,
@@ -100,8 +206,18 @@ class RunMetrics:
             if math.isinf(self.min_clearance)
             else self.min_clearance,
             "nearest_obstacle": self.nearest_obstacle or None,
-            "collision": bool(self.collided_with or self.contact),
-            "collided_with": self.collided_with or ("contact" if self.contact else None),
+            "collision": bool(collided_with),
+            "collided_with": collided_with or None,
+            "obstacles": world.obstacles if world is not None else None,
+            "collision_rules": rules,
+            # each rule flat, as the sweep's and the study's tables carry them
+            **{rule: (None if entry is None else entry["hit"]) for rule, entry in rules.items()},
+            "body_overlap_max_m": rules["body_overlap"]["max_depth_m"]
+            if rules["body_overlap"]
+            else None,
+            "body_overlap_s": rules["body_overlap"]["duration_s"]
+            if rules["body_overlap"]
+            else None,
             "recording": str(result.recording) if result.recording else None,
             # the versions that decide the last bits of every step (orchestrator.environment)
             "environment": software_environment(),

@@ -130,12 +130,29 @@ STOP_FIELDS: dict[str, Field] = {
     "op": Field("choice", "comparison", "==", choices=tuple(OPERATORS)),
     "value": Field("number_or_boolean", "compared with (true = 1, false = 0)", required=True),
 }
+#: The collision rules every run reports (``orchestrator.metrics``); ``robot.collision_rules``
+#: names those that stop a run. ``contact``: the ``robot.contact`` flag (physical contact in
+#: the dynamics); ``camera_touch``: the camera's distance to an obstacle surface reaches 0;
+#: ``camera_margin``: the camera within ``world.collision_margin`` of a surface (the paper's
+#: Fig. 3A-D rule: 1.5 m from the r = 1 m cylinder's centre); ``body_overlap``: a robot link
+#: overlaps an obstacle (``robot.overlap`` > 0, the dynamics' geometry: with
+#: ``world.obstacles: rendered`` the legs and body pass through and this says how deep).
+COLLISION_RULES = ("contact", "camera_touch", "camera_margin", "body_overlap")
 ROBOT_FIELDS: dict[str, Field] = {
     "body_pose": Field("signal", "the robot body's pose output (trajectory, goal)"),
     "camera_pose": Field("signal", "the camera's pose output (clearance, collision margin)"),
     "contact": Field("signal", "a physical-contact flag output"),
+    "overlap": Field(
+        "signal", "an output of how deep a robot link overlaps an obstacle (0: none)", unit="m"
+    ),
     "stop_on_goal": Field("boolean", "end the run when the goal is reached", True),
     "stop_on_collision": Field("boolean", "end the run at a collision", True),
+    "collision_rules": Field(
+        "choices",
+        "the collision rules that end the run (stop_on_collision); every rule is reported",
+        ("contact", "camera_margin"),
+        choices=COLLISION_RULES,
+    ),
 }
 RECORD_FIELDS: dict[str, Field] = {
     "images": Field("boolean", "false: leave out image outputs (frames, distances, maps)", True),
@@ -266,8 +283,10 @@ class RobotSignals:
     body_pose: SignalRef | None = None
     camera_pose: SignalRef | None = None
     contact: SignalRef | None = None
+    overlap: SignalRef | None = None
     stop_on_goal: bool = True
     stop_on_collision: bool = True
+    collision_rules: tuple[str, ...] = ROBOT_FIELDS["collision_rules"].default
 
 
 @dataclass(frozen=True)
@@ -758,7 +777,7 @@ def parse_scenario(
                     report(f"robot.{key}", "unknown field", f"use {', '.join(ROBOT_FIELDS)}")
             refs = {
                 key: signal(raw_robot[key], f"robot.{key}") if key in raw_robot else None
-                for key in ("body_pose", "camera_pose", "contact")
+                for key in ("body_pose", "camera_pose", "contact", "overlap")
             }
             flags = {}
             for key in ("stop_on_goal", "stop_on_collision"):
@@ -766,7 +785,22 @@ def parse_scenario(
                 if not isinstance(flags[key], bool):
                     report(f"robot.{key}", f"must be true or false, got {flags[key]!r}")
                     flags[key] = True
-            robot = RobotSignals(**refs, **flags)
+            rules = raw_robot.get("collision_rules", ROBOT_FIELDS["collision_rules"].default)
+            if isinstance(rules, str):
+                rules = [rules]
+            fix = f"a list of {', '.join(COLLISION_RULES)}, e.g. [contact, camera_margin]"
+            if not isinstance(rules, list | tuple) or not all(isinstance(r, str) for r in rules):
+                report("robot.collision_rules", f"must be a list of rule names, got {rules!r}", fix)
+                rules = ROBOT_FIELDS["collision_rules"].default
+            unknown = [r for r in rules if r not in COLLISION_RULES]
+            if unknown:
+                report("robot.collision_rules", f"unknown rule {unknown[0]!r}", fix)
+                rules = [r for r in rules if r in COLLISION_RULES]
+            if len(set(rules)) != len(rules):
+                report("robot.collision_rules", f"names a rule twice: {list(rules)}", fix)
+            robot = RobotSignals(
+                **refs, **flags, collision_rules=tuple(dict.fromkeys(rules))
+            )
 
     record = RecordSettings()
     raw_record = data.get("record")

@@ -162,6 +162,8 @@ def _value_schema(field: Field, path: str) -> dict[str, Any]:
         return schema
     if kind == "choice":
         return {"enum": list(field.choices)}
+    if kind == "choices":
+        return {"type": "array", "items": {"enum": list(field.choices)}, "uniqueItems": True}
     if kind == "vector":
         return _vector(field)
     if kind == "vectors":

@@ -59,6 +59,13 @@ FIELDS = (
     "min_camera_clearance_m",
     "final_goal_distance_m",
     "collided_with",
+    "obstacles",
+    "contact",
+    "camera_touch",
+    "camera_margin",
+    "body_overlap",
+    "body_overlap_max_m",
+    "body_overlap_s",
 )
 MARKER = "sweep_run.json"  # in each run's folder: {"key": ..., "row": ...} once the run is done
 FAILED = ("error", "fault")

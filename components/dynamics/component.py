@@ -241,6 +241,16 @@ class Dynamics(Component):
                 "collision_obstacle", O, "int32", (), "1", None,
                 "index into world.obstacle_names() of the obstacle touched, -1 if none",
             ),
+            Variable(
+                "obstacle_overlap", O, "float64", (), "m", None,
+                "deepest penetration of a robot link into an obstacle at the end of the step, "
+                "0 if none: the physics' contacts (world.obstacles: physical) or, with "
+                "world.obstacles: rendered, the same shapes checked without a physical effect",
+            ),
+            Variable(
+                "overlap_obstacle", O, "int32", (), "1", None,
+                "index into world.obstacle_names() of the obstacle overlapped deepest, -1 if none",
+            ),
         )  # fmt: skip
         return ComponentDescription(
             name=cls.NAME,
@@ -283,7 +293,11 @@ class Dynamics(Component):
         self.world.getConstraintSolver().setCollisionDetector(_detector(config.collision_detector))
         self._build_robot()
         self._build_ground()
-        self._build_obstacles()
+        self._overlap_check = None
+        if self.scene.physical_obstacles:
+            self._build_obstacles(self._environment_body())
+        else:
+            self._build_rendered_obstacles()
 
         rng = np.random.default_rng(int(seed) & 0xFFFF_FFFF_FFFF_FFFF)  # any int64 seed
         initial = self.targets + rng.normal(0.0, config.posture_noise, N_JOINTS)
@@ -397,13 +411,38 @@ class Dynamics(Component):
             scene.ground_friction,
         )
 
-    def _build_obstacles(self) -> None:
-        """Static collision bodies named ``obstacle:<index into world.obstacle_names()>``."""
+    def _build_rendered_obstacles(self) -> None:
+        """``world.obstacles: rendered``: the obstacle shapes on a body outside the simulated
+        world (nothing collides with them), and two collision groups, robot and obstacles,
+        that :meth:`_rendered_overlap` checks against each other after a step."""
+        skeleton = dart.dynamics.Skeleton("rendered_obstacles")
+        _, body = skeleton.createWeldJointAndBodyNodePair()
+        body.setName("rendered_obstacles")
+        self._rendered_skeleton = skeleton  # keeps the shapes alive
+        self._build_obstacles(body)
+        detector = self.world.getConstraintSolver().getCollisionDetector()
+        robot_group = detector.createCollisionGroup()
+        robot_group.addShapeFramesOf(self.robot)
+        obstacle_group = detector.createCollisionGroup()
+        obstacle_group.addShapeFramesOf(body)
+        option = dart.collision.CollisionOption(True, 1000)
+        self._overlap_check = (robot_group, obstacle_group, option)
+
+    def _rendered_overlap(self) -> list:
+        """The contacts of the robot's shapes with the rendered-only obstacles now."""
+        robot_group, obstacle_group, option = self._overlap_check
+        result = dart.collision.CollisionResult()
+        robot_group.collide(obstacle_group, option, result)
+        return list(result.getContacts())
+
+    def _build_obstacles(self, body: dart.dynamics.BodyNode) -> None:
+        """Static collision shapes on ``body``, named ``obstacle:<index into
+        world.obstacle_names()>:<shape>``: on the environment body (physical obstacles) or on
+        one outside the simulated world (rendered-only, for the overlap check)."""
         scene = self.scene
         friction = self.config.obstacle_friction
         index = {name: i for i, name in enumerate(self.obstacle_names)}
         self.obstacle_shape_index: dict[str, int] = {}
-        body = self._environment_body()
 
         def add(shape, obstacle: str, transform) -> None:
             shape_name = f"obstacle:{index[obstacle]}:{len(self.obstacle_shape_index)}"
@@ -525,6 +564,7 @@ class Dynamics(Component):
         foot_contacts = np.zeros(N_LEGS, dtype=bool)
         foot_forces = np.zeros(N_LEGS)
         obstacle = -1
+        overlap, overlapped = 0.0, -1
         for contact in self.world.getLastCollisionResult().getContacts():
             role1 = self._role(contact.collisionObject1)
             role2 = self._role(contact.collisionObject2)
@@ -532,8 +572,20 @@ class Dynamics(Component):
                 if own[0] == "foot" and other[0] == "ground":
                     foot_contacts[own[1]] = True
                     foot_forces[own[1]] += abs(float(np.dot(contact.force, contact.normal)))
-                elif own[0] in ("foot", "robot") and other[0] == "obstacle" and obstacle < 0:
-                    obstacle = other[1]
+                elif own[0] in ("foot", "robot") and other[0] == "obstacle":
+                    if obstacle < 0:
+                        obstacle = other[1]
+                    depth = max(float(contact.penetrationDepth), 1e-9)  # a touch counts
+                    if depth > overlap:
+                        overlap, overlapped = depth, other[1]
+        if self._overlap_check is not None:
+            for contact in self._rendered_overlap():
+                role1 = self._role(contact.collisionObject1)
+                role2 = self._role(contact.collisionObject2)
+                other = role2 if role1[0] in ("foot", "robot") else role1
+                depth = max(float(contact.penetrationDepth), 1e-9)  # a touch counts
+                if other[0] == "obstacle" and depth > overlap:
+                    overlap, overlapped = depth, other[1]
         return {
             "body_pose": np.concatenate([position, quaternion_from_matrix(rotation)]),
             "body_velocity": body_velocity,
@@ -544,6 +596,8 @@ class Dynamics(Component):
             "camera_pose": np.concatenate([camera_position, camera_quaternion]),
             "collision": np.bool_(obstacle >= 0),
             "collision_obstacle": np.int32(obstacle),
+            "obstacle_overlap": np.float64(overlap),
+            "overlap_obstacle": np.int32(overlapped),
         }
 
 

@@ -58,6 +58,8 @@ def test_description_is_consistent() -> None:
         "camera_pose",
         "collision",
         "collision_obstacle",
+        "obstacle_overlap",
+        "overlap_obstacle",
     }
     assert description.outputs["camera_pose"].kind == "pose"
     np.testing.assert_allclose(description.inputs["joint_targets"].start_array(), STANDING)
