@@ -21,7 +21,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.cpu import thread_cpu_seconds  # noqa: E402
-from components import bus  # noqa: E402
+from components.sdk import bus  # noqa: E402
 from orchestrator.engine import Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
 from orchestrator.scenario import parse_scenario  # noqa: E402
@@ -33,7 +33,7 @@ BATCH_TICKS = 8
 
 ECHO_SERVER = """
 import sys, zenoh, threading
-from components import bus
+from components.sdk import bus
 session = bus.open_session(listen=["tcp/127.0.0.1:0"], connect=[sys.argv[1]])
 def reply(query):
     query.reply(query.key_expr, b"")

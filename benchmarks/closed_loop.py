@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks import dynamics as dynamics_benchmark  # noqa: E402
 from benchmarks.cpu import process_cpu_seconds, thread_cpu_seconds  # noqa: E402
-from components.runner import ComponentHost, load_class  # noqa: E402
+from components.sdk.runner import ComponentHost, load_class  # noqa: E402
 from orchestrator.engine import DEFAULT_BATCH_TICKS, Orchestrator  # noqa: E402
 from orchestrator.graph import check  # noqa: E402
 from orchestrator.history import setup_request, world_to_json  # noqa: E402

@@ -15,8 +15,8 @@ import time
 import numpy as np
 
 from components.dynamics.component import Dynamics
-from components.protocol import set_up
 from components.robot import model as rm
+from components.sdk.protocol import set_up
 
 DT_NS = 10_000_000  # the component's default period
 SIM_SECONDS = 10.0

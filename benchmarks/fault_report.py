@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT / "tests" / "integration"))
 
 from test_component_faults import component_pids, start_run, wait_until_stepping  # noqa: E402
 
-from components import bus  # noqa: E402
+from components.sdk import bus  # noqa: E402
 
 CASES = (("vision", "kill"), ("walknet", "stop"), ("dynamics", "kill"), ("renderer", "stop"))
 #: (label, --batch-ticks): None = hector run's default (batches of ticks)

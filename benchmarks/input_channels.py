@@ -1,5 +1,5 @@
 """How a component takes its inputs from the bus: Zenoh FIFO channels read on the stepping
-thread (``components.bus.InputChannels``, what the runner does) against a Python callback per
+thread (``components.sdk.bus.InputChannels``, what the runner does) against a Python callback per
 subscription that fills a ``SampleStore`` the stepping thread waits on (what it did before).
 
 Two processes play a producer-consumer ping-pong the way two components exchange samples in a
@@ -26,8 +26,8 @@ sys.path.insert(0, str(ROOT))
 
 import zenoh  # noqa: E402
 
-from components import bus  # noqa: E402
-from components.samples import SampleStore, stamp_attachment  # noqa: E402
+from components.sdk import bus  # noqa: E402
+from components.sdk.samples import SampleStore, stamp_attachment  # noqa: E402
 
 MODES = ("callback", "channels")
 ROUNDS = 5  # per mode

@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from components.protocol import set_up
 from components.renderer.component import Renderer  # noqa: E402
+from components.sdk.protocol import set_up
 from components.world import parse_world  # noqa: E402
 
 

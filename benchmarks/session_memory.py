@@ -13,7 +13,7 @@ transport pool (``/dev/shm/*.zenoh``) to a receiver that takes shared memory, wh
 mapped and resident after the session has gone (Zenoh's receivers never detach an attached
 segment: eclipse-zenoh/zenoh issues 1700 and 2787; the amount is the sender's
 ``transport/shared_memory/transport_optimization/pool_size``). So the block opens its session
-with ``transport/shared_memory/enabled: false`` (components/free_running.py,
+with ``transport/shared_memory/enabled: false`` (components/sdk/free_running.py,
 BLOCK_ZENOH_SETTINGS): large payloads come over TCP and nothing is kept per session.
 ``--shared-memory`` runs the block with it on (``--zenoh-shared-memory``), for the comparison.
 
@@ -39,7 +39,7 @@ import zenoh
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from components import bus, ros2  # noqa: E402
+from components.sdk import bus, ros2  # noqa: E402
 
 DOMAIN = 3
 MS = 1_000_000

@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 import zenoh  # noqa: E402
 
-from components import bus  # noqa: E402
+from components.sdk import bus  # noqa: E402
 
 SIZES = {"tensor 200 B": 200, "nearness 54 kB": 53_824, "frame 320 kB": 320_000,
          "distance 640 kB": 640_000}  # fmt: skip

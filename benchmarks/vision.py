@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from components.lens import EquisolidLens
-from components.protocol import set_up
+from components.sdk.protocol import set_up
 from components.vision.component import Vision
 from components.vision.controller import goal_direction, yaw_from_pose
 from components.vision.synthetic import FisheyeRayCaster, Scene, SolidTexture

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from components.protocol import resolve_parameters
+from components.sdk.protocol import resolve_parameters
 from components.walknet.component import Walknet
 
 DT_NS = 10_000_000

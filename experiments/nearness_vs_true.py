@@ -63,9 +63,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from components import wire  # noqa: E402
 from components.lens import EquisolidLens  # noqa: E402
-from components.protocol import resolve_parameters  # noqa: E402
+from components.sdk import wire  # noqa: E402
+from components.sdk.protocol import resolve_parameters  # noqa: E402
 from components.vision.controller import ControllerConfig, DirectionController  # noqa: E402
 from components.vision.retina import RetinaConfig  # noqa: E402
 from components.vision.true_nearness import (  # noqa: E402

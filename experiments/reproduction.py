@@ -702,7 +702,7 @@ def collision_anatomy(run_dir: Path) -> dict:
     the camera came nearest to during the run."""
     import json
 
-    from components.problems import ProblemsError
+    from components.sdk.problems import ProblemsError
     from components.world import parse_world
     from orchestrator.recording import read_metadata
 
@@ -799,7 +799,7 @@ def cmd_posture(args) -> None:
     translation phase, over seeds (dynamics + walknet only, scripted straight walk)."""
 
     from components.dynamics.component import Dynamics
-    from components.protocol import set_up
+    from components.sdk.protocol import set_up
     from components.world import World, yaw_from_pose
 
     yaws = []

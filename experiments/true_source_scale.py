@@ -33,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from components.protocol import set_up  # noqa: E402
+from components.sdk.protocol import set_up  # noqa: E402
 from components.vision.component import Vision  # noqa: E402
 from components.vision.true_nearness import TrueNearness  # noqa: E402
 from components.world import quaternion_matrix  # noqa: E402

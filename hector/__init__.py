@@ -9,7 +9,7 @@
 The implementation is :mod:`orchestrator.api` (documented there); this package is its name.
 """
 
-from components.problems import Problem, ProblemsError
+from components.sdk.problems import Problem, ProblemsError
 from orchestrator.api import (
     RunResult,
     Signal,

@@ -9,7 +9,7 @@ script or a notebook, without the command line::
         print(result.outcome, result.path_length_m, result.min_camera_clearance_m)
         t, can = result.signals("vision.can")  # t [s], CAN per camera frame
 
-Every user error is a :class:`~components.problems.ProblemsError` whose text is the CLI's
+Every user error is a :class:`~components.sdk.problems.ProblemsError` whose text is the CLI's
 one line per problem (file, field, what is wrong, the fix); :func:`validate` returns the same
 problems as data instead. A run with ``out=None`` writes into a temporary folder that its
 :class:`RunResult` owns: closing the result (or leaving its ``with`` block, or dropping the last
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from components.problems import Problem, ProblemsError, writable_folder
+from components.sdk.problems import Problem, ProblemsError, writable_folder
 from orchestrator.faults import ComponentFault
 from orchestrator.scenario import Scenario
 
@@ -91,7 +91,7 @@ def load_scenario(path: str | Path, *, set: Overrides = None, seed: int | None =
 
 def validate(path: str | Path, *, set: Overrides = None, seed: int | None = None) -> list[Problem]:
     """The problems ``hector validate`` would print, as data (``[]``: the scenario is fine).
-    Each :class:`~components.problems.Problem` has ``file``, ``field``, ``message``, ``fix``
+    Each :class:`~components.sdk.problems.Problem` has ``file``, ``field``, ``message``, ``fix``
     and ``line()``, the CLI's text."""
     try:
         load_scenario(path, set=set, seed=seed)
@@ -411,7 +411,7 @@ def _run_in_child(
 def _child(scenario: str, overrides: list[str], seed, execution: str, folder: str):
     import signal
 
-    from components.runner import die_with_parent
+    from components.sdk.runner import die_with_parent
 
     die_with_parent(signal.SIGKILL)  # no run left behind if the caller dies
     try:

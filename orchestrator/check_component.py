@@ -1,4 +1,4 @@
-"""``hector check-component NAME``: :func:`components.check.check_component` from the command
+"""``hector check-component NAME``: :func:`components.sdk.check.check_component` from the command
 line. ``NAME`` is a registered type (``vision``, an installed package's) or ``module:Class``;
 ``--set NAME=VALUE`` gives a parameter (the value read as YAML, as ``hector run --set`` does);
 ``--refuse NAME=VALUE`` a value the component must refuse before set-up. Bad input (no such
@@ -11,10 +11,10 @@ from typing import Any
 
 import yaml
 
-from components.check import STEPS, CheckReport, check_component
-from components.problems import Problem, ProblemsError
-from components.protocol import Component
-from components.runner import load_class
+from components.sdk.check import STEPS, CheckReport, check_component
+from components.sdk.problems import Problem, ProblemsError
+from components.sdk.protocol import Component
+from components.sdk.runner import load_class
 from orchestrator import registry
 
 
@@ -63,7 +63,7 @@ def run_check(
     steps: int = STEPS,
 ) -> tuple[str, CheckReport]:
     """Check ``name`` (see the module docstring); ``(module:Class, the report)``, or
-    :class:`components.check.CheckFailed`."""
+    :class:`components.sdk.check.CheckFailed`."""
     if steps < 1:
         raise ProblemsError([Problem("--steps", f"must be >= 1, got {steps}", "e.g. --steps 3")])
     spec, component_class = resolve_class(name)

@@ -13,7 +13,7 @@ import signal
 import sys
 from pathlib import Path
 
-from components.problems import SEED_MAX, Problem, ProblemsError, writable_folder
+from components.sdk.problems import SEED_MAX, Problem, ProblemsError, writable_folder
 
 
 def _load(args) -> tuple:
@@ -104,7 +104,7 @@ def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> Non
     """Zenoh endpoints (``--listen``, ``--connect``) must be ``<protocol>/<address>``."""
     import zenoh
 
-    from components.bus import session_config
+    from components.sdk.bus import session_config
 
     problems = []
     for option, endpoints in (("--listen", listen), ("--connect", connect)):
@@ -126,7 +126,7 @@ def _check_endpoints(listen: list[str] | None, connect: list[str] | None) -> Non
 def _check_listen(listen: list[str] | None, zenoh_config: str | None) -> None:
     """Every ``--listen`` endpoint must be one Zenoh can listen on now (a busy port, an unknown
     protocol or an address this machine does not have is one line, exit 2)."""
-    from components.bus import EndpointError, probe_listen
+    from components.sdk.bus import EndpointError, probe_listen
 
     try:
         probe_listen(list(listen or []), zenoh_config)
@@ -139,7 +139,7 @@ CONNECT_PROBE_S = 3.0
 
 
 def _unreachable(connect: list[str] | None, zenoh_config: str | None) -> list[str]:
-    from components.bus import unreachable
+    from components.sdk.bus import unreachable
 
     return unreachable(list(connect or []), CONNECT_PROBE_S, zenoh_config) if connect else []
 
@@ -148,7 +148,7 @@ def _check_zenoh_config(path: str | None) -> None:
     """A ``--zenoh-config`` file must exist and parse as a Zenoh config (one line if not)."""
     if path is None:
         return
-    from components.bus import ZenohConfigError, read_zenoh_config
+    from components.sdk.bus import ZenohConfigError, read_zenoh_config
 
     if not Path(path).is_file():
         raise ProblemsError([Problem("--zenoh-config", f"no file {path}", "give a JSON5 file")])
@@ -172,7 +172,7 @@ MAX_SPEED = 1e6
 
 
 def cmd_run(args) -> int:
-    from components.runner import PARENT_PID_ENV, die_with_parent
+    from components.sdk.runner import PARENT_PID_ENV, die_with_parent
     from orchestrator.runs import run_scenario
 
     # Ctrl-C / SIGTERM end the run at the next tick boundary (a second one at once)
@@ -232,7 +232,7 @@ def cmd_run(args) -> int:
         if names and execution == "in_process":
             problems.append(Problem(flag, "needs the bus", "drop --in-process"))
     if execution == "bus" and os.environ.get("HECTOR_RUN_KEY"):
-        from components.auth import RunKey, RunKeyError
+        from components.sdk.auth import RunKey, RunKeyError
 
         try:
             RunKey.from_environment()
@@ -292,7 +292,7 @@ def cmd_run(args) -> int:
     if external or remote:
         import uuid
 
-        from components import bus
+        from components.sdk import bus
 
         run_id = run_id or uuid.uuid4().hex[:12]
     for name in external:
@@ -531,7 +531,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_component(args) -> int:
-    from components.runner import load_class, serve
+    from components.sdk.runner import load_class, serve
     from orchestrator.scenario import BUILTIN_COMPONENTS
 
     spec = BUILTIN_COMPONENTS.get(args.name, args.name)
@@ -559,8 +559,14 @@ def _free_running(args, component_class) -> int:
 
     import yaml
 
-    from components.free_running import CODECS, FreeRunner, RosGraph, parse_goal, serve_free_running
-    from components.ros2 import Node, check_namespace, check_node_name
+    from components.sdk.free_running import (
+        CODECS,
+        FreeRunner,
+        RosGraph,
+        parse_goal,
+        serve_free_running,
+    )
+    from components.sdk.ros2 import Node, check_namespace, check_node_name
 
     problems = []
     inputs = dict(_pairs(args.input, "--input", problems))
@@ -788,7 +794,7 @@ def cmd_export_rosbag(args) -> int:
 
 
 def cmd_check_component(args) -> int:
-    from components.check import CheckFailed
+    from components.sdk.check import CheckFailed
     from orchestrator.check_component import run_check
 
     try:
@@ -1158,7 +1164,7 @@ def _warning_line(message, category, filename, lineno, file=None, line=None) -> 
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
-    from components.problems import SalvageWarning
+    from components.sdk.problems import SalvageWarning
     from orchestrator.faults import ComponentFault, OutputsError, RecordingError
 
     warnings.simplefilter("always", SalvageWarning)  # _warning_line says each text once

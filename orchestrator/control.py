@@ -15,7 +15,7 @@ from pathlib import Path
 
 import zenoh
 
-from components import auth, bus, wire
+from components.sdk import auth, bus, wire
 from orchestrator.faults import ComponentFault, _Unanswered
 from orchestrator.supervisor import POLL_S
 

@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from components import auth, bus, wire
-from components.runner import CACHE_SAMPLES, PARENT_PID_ENV
-from components.samples import Sample, SampleStore
+from components.sdk import auth, bus, wire
+from components.sdk.runner import CACHE_SAMPLES, PARENT_PID_ENV
+from components.sdk.samples import Sample, SampleStore
 from orchestrator.control import ControlPlane
 from orchestrator.faults import ComponentFault, _Unanswered  # noqa: F401 - re-exported
 from orchestrator.graph import Plan
@@ -65,7 +65,7 @@ from orchestrator.supervisor import (  # noqa: F401 - re-exported
 )
 
 #: the most ticks per batch: a producer runs at most two batches ahead of a consumer, and
-#: keeps :data:`components.runner.CACHE_SAMPLES` samples for one that missed a publication
+#: keeps :data:`components.sdk.runner.CACHE_SAMPLES` samples for one that missed a publication
 MAX_BATCH_TICKS = CACHE_SAMPLES // 2
 #: zenoh's own timeout of a batch query [s] (the steps' deadlines are the watchdog's)
 BATCH_QUERY_TIMEOUT_S = 3600.0
@@ -139,7 +139,7 @@ class Orchestrator(LockstepEngine):
         self.connect = list(connect or [])
         #: a Zenoh config file (TLS, user/password auth) used by this process and every child
         self.zenoh_config = str(Path(zenoh_config).resolve()) if zenoh_config else None
-        #: the run's key: signs every life-cycle query, verifies every reply (components.auth);
+        #: the run's key: signs every life-cycle query, verifies every reply (components.sdk.auth);
         #: HECTOR_RUN_KEY in our environment gives it (components started by hand elsewhere)
         self.run_key = (
             auth.RunKey.from_environment() if os.environ.get(auth.ENV_VAR) else auth.RunKey.new()

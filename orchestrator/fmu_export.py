@@ -8,7 +8,7 @@
   ``hector run``) are what the FMU gets. This is how a block that needs the world (the vision
   block's goal direction) is exported as it runs in that scenario.
 
-The FMU itself is :func:`components.fmu.export.export_fmu`'s.
+The FMU itself is :func:`components.sdk.fmi.export.export_fmu`'s.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from typing import Any
 
 import yaml
 
-from components.fmu.export import DEFAULT_FMI, export_fmu
-from components.problems import Problem, ProblemsError
+from components.sdk.fmi.export import DEFAULT_FMI, export_fmu
+from components.sdk.problems import Problem, ProblemsError
 
 
 @dataclass(frozen=True)

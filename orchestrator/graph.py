@@ -1,6 +1,6 @@
 """Wiring checks and the lockstep schedule.
 
-Stepping semantics (see also ``components.protocol``):
+Stepping semantics (see also ``components.sdk.protocol``):
 
 * Time is integer nanoseconds from 0. A component with period P steps at every multiple of P
   below the stop time: ``step(t, P, inputs at t)``.
@@ -21,9 +21,9 @@ import math
 from dataclasses import dataclass
 from functools import reduce
 
-from components.problems import INT64_MAX, Problem, ProblemsError, one_line
-from components.protocol import ComponentDescription, Variable, resolve_parameters
-from components.runner import load_class
+from components.sdk.problems import INT64_MAX, Problem, ProblemsError, one_line
+from components.sdk.protocol import ComponentDescription, Variable, resolve_parameters
+from components.sdk.runner import load_class
 from orchestrator.scenario import Connection, Scenario
 
 

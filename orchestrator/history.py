@@ -9,8 +9,8 @@ import json
 
 import numpy as np
 
-from components import wire
-from components.samples import Sample, SampleStore
+from components.sdk import wire
+from components.sdk.samples import Sample, SampleStore
 from orchestrator.graph import Plan
 
 

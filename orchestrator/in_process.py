@@ -1,10 +1,10 @@
 """In-process execution: the same component classes and the same schedule, with direct calls.
 
 :class:`InProcessOrchestrator` is the lockstep loop of :mod:`orchestrator.lockstep` (the one
-the bus execution, :mod:`orchestrator.engine`, runs too) with direct calls: every component is a :class:`components.runner.ComponentHost` in this process (the
+the bus execution, :mod:`orchestrator.engine`, runs too) with direct calls: every component is a :class:`components.sdk.runner.ComponentHost` in this process (the
 very adapter that serves it on the bus), and a life-cycle call is a method call instead of a
 Zenoh query. A port's value goes from producer to consumer as the array it is (a read-only
-:class:`components.samples.Sample`) and is encoded only where it is recorded or published, in
+:class:`components.sdk.samples.Sample`) and is encoded only where it is recorded or published, in
 the same bytes as on the bus; the schedule is the same :class:`orchestrator.graph.Plan`, and a
 wave's outputs are stored in the wave's fixed order, so the recording is byte-identical to the
 bus run of the same scenario and seed (only the ``run`` metadata's ``run_id`` and
@@ -21,7 +21,7 @@ started at its place in the schedule and finished when the first consumer asks f
 outputs: the camera chain of the closed loop (renderer -> vision -> walknet, with the command's
 one-frame delay) is finished one camera period later, and in between the GL driver renders the
 frame on its own threads (llvmpipe) or the GPU while this thread steps the dynamics and the
-walking controller (a component's ``step_async``, :class:`components.protocol.Component`).
+walking controller (a component's ``step_async``, :class:`components.sdk.protocol.Component`).
 Every step still runs on this thread, with the inputs it has in the serial order, and a
 component's steps run one at a time in order; a step is deferred only if no stop condition or
 robot signal watches its outputs. The recording is the serial run's byte for byte: each step's
@@ -37,8 +37,8 @@ import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
-from components.runner import ComponentHost, _one_line, load_class
-from components.samples import Sample
+from components.sdk.runner import ComponentHost, _one_line, load_class
+from components.sdk.samples import Sample
 from orchestrator.faults import ComponentFault
 from orchestrator.lockstep import LockstepEngine, stop_requested
 

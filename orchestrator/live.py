@@ -34,8 +34,8 @@ import sys
 import threading
 import time
 
-from components import wire
-from components.protocol import ComponentDescription
+from components.sdk import wire
+from components.sdk.protocol import ComponentDescription
 from orchestrator.recording import topic
 
 #: messages the SDK keeps per client before it drops the oldest (about 1 s of a full run)

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from components import wire
-from components.samples import Sample
+from components.sdk import wire
+from components.sdk.samples import Sample
 from orchestrator.environment import software_environment
 from orchestrator.faults import ComponentFault, RecordingError, terminated_reason
 from orchestrator.graph import Plan

@@ -47,10 +47,10 @@ import zstandard
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from components import wire
-from components.problems import SalvageWarning
-from components.protocol import ComponentDescription
-from components.samples import Sample
+from components.sdk import wire
+from components.sdk.problems import SalvageWarning
+from components.sdk.protocol import ComponentDescription
+from components.sdk.samples import Sample
 from orchestrator.faults import RecordingError
 
 
@@ -269,7 +269,7 @@ class Recorder:
         log_time_ns: int,
         publish_time_ns: int,
     ) -> None:
-        """Queue one message: its bytes, or a :class:`~components.samples.Sample` that the
+        """Queue one message: its bytes, or a :class:`~components.sdk.samples.Sample` that the
         writer thread encodes."""
         self.write_many([(component, variable, payload, log_time_ns, publish_time_ns)])
 

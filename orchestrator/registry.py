@@ -1,7 +1,7 @@
 """The registry of component types: what a scenario's ``component: NAME`` can name.
 
 A type is a Python entry point in the group ``hector.components`` whose name is the type and
-whose value is the class, ``package.module:Class`` (a :class:`components.protocol.Component`
+whose value is the class, ``package.module:Class`` (a :class:`components.sdk.protocol.Component`
 subclass). The project registers its own blocks so (``pyproject.toml``,
 ``[project.entry-points."hector.components"]``), and any installed package adds its own the
 same way, without editing this project::

@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from components import wire
-from components.problems import Problem, ProblemsError, writable_folder
-from components.runner import ComponentHost, load_class
+from components.sdk import wire
+from components.sdk.problems import Problem, ProblemsError, writable_folder
+from components.sdk.runner import ComponentHost, load_class
 from orchestrator.graph import check
 from orchestrator.history import History, setup_request, start_payloads, world_to_json
 from orchestrator.recording import Recorder, read_messages, read_metadata, topic

@@ -2,7 +2,7 @@
 
 The bag is rosbag2's format (``metadata.yaml`` + one MCAP storage file, written by
 ``rosbags``), CDR-serialised, one topic per recorded channel with the recording's topic name
-(``/<component>/<variable>``) and the message type :func:`components.ros2.message_type`
+(``/<component>/<variable>``) and the message type :func:`components.sdk.ros2.message_type`
 gives: ``sensor_msgs/msg/Image`` for images (``mono16`` camera frames, ``32FC1`` nearness and
 distance maps), ``geometry_msgs/msg/PoseStamped`` for poses (frame ``world``),
 ``geometry_msgs/msg/Twist`` for the walking command, and ``std_msgs/msg/Float64MultiArray``
@@ -21,7 +21,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from components import ros2, wire
+from components.sdk import ros2, wire
 from orchestrator.recording import descriptions_from_recording, read_messages
 
 
@@ -74,7 +74,7 @@ def export_rosbag(recording: str | Path, out: str | Path) -> ExportReport:
 
 
 #: the ROS 2 distribution whose message definitions and RIHS01 type hashes the bag uses (the
-#: typestore of :func:`components.ros2.typestore`)
+#: typestore of :func:`components.sdk.ros2.typestore`)
 ROS_DISTRO = "jazzy"
 
 

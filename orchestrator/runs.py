@@ -41,7 +41,7 @@ def claim_run_folder(
     :class:`ProblemsError` naming ``field``) if it holds another run's files
     (:data:`RUN_FILES`) unless ``force``, which removes those files (nothing else) first.
     ``force_name`` is how the caller spells ``force`` (``--force``, ``force=True``)."""
-    from components.problems import Problem, ProblemsError, writable_folder
+    from components.sdk.problems import Problem, ProblemsError, writable_folder
 
     found = run_files_in(folder)
     if found and not force:

@@ -1,12 +1,12 @@
 """Scenario files: YAML -> one validated, typed :class:`Scenario`.
 
 Every problem is collected and reported at once, one line each, with the file, the field, what is
-wrong and how to fix it (:class:`components.problems.ProblemsError`); no traceback for user error.
+wrong and how to fix it (:class:`components.sdk.problems.ProblemsError`); no traceback for user error.
 The file is read as UTF-8 YAML with a loader that rejects a key given twice; every duration
 (``base_step``, ``stop_time``, the timeouts, ``period``, ``delay``) must be a whole number of
-nanoseconds in int64 and every seed an integer 0 .. 2**63 - 1 (``components.problems``); FMU files
+nanoseconds in int64 and every seed an integer 0 .. 2**63 - 1 (``components.sdk.problems``); FMU files
 are checked by ``components.fmu.check`` and mesh files by ``components.world``. The fields of
-every mapping are the tables below (``TOP_LEVEL_FIELDS`` ..., ``components.problems.Field``), which
+every mapping are the tables below (``TOP_LEVEL_FIELDS`` ..., ``components.sdk.problems.Field``), which
 ``orchestrator.schema`` also writes as the format's JSON Schema (``hector schema``).
 
 Scenario YAML::
@@ -58,7 +58,7 @@ from typing import Any
 import yaml
 
 from components.fmu.check import check_fmu
-from components.problems import (
+from components.sdk.problems import (
     Field,
     Problem,
     ProblemsError,
@@ -90,7 +90,7 @@ EXECUTIONS = ("bus", "in_process")
 #: What a component instance is: exactly one of these keys.
 COMPONENT_KINDS = ("component", "class", "fmu")
 
-# The fields of every scenario mapping (components.problems.Field): parse_scenario takes their
+# The fields of every scenario mapping (components.sdk.problems.Field): parse_scenario takes their
 # names and defaults from these tables, and orchestrator.schema writes them as the JSON Schema.
 COMPONENT_FIELDS: dict[str, Field] = {
     "component": Field(
@@ -255,7 +255,7 @@ class ComponentSpec:
         """The command line that serves this component (runner arguments are appended)."""
         if self.kind == "builtin" and self.target in PACKAGED:
             return [python, "-m", f"components.{self.target}"]
-        return [python, "-m", "components.runner", "--class", self.class_spec]
+        return [python, "-m", "components.sdk.runner", "--class", self.class_spec]
 
 
 @dataclass(frozen=True)
@@ -321,7 +321,7 @@ class Scenario:
 
 
 def _duration_ns(report, data, key, default, field_name, positive=True) -> int:
-    """``data[key]`` [s] as integer nanoseconds (see :func:`components.problems.check_duration`);
+    """``data[key]`` [s] as integer nanoseconds (see :func:`components.sdk.problems.check_duration`);
     0 after reporting a problem."""
     ns, message, fix = check_duration(data.get(key, default), allow_zero=not positive)
     if ns is None:
@@ -798,9 +798,7 @@ def parse_scenario(
                 rules = [r for r in rules if r in COLLISION_RULES]
             if len(set(rules)) != len(rules):
                 report("robot.collision_rules", f"names a rule twice: {list(rules)}", fix)
-            robot = RobotSignals(
-                **refs, **flags, collision_rules=tuple(dict.fromkeys(rules))
-            )
+            robot = RobotSignals(**refs, **flags, collision_rules=tuple(dict.fromkeys(rules)))
 
     record = RecordSettings()
     raw_record = data.get("record")

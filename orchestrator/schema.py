@@ -1,7 +1,7 @@
 """The scenario format as a JSON Schema (draft 2020-12), for editors: ``hector schema``.
 
 Built from the validator's own definitions, never a second list of field names: the field tables
-of :mod:`orchestrator.scenario` and :mod:`components.world` (:class:`components.problems.Field`:
+of :mod:`orchestrator.scenario` and :mod:`components.world` (:class:`components.sdk.problems.Field`:
 kind, default, unit, bounds), the built-in components (``BUILTIN_COMPONENTS``) and, per built-in
 component type, its parameters from its ``describe()`` (dtype and shape as the type, the default
 as ``default``, unit and default in ``description``, ``PARAMETER_CHOICES`` as an ``enum``),
@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from components.problems import INT64_MAX, SEED_MAX, Field
+from components.sdk.problems import INT64_MAX, SEED_MAX, Field
 from orchestrator.scenario import (
     BUILTIN_COMPONENTS,
     COMPONENT_KINDS,
@@ -236,7 +236,7 @@ def _element(dtype: str) -> dict[str, Any]:
 
 def _parameter_schema(variable, choices, exact_shape: bool) -> dict[str, Any]:
     """A parameter from its Variable: a scalar, or (a scalar broadcast to) an array of its
-    shape, as ``components.protocol.coerce`` reads it."""
+    shape, as ``components.sdk.protocol.coerce`` reads it."""
     element = _element(variable.dtype)
     if variable.dtype == "str" and choices:
         element["enum"] = list(choices)
@@ -265,7 +265,7 @@ def _parameter_schema(variable, choices, exact_shape: bool) -> dict[str, Any]:
 
 def component_parameters(name: str) -> dict[str, Any]:
     """The schema of ``parameters`` of the built-in component ``name`` (its ``describe()``)."""
-    from components.runner import load_class
+    from components.sdk.runner import load_class
 
     component_class = load_class(BUILTIN_COMPONENTS[name])
     description = component_class.describe({})

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import zenoh
 
-from components import bus
+from components.sdk import bus
 from orchestrator.faults import ComponentFault
 
 POLL_S = 0.05

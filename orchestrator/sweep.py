@@ -48,8 +48,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from components.problems import Problem, ProblemsError
-from components.runner import PARENT_PID_ENV
+from components.sdk.problems import Problem, ProblemsError
+from components.sdk.runner import PARENT_PID_ENV
 
 FIELDS = (
     "outcome",
@@ -758,7 +758,7 @@ def run_one(
     row). The run imports this checkout's packages (``PYTHONPATH``), whatever the cwd.
 
     The run dies with this process, however it ends (SIGKILL included): the run asks Linux for
-    a SIGKILL when its parent exits (:func:`components.runner.die_with_parent`, told our pid
+    a SIGKILL when its parent exits (:func:`components.sdk.runner.die_with_parent`, told our pid
     in ``HECTOR_PARENT_PID``), and a bus run's components die with the run the same way. A
     worker that dies thus leaves no run behind to write into a folder Dask gives to the retry.
     To Linux the parent is the thread that started the run; this call waits for the run on
@@ -837,7 +837,7 @@ def axis_unit(scenario: Path, key: str) -> str:
         data = yaml.safe_load(Path(scenario).read_text())
         spec = (data.get("components") or {}).get(parts[0])
         if isinstance(spec, dict) and len(parts) == 2:
-            from components.runner import load_class
+            from components.sdk.runner import load_class
             from orchestrator.scenario import BUILTIN_COMPONENTS
 
             name = spec.get("component", "")

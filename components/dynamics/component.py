@@ -19,7 +19,8 @@ from typing import Any
 import dartpy as dart
 import numpy as np
 
-from components.protocol import (
+from components.robot import model as rm
+from components.sdk.protocol import (
     NS_PER_S,
     Causality,
     Component,
@@ -28,7 +29,6 @@ from components.protocol import (
     coerce,
     seconds_to_ns,
 )
-from components.robot import model as rm
 from components.world import WALL_NAMES, World
 
 N_LEGS = len(rm.LEG_NAMES)

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 
 P, I, O = Causality.PARAMETER, Causality.INPUT, Causality.OUTPUT
 IDENTITY = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]  # a pose at the origin, unrotated

@@ -17,7 +17,7 @@ import zipfile
 from functools import lru_cache
 from xml.etree import ElementTree
 
-from components.problems import check_duration, one_line
+from components.sdk.problems import check_duration, one_line
 
 
 def check_fmu(path: str) -> tuple[str, str] | None:

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from components.fmu.check import check_fmu
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 
 #: FMI 2.0 type -> port dtype (Integer parameters are int64, ports int32)
 FMI2_TYPES = {"Real": "float64", "Integer": "int32", "Boolean": "bool", "String": "str"}
@@ -49,7 +49,7 @@ FMI3_TYPES = {
     "String": "str",
 }
 _SETTERS2 = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean"}
-#: dtypes that only parameters may have (components.protocol.PARAMETER_DTYPES)
+#: dtypes that only parameters may have (components.sdk.protocol.PARAMETER_DTYPES)
 PARAMETER_ONLY = ("int64", "str")
 
 

@@ -15,15 +15,15 @@ from typing import Any
 import numpy as np
 
 from components.lens import EquisolidLens
-from components.protocol import (
+from components.renderer.engine import FISHEYE_PASSES, EngineOptions, FisheyeEngine
+from components.renderer.scene import SceneOptions, build_scene
+from components.renderer.textures import NoiseSpec, TextureCache
+from components.sdk.protocol import (
     Causality,
     Component,
     ComponentDescription,
     Variable,
 )
-from components.renderer.engine import FISHEYE_PASSES, EngineOptions, FisheyeEngine
-from components.renderer.scene import SceneOptions, build_scene
-from components.renderer.textures import NoiseSpec, TextureCache
 
 DEFAULT_PERIOD_NS = 50_000_000  # 20 Hz (paper)
 DEFAULT_CAMERA_POSE = (0.0, 0.0, 0.4, 0.0, 0.0, 0.0, 1.0)
@@ -143,7 +143,7 @@ class Renderer(Component):
         start_ns: int,
         world: Any = None,
     ) -> Mapping[str, Any] | None:
-        values = parameters  # checked by the host (components.protocol.host_parameters)
+        values = parameters  # checked by the host (components.sdk.protocol.host_parameters)
         self.lens = EquisolidLens(values["width"], values["height"], values["fov_deg"])
         cache_setting = values["texture_cache"]
         if cache_setting.lower() == "none":

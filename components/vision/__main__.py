@@ -1,5 +1,5 @@
 from components.vision.component import Vision
-from components.runner import serve_main
+from components.sdk.runner import serve_main
 
 if __name__ == "__main__":
     serve_main(Vision)

@@ -5,7 +5,7 @@ Gaussian acceptance, 116 x 116 receptors) -> :class:`~components.vision.emd.EMDA
 (high-pass, horizontal/vertical EMDs, mu_r) -> :class:`~components.vision.controller.
 DirectionController` (COMANV, CAD_fov, CAN, W, gamma) -> :class:`~components.vision.controller.
 ActiveGaze` (translation/rotation phases). Every stage is plain numpy/OpenCV and works on
-recorded or real camera frames; this class only adapts it to :class:`components.protocol.
+recorded or real camera frames; this class only adapts it to :class:`components.sdk.protocol.
 Component`.
 
 Ports:
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from components.lens import EquisolidLens
-from components.protocol import (
+from components.sdk.protocol import (
     NS_PER_S,
     Causality,
     Component,

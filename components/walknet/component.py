@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from components.protocol import Causality, Component, ComponentDescription, Variable
 from components.robot import model as robot_model
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 from components.walknet.controller import WalknetController, WalknetParameters
 
 PERIOD_NS = 10_000_000  # 100 Hz, the HECTOR Walknet rate

@@ -1,4 +1,4 @@
-"""Walknet as a co-simulation FMU: :func:`components.fmu.export.export_fmu` of
+"""Walknet as a co-simulation FMU: :func:`components.sdk.fmi.export.export_fmu` of
 :class:`components.walknet.component.Walknet` (the same as ``hector export-fmu walknet``).
 
 FMI 3.0 (default): inputs ``command`` Float64[2] (forward [m/s], turn [rad/s]),
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from components.fmu.export import DEFAULT_FMI
-from components.fmu.export import export_fmu as export_component
+from components.sdk.fmi.export import DEFAULT_FMI
+from components.sdk.fmi.export import export_fmu as export_component
 
 CLASS = "components.walknet.component:Walknet"
 

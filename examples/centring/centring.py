@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from components.lens import EquisolidLens
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 from components.vision.controller import goal_direction
 from components.vision.emd import EMDArray
 from components.vision.retina import Retina, RetinaConfig

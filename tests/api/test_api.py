@@ -17,8 +17,8 @@ from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from mcap.reader import make_reader
 
 import hector
-from components.problems import ProblemsError
-from components.wire.hector_pb2 import Tensor
+from components.sdk.problems import ProblemsError
+from components.sdk.wire.hector_pb2 import Tensor
 from orchestrator.metrics import read_trajectory
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -11,7 +11,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from benchmarks.cpu import process_cpu_seconds, thread_cpu_seconds, thread_kind  # noqa: E402
-from components import bus  # noqa: E402
+from components.sdk import bus  # noqa: E402
 
 
 def busy(seconds: float) -> None:
@@ -45,8 +45,8 @@ def test_the_recorders_writer_thread_counts_as_recorder(tmp_path):
     process's Python."""
     import numpy as np
 
-    from components.protocol import Causality, ComponentDescription, Variable
-    from components.samples import Sample
+    from components.sdk.protocol import Causality, ComponentDescription, Variable
+    from components.sdk.samples import Sample
     from orchestrator.recording import Recorder
 
     field = Variable("field", Causality.OUTPUT, dtype="float32", shape=(512, 512))

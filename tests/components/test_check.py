@@ -8,9 +8,9 @@ import itertools
 import numpy as np
 import pytest
 
-from components.check import CheckFailed, check_component
-from components.protocol import Causality, Component, ComponentDescription, Variable
-from components.runner import load_class
+from components.sdk.check import CheckFailed, check_component
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.runner import load_class
 from orchestrator.scenario import BUILTIN_COMPONENTS
 
 P, I, O = Causality.PARAMETER, Causality.INPUT, Causality.OUTPUT

@@ -1,6 +1,6 @@
 """The host owns the parameters (issue 34 item 1): every path that sets a component up (the bus
 runner and the in-process engine through ComponentHost, the replay, the free-running block, an
-exported FMU) resolves and checks them once, with components.protocol.host_parameters; setup
+exported FMU) resolves and checks them once, with components.sdk.protocol.host_parameters; setup
 receives checked values and re-resolves nothing."""
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from components import wire
-from components.fmu.block import SPEC_FILE, Block, ExportSpec
-from components.free_running import FreeRunner
-from components.protocol import Causality, Component, ComponentDescription, Variable
-from components.runner import ComponentHost
+from components.sdk import wire
+from components.sdk.fmi.block import SPEC_FILE, Block, ExportSpec
+from components.sdk.free_running import FreeRunner
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.runner import ComponentHost
 from components.walknet.component import Walknet
 
 ROOT = Path(__file__).resolve().parents[2]

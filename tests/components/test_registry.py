@@ -19,7 +19,7 @@ from orchestrator.scenario import BUILTIN_COMPONENTS
 ROOT = Path(__file__).resolve().parents[2]
 
 BLOCK = '''
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 
 
 class Tripler(Component):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from components.dynamics.component import Dynamics, quaternion_from_matrix
-from components.protocol import Causality, resolve_parameters, set_up
 from components.robot import model as rm
+from components.sdk.protocol import Causality, resolve_parameters, set_up
 from components.world import Cylinder, Mesh, Pose2D, Room, World
 
 pytest.importorskip("dartpy")

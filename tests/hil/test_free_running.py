@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from components import bus, wire
-from components.free_running import FreeRunner, parse_goal
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk import bus, wire
+from components.sdk.free_running import FreeRunner, parse_goal
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 from components.vision.component import Vision
 
 MS = 1_000_000

@@ -21,7 +21,7 @@ from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
-from components import bus
+from components.sdk import bus
 
 COUNTING = """
 base_step: 0.01
@@ -141,7 +141,7 @@ def test_a_viewer_that_never_reads_does_not_hold_the_run_back(write_scenario, tm
 BLOB = '''
 import numpy as np
 
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 
 
 class Blob(Component):

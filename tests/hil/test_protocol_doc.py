@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from components import bus
+from components.sdk import bus
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "protocol.md"
 

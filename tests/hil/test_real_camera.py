@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from components import bus, ros2, wire
-from components.free_running import ROS2, FreeRunner, RosGraph, SampleQueue, parse_goal
+from components.sdk import bus, ros2, wire
+from components.sdk.free_running import ROS2, FreeRunner, RosGraph, SampleQueue, parse_goal
 from components.vision.component import Vision, frames_at
 from components.vision.synthetic import FisheyeRayCaster, Scene
 from tests.hil.test_ros2 import image_message

@@ -9,7 +9,7 @@ import uuid
 
 import pytest
 
-from components import bus
+from components.sdk import bus
 from orchestrator.recording import read_signals
 
 LOOP = """

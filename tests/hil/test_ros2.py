@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from components import bus, ros2, wire
-from components.free_running import ROS2, FreeRunner, parse_goal
-from components.protocol import Causality, Variable
+from components.sdk import bus, ros2, wire
+from components.sdk.free_running import ROS2, FreeRunner, parse_goal
+from components.sdk.protocol import Causality, Variable
 from components.vision.component import Vision
 
 MS = 1_000_000

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from components import bus
+from components.sdk import bus
 
 CLIENT = Path(__file__).resolve().parents[2] / "examples" / "rust_client"
 

@@ -94,7 +94,7 @@ def test_component_command_serves_a_component_on_the_bus():
     import signal
     import time
 
-    from components import auth, bus, wire
+    from components.sdk import auth, bus, wire
 
     key = auth.RunKey.new()
     port = bus.free_loopback_port()

@@ -160,7 +160,7 @@ def test_the_default_walks_around_the_cylinder_from_the_papers_start(tmp_path, r
 def test_the_recording_exports_to_a_ros2_bag_message_for_message(first_phase, tmp_path, hector):
     """hector export-rosbag: every message of the closed loop's recording in the bag, on its
     topic, with the right ROS 2 type, its time stamps to the nanosecond and its values."""
-    from components import ros2, wire
+    from components.sdk import ros2, wire
     from orchestrator.recording import descriptions_from_recording
     from orchestrator.rosbag import read_bag
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from components import bus
+from components.sdk import bus
 from orchestrator.engine import DEFAULT_BATCH_TICKS
 from orchestrator.recording import read_messages
 

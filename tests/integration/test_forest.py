@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from components.dynamics.component import Dynamics
-from components.protocol import set_up
+from components.sdk.protocol import set_up
 from components.world import Pose2D
 from orchestrator.graph import check
 from orchestrator.runs import run_scenario

@@ -229,8 +229,8 @@ ROBOT = textwrap.dedent(
     """
     import json, sys, time
     import numpy as np
-    from components import bus, wire
-    from components.protocol import Causality, Variable
+    from components.sdk import bus, wire
+    from components.sdk.protocol import Causality, Variable
     endpoint, config, seconds, role = sys.argv[1:5]
     session = bus.open_session(listen=[], connect=[endpoint], config_file=config)
     commands = []

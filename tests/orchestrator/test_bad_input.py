@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from components import bus
-from components.problems import INT64_MAX, SEED_MAX, ProblemsError
+from components.sdk import bus
+from components.sdk.problems import INT64_MAX, SEED_MAX, ProblemsError
 from orchestrator.graph import check
 from orchestrator.scenario import load_scenario
 
@@ -446,8 +446,8 @@ def test_parameters_setup_would_reject_are_rejected_by_validate(hector, tmp_path
 
 @pytest.mark.parametrize("name", ["dynamics", "renderer", "vision", "walknet"])
 def test_every_packaged_components_defaults_pass_its_own_check(name):
-    from components.protocol import resolve_parameters
-    from components.runner import load_class
+    from components.sdk.protocol import resolve_parameters
+    from components.sdk.runner import load_class
     from orchestrator.scenario import BUILTIN_COMPONENTS
 
     component_class = load_class(BUILTIN_COMPONENTS[name])

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from components import auth, bus, wire
 from components.examples.component import Counter
+from components.sdk import auth, bus, wire
 from orchestrator.engine import (
     DEFAULT_BATCH_TICKS,
     ComponentFault,
@@ -379,8 +379,8 @@ def test_a_carried_input_is_forgotten_by_the_consumers_subscription(tmp_path):
     """With batches every connected input is subscribed to; a delayed one whose sample the
     orchestrator already has comes in the query, stamped, and the consumer forgets the older
     samples of its subscription, as for the ones it takes from the bus."""
-    from components.runner import DataPlane
-    from components.samples import Sample, stamp_attachment
+    from components.sdk.runner import DataPlane
+    from components.sdk.samples import Sample, stamp_attachment
 
     description = Counter.describe()
     session = bus.open_session(listen=[f"tcp/127.0.0.1:{bus.free_loopback_port()}"])

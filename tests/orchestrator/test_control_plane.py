@@ -1,4 +1,4 @@
-"""Only the run's own orchestrator steers its components (components.auth).
+"""Only the run's own orchestrator steers its components (components.sdk.auth).
 
 An outside Zenoh session on a run's bus sends life-cycle queries without the run's key, with
 forged and replayed attachments, answers the components' control keys in their place, spoofs
@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from components import auth, bus
+from components.sdk import auth, bus
 from orchestrator.engine import Orchestrator
 from orchestrator.graph import check
 from orchestrator.metrics import RunMetrics

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import zenoh
 
-from components import bus, wire
 from components.examples.component import ImageSum, Signals
-from components.runner import ComponentHost, DataPlane
-from components.samples import Sample, SampleEnded, SampleStore, stamp_attachment
+from components.sdk import bus, wire
+from components.sdk.runner import ComponentHost, DataPlane
+from components.sdk.samples import Sample, SampleEnded, SampleStore, stamp_attachment
 from orchestrator.engine import Orchestrator, Published
 from orchestrator.graph import check
 from orchestrator.in_process import InProcessOrchestrator

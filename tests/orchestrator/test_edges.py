@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from components import bus
-from components.problems import ProblemsError
-from components.protocol import Causality, ComponentDescription, Variable, resolve_parameters
+from components.sdk import bus
+from components.sdk.problems import ProblemsError
+from components.sdk.protocol import Causality, ComponentDescription, Variable, resolve_parameters
 from orchestrator.graph import check
 from orchestrator.runs import RUN_FILES, clear_run_files, new_run_folder, run_files_in
 from orchestrator.scenario import load_scenario

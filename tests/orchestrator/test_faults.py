@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from components import bus
+from components.sdk import bus
 from orchestrator.engine import ComponentFault, Orchestrator
 from orchestrator.graph import check
 from orchestrator.recording import read_messages

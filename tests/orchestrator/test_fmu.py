@@ -13,7 +13,7 @@ import pytest
 
 from components.fmu.check import check_fmu
 from components.fmu.component import FmuComponent
-from components.fmu.export import export_fmu
+from components.sdk.fmi.export import export_fmu
 from tests.orchestrator.c_fmu import build_image_stats
 from tests.orchestrator.fmpy_run import simulate
 

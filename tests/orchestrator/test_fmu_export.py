@@ -12,9 +12,9 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from components.fmu.export import export_fmu
-from components.problems import ProblemsError
-from components.protocol import resolve_parameters
+from components.sdk.fmi.export import export_fmu
+from components.sdk.problems import ProblemsError
+from components.sdk.protocol import resolve_parameters
 from orchestrator.fmu_export import export_component
 from orchestrator.graph import check
 from orchestrator.runs import run_scenario
@@ -86,7 +86,7 @@ def test_every_builtin_exports_as_fmi2_or_names_each_port_fmi2_cannot_hold(name,
 
 
 def load_class_description(class_spec):
-    from components.fmu.block import load_class
+    from components.sdk.fmi.block import load_class
 
     return load_class(class_spec).describe({})
 
@@ -282,7 +282,7 @@ def test_a_c_master_runs_an_exported_fmi3_fmu_with_libpython_preloaded(tmp_path)
 DOUBLER = '''
 import numpy as np
 
-from components.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 
 
 class Doubler(Component):

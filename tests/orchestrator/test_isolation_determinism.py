@@ -4,7 +4,7 @@ once on one machine give the same results as alone and never see each other's me
 import threading
 import time
 
-from components import bus
+from components.sdk import bus
 from orchestrator.engine import Orchestrator
 from orchestrator.graph import check
 from orchestrator.recording import read_messages

@@ -118,7 +118,7 @@ def test_every_port_kind_is_recorded_with_its_foxglove_schema(
     assert schemas["/s/vector"] == "hector.Tensor"
     # The pose of the step at t is stamped t + 10 ms (no feedthrough); through a 10 ms delay
     # the step at t sees the pose at t - 10 ms, i.e. the one computed two steps earlier.
-    from components import wire
+    from components.sdk import wire
 
     poses = [wire.decode_with_time("pose", p)[0] for p in payloads["/s/pose"]]
     echoes = [wire.decode_with_time("pose", p)[0] for p in payloads["/s/echo_pose"]]

@@ -9,8 +9,8 @@ import pytest
 import zstandard
 from mcap.writer import CompressionType, Writer
 
-from components.protocol import Causality, ComponentDescription, Variable
-from components.samples import Sample
+from components.sdk.protocol import Causality, ComponentDescription, Variable
+from components.sdk.samples import Sample
 from orchestrator.recording import ZSTD_LEVEL, Recorder, read_messages
 
 MS = 1_000_000

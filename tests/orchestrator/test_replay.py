@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from components.problems import ProblemsError
+from components.sdk.problems import ProblemsError
 from orchestrator.graph import check
 from orchestrator.recording import read_messages
 from orchestrator.replay import replay

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from components.problems import SalvageWarning
+from components.sdk.problems import SalvageWarning
 from orchestrator.recording import (
     is_finished,
     read_messages,
@@ -186,8 +186,8 @@ def test_replay_names_what_is_wrong_with_its_input_and_its_out(killed, tmp_path)
 def test_small_samples_close_a_chunk_every_10_simulated_seconds(tmp_path):
     """A run without images fills 4 MB in minutes: its chunks also close once they span 10 s of
     simulated time (at a tick), so a killed run keeps all but its last seconds."""
-    from components.protocol import Causality, ComponentDescription, Variable
-    from components.samples import Sample
+    from components.sdk.protocol import Causality, ComponentDescription, Variable
+    from components.sdk.samples import Sample
     from orchestrator.recording import CHUNK_SPAN_NS, Recorder
 
     value = Variable("x", Causality.OUTPUT)

@@ -4,11 +4,11 @@ arrays between producer and consumers; the host's output checks."""
 import numpy as np
 import pytest
 
-from components import wire
 from components.examples.component import Signals
-from components.protocol import Causality, Component, ComponentDescription, Variable, coerce
-from components.runner import ComponentHost
-from components.samples import Sample
+from components.sdk import wire
+from components.sdk.protocol import Causality, Component, ComponentDescription, Variable, coerce
+from components.sdk.runner import ComponentHost
+from components.sdk.samples import Sample
 
 O, I = Causality.OUTPUT, Causality.INPUT
 

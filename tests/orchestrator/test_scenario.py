@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from components.problems import ProblemsError
+from components.sdk.problems import ProblemsError
 from orchestrator.graph import check
 from orchestrator.scenario import load_scenario
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from components import bus
-from components.problems import ProblemsError
+from components.sdk import bus
+from components.sdk.problems import ProblemsError
 from orchestrator.recording import read_metadata
 from orchestrator.sweep import Axis, grid, mean_path_lengths, run_sweep
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import psutil
 import pytest
 
-from components.problems import ProblemsError
+from components.sdk.problems import ProblemsError
 from orchestrator.recording import read_metadata
 from orchestrator.sweep import Axis, check_sweep, sweep_task
 
@@ -253,7 +253,7 @@ def test_a_sweep_with_a_failed_run_exits_1_with_every_row(write_scenario, tmp_pa
 def test_a_process_whose_parent_is_already_gone_ends_at_once():
     """die_with_parent: where the parent named in HECTOR_PARENT_PID is not our parent (it died
     before the call), the process ends at once with the signal asked for."""
-    code = "from components.runner import die_with_parent; import signal, time\n"
+    code = "from components.sdk.runner import die_with_parent; import signal, time\n"
     code += "die_with_parent(signal.SIGTERM); time.sleep(60)"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HECTOR_PARENT_PID": str(2**22 + 1)}
     child = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True)

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-from components import wire
-from components.protocol import Causality, Variable
+from components.sdk import wire
+from components.sdk.protocol import Causality, Variable
 
 O = Causality.OUTPUT
 

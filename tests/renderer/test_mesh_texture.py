@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from components.protocol import set_up
 from components.renderer.component import Renderer
 from components.renderer.scene import SceneOptions, build_scene, grained_tile
 from components.renderer.textures import NoiseSpec, TextureCache, periodic_tile, tile_cells
+from components.sdk.protocol import set_up
 from components.world import MeshTexture, parse_world, world_from_dict
 
 FAST = {"texels_per_m": 32.0, "texture_cache": "none"}

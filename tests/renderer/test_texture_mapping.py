@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from components.protocol import set_up
 from components.renderer.component import Renderer
 from components.renderer.engine import quaternion_matrix
 from components.renderer.scene import SceneOptions, build_scene
 from components.renderer.textures import TextureCache, texels_per_cell
+from components.sdk.protocol import set_up
 from components.world import parse_world, world_from_dict
 
 #: mean-level crossings per lattice cell of one octave along a line (the README's 0.84 f)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from components.protocol import Causality, resolve_parameters, set_up
+from components.sdk.protocol import Causality, resolve_parameters, set_up
 from components.vision.component import Vision
 from components.world import Goal, World
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from components.protocol import set_up
+from components.sdk.protocol import set_up
 from components.vision.synthetic import Scene, SolidTexture
 
 SPEED, DT = 0.2, 0.05

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from components.lens import EquisolidLens
-from components.protocol import resolve_parameters, set_up
+from components.sdk.protocol import resolve_parameters, set_up
 from components.vision.component import Vision
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder_true_nearness.yaml"

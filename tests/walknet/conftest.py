@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from components.protocol import resolve_parameters
+from components.sdk.protocol import resolve_parameters
 
 DT_NS = 10_000_000
 DT = DT_NS * 1e-9

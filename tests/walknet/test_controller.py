@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from components.protocol import resolve_parameters
 from components.robot import model as robot_model
+from components.sdk.protocol import resolve_parameters
 from components.walknet.component import Walknet
 from components.walknet.controller import WalknetController, WalknetParameters
 

@@ -18,7 +18,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from components.protocol import resolve_parameters
+from components.sdk.protocol import resolve_parameters
 from components.walknet.component import Walknet
 from components.walknet.fmu import export_fmu
 

@@ -3,7 +3,7 @@
 //! every command (hector.Tensor: [forward m/s, turn rad/s]) it sends back.
 //!
 //! Usage: hector-camera-client ENDPOINT CAMERA_KEY POSE_KEY COMMAND_KEY [FRAMES]
-//! The messages are written with prost from the fields of components/wire/hector.proto and the
+//! The messages are written with prost from the fields of components/sdk/wire/hector.proto and the
 //! Foxglove schemas (docs/protocol.md); no code generation step is needed.
 
 use std::time::Duration;

@@ -20,8 +20,8 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf import descriptor_pb2
 from google.protobuf.descriptor import FileDescriptor
 
-from components.protocol import Variable
-from components.wire.hector_pb2 import (
+from components.sdk.protocol import Variable
+from components.sdk.wire.hector_pb2 import (
     Port,
     Reply,
     SetupRequest,

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 
 import zenoh
 
-from components.samples import attachment_end, attachment_stamp, sample_ended, sample_timeout
+from components.sdk.samples import attachment_end, attachment_stamp, sample_ended, sample_timeout
 
 CONTROL_OPS = ("describe", "setup", "step", "steps", "terminate")
 
@@ -197,7 +197,7 @@ def unreachable(connect: Sequence[str], timeout_s: float, config_file: str | Non
 
 
 def keep_published(store, key: str, sample: zenoh.Sample) -> None:
-    """A data-plane sample into ``store`` (a :class:`components.samples.SampleStore`): a
+    """A data-plane sample into ``store`` (a :class:`components.sdk.samples.SampleStore`): a
     published sample's bytes under its stamp, read from the attachment; an end notice (the
     producer's step failed) ends the key from its stamp; a sample with neither (the empty one
     :meth:`InputChannels.wake` puts) is not a run's output and is left out. The orchestrator's
@@ -229,7 +229,7 @@ class InputChannels:
     """A consumer's subscriptions to its producers' output keys, read on the thread that
     steps it. Zenoh's network thread queues each sample in its key's channel without running
     Python; :meth:`take` moves the queued samples into ``store`` (a
-    :class:`components.samples.SampleStore`, by :func:`keep_published`) when a step asks for
+    :class:`components.sdk.samples.SampleStore`, by :func:`keep_published`) when a step asks for
     a stamp, and waits in the channel itself (the GIL released) for one that has not come.
     A Python callback per sample would wake a thread of its own for every sample and then the
     waiting one: the single-cylinder loop in batches runs about 1.1 x faster without (the
@@ -242,7 +242,7 @@ class InputChannels:
     blocked in its channel is woken by an empty sample this session puts on the key for
     itself alone (:meth:`wake`; :func:`keep_published` leaves it out): at its deadline, and
     when the key ends from another thread (its producer gone,
-    :meth:`components.samples.SampleStore.gone`). Each channel is read by one thread at a
+    :meth:`components.sdk.samples.SampleStore.gone`). Each channel is read by one thread at a
     time (its lock)."""
 
     def __init__(self, session: zenoh.Session, store, capacity: int = INPUT_CHANNEL_CAPACITY):
@@ -291,7 +291,7 @@ class InputChannels:
         """The bytes of ``key``'s sample at ``stamp`` [ns], waiting up to ``timeout_s`` for
         it; the key's older samples stay (``forget_older=False``: a consumer forgets them
         itself once a step has taken all its inputs). TimeoutError and
-        :class:`components.samples.SampleEnded` as for the store's ``take``."""
+        :class:`components.sdk.samples.SampleEnded` as for the store's ``take``."""
         deadline = time.monotonic() + timeout_s
         channel = self._channels[key]
         with self._locks[key]:

@@ -12,7 +12,7 @@ What is checked, in order (the first violation ends the check, named in one line
 3. the defaults pass the class's own ``check_parameters``; every ``PARAMETER_CHOICES`` entry
    names a string parameter whose default is one of its choices, and a value not among them is
    refused before ``setup``; each of the ``refused`` values the caller names is refused too;
-4. ``setup`` (given the host's checked values, :func:`components.protocol.host_parameters`)
+4. ``setup`` (given the host's checked values, :func:`components.sdk.protocol.host_parameters`)
    returns declared outputs only, each of its exact dtype and shape;
 5. each ``step`` returns every output and nothing else, each of its exact dtype and shape
    (a numpy array of the declared dtype and shape, or for a scalar a numpy scalar of the
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from components.protocol import (
+from components.sdk.protocol import (
     Component,
     ComponentDescription,
     Variable,

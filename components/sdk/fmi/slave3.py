@@ -9,7 +9,7 @@ widening is pythonfmu3's: its binary implements the accessors of Float64, Int32,
 Boolean and String only. Parameters are ``fixed``, inputs carry their start values (every
 element), outputs are ``calculated``; start values are written as the shortest text that reads
 back as the same number (``repr``), the DefaultExperiment's stepSize is the component's period.
-See :mod:`components.fmu.block` for what set-up and ``doStep`` do.
+See :mod:`components.sdk.fmi.block` for what set-up and ``doStep`` do.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pythonfmu3 import (
     String,
 )
 
-from components.fmu.block import (
+from components.sdk.fmi.block import (
     Block,
     add_unit_definitions,
     double_text,

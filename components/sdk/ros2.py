@@ -38,7 +38,7 @@ from functools import cache
 
 import numpy as np
 
-from components.protocol import Variable
+from components.sdk.protocol import Variable
 
 IMAGE = "sensor_msgs/msg/Image"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"

@@ -5,7 +5,7 @@ view. In one process it starts as the array the producer returned and is encoded
 something needs bytes: the recorder, the live view, a bus publication. From the bus it starts
 as the received bytes and is decoded (once) only if something needs the array. Either way the
 two forms are the same value: ``decode(encode(a)) == a`` bit for bit for every port kind
-(:mod:`components.wire`), which is why a recording does not depend on where its values came
+(:mod:`components.sdk.wire`), which is why a recording does not depend on where its values came
 from.
 
 The array of a sample is read-only (``flags.writeable`` off): consumers share it, so one that
@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 
-from components import wire
-from components.protocol import Variable
+from components.sdk import wire
+from components.sdk.protocol import Variable
 
 
 def frozen(array: np.ndarray) -> np.ndarray:
@@ -65,7 +65,7 @@ class Sample:
         return self._array
 
     def payload(self) -> bytes:
-        """The wire bytes (:func:`components.wire.encode`, stamped; encoded on first use)."""
+        """The wire bytes (:func:`components.sdk.wire.encode`, stamped; encoded on first use)."""
         if self._payload is None:
             self._payload = wire.encode(self.variable, self._array, self.stamp)
         return self._payload
@@ -125,7 +125,7 @@ def sample_timeout(key: str, stamp: int, timeout_s: float) -> TimeoutError:
 
 class SampleStore:
     """Bytes of published samples by (key, stamp), filled from the subscriptions (any thread:
-    the recorder's callbacks, a component's :class:`components.bus.InputChannels`) and taken
+    the recorder's callbacks, a component's :class:`components.sdk.bus.InputChannels`) and taken
     by whoever needs a named sample: a component its inputs, the recorder what it records.
     :meth:`take` waits (bounded) for a sample that has not arrived yet, and no longer than
     until the key is ended (:meth:`end`, :meth:`gone`)."""

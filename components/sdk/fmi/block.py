@@ -1,5 +1,5 @@
 """The component inside an exported FMU: what the FMI 2.0 and 3.0 slaves
-(:mod:`components.fmu.slave2`, :mod:`components.fmu.slave3`) share, with no FMI library imported.
+(:mod:`components.sdk.fmi.slave2`, :mod:`components.sdk.fmi.slave3`) share, with no FMI library imported.
 
 An exported FMU carries ``resources/hector_export.json`` (:class:`ExportSpec`): the component's
 class (``module:Class``), the parameters given at export, the world (or none), the seed and the
@@ -8,7 +8,7 @@ the dtype and shape of the component's description), sets the component up when 
 initialisation mode and steps it on ``doStep``:
 
 * set-up: the parameters as the FMU holds them then (start values, or what the importer set),
-  resolved and checked by :func:`components.protocol.host_parameters` as every host does; ``setup``'s
+  resolved and checked by :func:`components.sdk.protocol.host_parameters` as every host does; ``setup``'s
   initial outputs replace the outputs' start values;
 * ``doStep(t, h)``: ``step(round(t 1e9), round(h 1e9), inputs)``; its outputs are what the FMU
   reports after the step (at ``t + h``, the FMI convention; a feedthrough component's outputs of
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from components.protocol import ComponentDescription, Variable, coerce, host_parameters
+from components.sdk.protocol import ComponentDescription, Variable, coerce, host_parameters
 
 SPEC_FILE = "hector_export.json"
 

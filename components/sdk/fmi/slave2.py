@@ -7,7 +7,7 @@ str (parameters) -> String. Parameters have variability ``fixed`` (set before in
 inputs carry their start values, outputs are ``calculated`` (listed in InitialUnknowns); every
 start value is written as the shortest text that reads back as the same number (``repr``). The
 DefaultExperiment has the component's step period as its stepSize. See
-:mod:`components.fmu.block` for what set-up and ``doStep`` do.
+:mod:`components.sdk.fmi.block` for what set-up and ``doStep`` do.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pythonfmu import (
     String,
 )
 
-from components.fmu.block import (
+from components.sdk.fmi.block import (
     Block,
     add_unit_definitions,
     double_text,

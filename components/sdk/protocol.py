@@ -2,7 +2,7 @@
 
 Every block of the co-simulation (dynamics, renderer, vision, walknet, an external FMU, a test
 component) is one class that subclasses :class:`Component`. The class knows nothing about the
-transport: the shared runner (:mod:`components.runner`) serves it on the bus, the orchestrator
+transport: the shared runner (:mod:`components.sdk.runner`) serves it on the bus, the orchestrator
 drives it, and unit tests call it directly with numpy arrays.
 
 Life cycle (FMI 2.0 co-simulation, simplified)::
@@ -32,7 +32,7 @@ Port kinds (``Variable.kind``):
 Parameters are plain JSON values (float, int, bool, str, or lists of them) given in the scenario.
 The host resolves and checks them once (:func:`host_parameters`: defaults, types, NaN/inf, the
 class's ``check_parameters``) before ``setup``, which receives only checked values; to set a
-component up by hand, use :func:`set_up`. :mod:`components.check` checks a class against this
+component up by hand, use :func:`set_up`. :mod:`components.sdk.check` checks a class against this
 protocol (``hector check-component``).
 """
 
@@ -358,7 +358,7 @@ def host_parameters(
 ) -> tuple[ComponentDescription, dict[str, Any]]:
     """The one place where a component's parameters are resolved for its :meth:`setup`, used by
     every host (the bus runner and the in-process engine through
-    :class:`components.runner.ComponentHost`, the replay, the free-running block, an exported
+    :class:`components.sdk.runner.ComponentHost`, the replay, the free-running block, an exported
     FMU): the description for the scenario's values ``given``, and the values with the
     defaults filled in, the types coerced and NaN/inf refused (:func:`resolve_parameters`),
     then checked by the class's :meth:`Component.check_parameters` (choices, ranges).

@@ -1,4 +1,4 @@
-"""Serve any :class:`components.protocol.Component` class on Zenoh as its own OS process.
+"""Serve any :class:`components.sdk.protocol.Component` class on Zenoh as its own OS process.
 
 ``python -m components.<name> --run-id R --name N --connect tcp/127.0.0.1:PORT`` (what the
 orchestrator starts) opens a peer session, declares a liveliness token, and answers the
@@ -10,7 +10,7 @@ reply, stamped in the attachment): consumers take large samples from there (the 
 orchestrator's liveliness token disappears, or when its parent dies.
 
 Only the run's own orchestrator steers it: a query must carry a tag made with the run's key
-(:mod:`components.auth`, handed over in the environment); one that does not is dropped without
+(:mod:`components.sdk.auth`, handed over in the environment); one that does not is dropped without
 an answer and counted (one log line per operation, a count at exit), so an outside program on
 the bus can neither stop nor step the component nor fill its log.
 """
@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from components import auth, bus, wire
-from components.protocol import Component, ComponentDescription, coerce, host_parameters
-from components.samples import (
+from components.sdk import auth, bus, wire
+from components.sdk.protocol import Component, ComponentDescription, coerce, host_parameters
+from components.sdk.samples import (
     Sample,
     SampleEnded,
     SampleStore,
@@ -79,7 +79,7 @@ class ComponentHost:
 
     def output_stamp(self, t_ns: int, dt_ns: int) -> int:
         """The stamp [ns] of the outputs of a step at ``t_ns``: t for a feedthrough component,
-        t + dt otherwise (the FMI ``doStep`` convention, :mod:`components.protocol`)."""
+        t + dt otherwise (the FMI ``doStep`` convention, :mod:`components.sdk.protocol`)."""
         assert self.description is not None, "setup first"
         return int(t_ns if self.description.feedthrough else t_ns + dt_ns)
 
@@ -254,7 +254,7 @@ class DataPlane:
     def _end_if_gone(self, producer: str, keys: tuple[str, ...]) -> None:
         """End ``producer``'s keys in the store (a step waiting for one of its samples fails
         at once instead of at :data:`INPUT_DEADLINE_S`) if no token of it answers
-        (:func:`components.bus.token_answers`)."""
+        (:func:`components.sdk.bus.token_answers`)."""
         try:
             if bus.token_answers(self.session, bus.alive_key(self.run_id, producer), 2.0):
                 return
@@ -268,7 +268,7 @@ class DataPlane:
     def end_outputs(self, stamp: int, reason: str) -> None:
         """Tell the consumers that no output at or after ``stamp`` [ns] will come (the first
         output stamp of a step that failed): an end notice on every output key
-        (:func:`components.samples.end_attachment`)."""
+        (:func:`components.sdk.samples.end_attachment`)."""
         if not self.enabled:
             return
         for publisher in self.publishers.values():
@@ -562,12 +562,12 @@ def load_class(spec: str) -> type[Component]:
         raise ValueError(f"class spec {spec!r} must look like package.module:ClassName")
     component_class = getattr(importlib.import_module(module_name), class_name)
     if not (isinstance(component_class, type) and issubclass(component_class, Component)):
-        raise TypeError(f"{spec} is not a components.protocol.Component subclass")
+        raise TypeError(f"{spec} is not a components.sdk.protocol.Component subclass")
     return component_class
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m components.runner --class pkg.mod:Class ...`` serves any component class."""
+    """``python -m components.sdk.runner --class pkg.mod:Class ...`` serves any component class."""
     args = parse_args(argv, lambda p: p.add_argument("--class", dest="class_spec", required=True))
     die_with_parent()
     sys.exit(

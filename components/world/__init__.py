@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from components.problems import (
+from components.sdk.problems import (
     Field,
     Problem,
     ProblemsError,
@@ -344,7 +344,7 @@ def _mesh_dict(mesh: Mesh) -> dict[str, Any]:
 
 def yaw_from_pose(pose) -> float:
     """Yaw [rad] (about world +z, counter-clockwise from +x) of a pose [x, y, z, qx, qy, qz, qw]
-    (the ``pose`` port convention of ``components.protocol``)."""
+    (the ``pose`` port convention of ``components.sdk.protocol``)."""
     qx, qy, qz, qw = (float(c) for c in pose[3:7])
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 

@@ -1,12 +1,12 @@
 """Export any component as an FMI co-simulation FMU, built from its description.
 
 ``export_fmu(class_spec, out, fmi=3)`` writes one ``.fmu``: the component's variables become
-FMU variables (parameters, inputs, outputs; see :mod:`components.fmu.slave2` for FMI 2.0, where
-an array port is one scalar per element, and :mod:`components.fmu.slave3` for FMI 3.0, where it
+FMU variables (parameters, inputs, outputs; see :mod:`components.sdk.fmi.slave2` for FMI 2.0, where
+an array port is one scalar per element, and :mod:`components.sdk.fmi.slave3` for FMI 3.0, where it
 is an array variable), its period the DefaultExperiment's stepSize. The FMU carries the Python
 code it runs in ``resources/``: a copy of the ``components`` package, and of the component's own
 top-level package or module when it lives elsewhere, plus ``hector_export.json``
-(:class:`components.fmu.block.ExportSpec`: parameters, world, seed, period). Packaging is
+(:class:`components.sdk.fmi.block.ExportSpec`: parameters, world, seed, period). Packaging is
 pythonfmu's (FMI 2.0) and pythonfmu3's (FMI 3.0): their binary embeds the importing host's
 Python 3 (with numpy and what the component imports); the FMU bundles no interpreter.
 
@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from components.fmu.block import SPEC_FILE, ExportSpec, load_class
-from components.problems import Problem, ProblemsError
-from components.protocol import ComponentDescription, host_parameters
+from components.sdk.fmi.block import SPEC_FILE, ExportSpec, load_class
+from components.sdk.problems import Problem, ProblemsError
+from components.sdk.protocol import ComponentDescription, host_parameters
 
 #: FMI versions ``export_fmu`` writes; the default is FMI 3.0, the current standard and the only
 #: one with array variables (FMI 2.0 is there for the many tools that import only FMI 2.0)
@@ -39,7 +39,7 @@ FMI_VERSIONS = (2, 3)
 DEFAULT_FMI = 3
 #: at most this many scalar FMI 2.0 variables for one array port
 FMI2_MAX_ELEMENTS = 1024
-COMPONENTS = Path(__file__).resolve().parents[1]
+COMPONENTS = Path(__file__).resolve().parents[2]  # the components package
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.md")
 
 
@@ -191,7 +191,7 @@ def _script(identifier: str, fmi: int, description: ComponentDescription) -> str
     return (
         f'"""FMI {fmi}.0 slave of the component {description.name!r} (hector-cosim export)."""\n\n'
         f"from {library}\n\n"
-        f"from components.fmu.{module} import {base}\n\n\n"
+        f"from components.sdk.fmi.{module} import {base}\n\n\n"
         f"class {identifier}({base}, {slave}):\n"
-        f'    """{description.name}: see components.fmu.{module}."""\n'
+        f'    """{description.name}: see components.sdk.fmi.{module}."""\n'
     )

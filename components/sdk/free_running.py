@@ -4,10 +4,10 @@ This is how the vision block runs against a real robot: ``hector component visio
 --free-running --camera-key KEY --pose-key KEY --command-key KEY [--connect ENDPOINT]``
 subscribes to the robot's camera frames (``foxglove.RawImage``) and body poses
 (``foxglove.PoseInFrame``) and publishes the walking command (``hector.Tensor``), all in the
-project's wire encoding (``components/wire/hector.proto``). With ``--encoding ros2`` it speaks
+project's wire encoding (``components/sdk/wire/hector.proto``). With ``--encoding ros2`` it speaks
 ROS 2 instead (``sensor_msgs/msg/Image``, ``geometry_msgs/msg/PoseStamped``,
 ``geometry_msgs/msg/Twist`` in CDR on ``rmw_zenoh``'s key expressions, with its attachments and
-graph tokens: :mod:`components.ros2`, docs/protocol.md "On a ROS 2 robot").
+graph tokens: :mod:`components.sdk.ros2`, docs/protocol.md "On a ROS 2 robot").
 
 :class:`FreeRunner` is the transport-free core. It steps the component once per accepted
 *trigger* sample (the camera frame), with ``t`` = the frame's own time stamp and ``dt`` = the
@@ -65,8 +65,8 @@ from typing import Any
 
 import numpy as np
 
-from components import ros2, wire
-from components.protocol import Component, Variable, coerce, host_parameters
+from components.sdk import ros2, wire
+from components.sdk.protocol import Component, Variable, coerce, host_parameters
 
 #: a frame later than this many nominal periods after the previous one is counted as a gap
 GAP_PERIODS = 1.5
@@ -82,11 +82,11 @@ class Codec:
     encode: Callable[[Variable, Any, int], bytes]
 
 
-#: the project's protobuf messages (components/wire)
+#: the project's protobuf messages (components/sdk/wire)
 PROTOBUF = Codec(
     "protobuf", lambda variable, payload: wire.decode_with_time(variable.kind, payload), wire.encode
 )
-#: ROS 2 messages in CDR (components/ros2)
+#: ROS 2 messages in CDR (components/sdk/ros2)
 ROS2 = Codec("ros2", ros2.decode, ros2.encode)
 CODECS = {codec.name: codec for codec in (PROTOBUF, ROS2)}
 
@@ -503,7 +503,7 @@ def serve_free_running(
 
     import zenoh
 
-    from components import bus
+    from components.sdk import bus
 
     samples = SampleQueue(queue_size, runner.count_queue_full)
     stop = {"now": False}
