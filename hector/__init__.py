@@ -6,10 +6,23 @@
         print(result.outcome, result.path_length_m)
         t, can = result.signals("vision.can")
 
-The implementation is :mod:`orchestrator.api` (documented there); this package is its name.
+A block of one's own is written against the same contract the built-in blocks use::
+
+    from hector import Causality, Component, ComponentDescription, Variable
+
+The API's implementation is :mod:`orchestrator.api` (documented there), the block contract's
+:mod:`components.sdk.protocol`; this package is their name. Importing it starts nothing: no
+Zenoh session, no GL context, no physics.
 """
 
 from components.sdk.problems import Problem, ProblemsError
+from components.sdk.protocol import (
+    Causality,
+    Component,
+    ComponentDescription,
+    Variable,
+    set_up,
+)
 from orchestrator.api import (
     RunResult,
     Signal,
@@ -24,6 +37,9 @@ from orchestrator.api import (
 from orchestrator.faults import ComponentFault
 
 __all__ = [
+    "Causality",
+    "Component",
+    "ComponentDescription",
     "ComponentFault",
     "Problem",
     "ProblemsError",
@@ -35,5 +51,6 @@ __all__ = [
     "load_scenario",
     "run",
     "sweep",
+    "set_up",
     "validate",
 ]

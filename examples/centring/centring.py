@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from components.lens import EquisolidLens
-from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
 from components.vision.controller import goal_direction
 from components.vision.emd import EMDArray
 from components.vision.retina import Retina, RetinaConfig
+from hector import Causality, Component, ComponentDescription, Variable
 
 P, I, O = Causality.PARAMETER, Causality.INPUT, Causality.OUTPUT
 PERIOD_NS = 50_000_000  # 20 Hz, one camera frame

@@ -38,5 +38,6 @@ robot:
   body_pose: dynamics.body_pose
   camera_pose: dynamics.camera_pose
   contact: dynamics.collision
+  overlap: dynamics.obstacle_overlap   # how deep a robot link is inside an obstacle [m]
   stop_on_goal: true
   stop_on_collision: true
