@@ -25,11 +25,12 @@ import numpy as np
 
 from components.sdk import wire
 from components.sdk.problems import Problem, ProblemsError, writable_folder
+from components.sdk.protocol import ComponentDescription
 from components.sdk.runner import ComponentHost, load_class
-from orchestrator.graph import check
+from orchestrator.graph import Plan, check
 from orchestrator.history import History, setup_request, start_payloads, world_to_json
 from orchestrator.recording import Recorder, read_messages, read_metadata, topic
-from orchestrator.scenario import apply_overrides, parse_scenario
+from orchestrator.scenario import Connection, Scenario, apply_overrides, parse_scenario
 
 
 @dataclass
@@ -119,6 +120,50 @@ def replay(
     """Replay ``component`` of ``recording`` into ``out_dir`` (see the module docstring)."""
     recording = recording_file(recording)
     where = str(recording)
+    scenario, plan = _recorded_scenario(recording, overrides)
+    description = _description(plan, component, where)
+    recorded = _recorded_samples(recording, scenario, plan, component)
+    period = plan.periods_ns[component]
+    end_ns = max(t for sequence in recorded.outputs.values() for t, _ in sequence)
+    host = ComponentHost(load_class(scenario.components[component].class_spec), component)
+    request = setup_request(plan, component, "replay", world_to_json(scenario))
+    inputs = _Inputs(component, description, recorded, start_payloads(plan, component), where)
+    out_dir = Path(out_dir)
+    _check_out_dir(out_dir)  # after every check of the input: nothing made before
+    recorded_names = {name.rsplit("/", 1)[1] for name in recorded.outputs}
+    recorder = Recorder(
+        out_dir / "replay.mcap",
+        {component: description},
+        {(component, name) for name in recorded_names},
+    )
+    produced: dict[str, list[tuple[int, bytes]]] = {name: [] for name in recorded_names}
+    steps = _step(host, request, inputs, period, end_ns, recorder, produced)
+    report = ReplayReport(component, steps, recording=out_dir / "replay.mcap")
+    for name in sorted(recorded_names):
+        report.outputs[name] = _compare(
+            name,
+            description.outputs[name],
+            recorded.outputs[topic(component, name)],
+            produced[name],
+        )
+    return report
+
+
+def _recorded_scenario(recording: Path, overrides: list[str] | None) -> tuple[Scenario, Plan]:
+    """The scenario of ``recording`` as it ran (its resolved scenario and seed) with
+    ``overrides`` on top, and its checked plan; one-line problems where it cannot be read."""
+    resolved, scenario_file, seed = _run_metadata(recording)
+    problems = apply_overrides(resolved, list(overrides or []), scenario_file)
+    base_dir = Path(scenario_file).parent if scenario_file else recording.parent
+    scenario = parse_scenario(resolved, file=scenario_file, base_dir=base_dir, problems=problems)
+    plan = check(dataclasses.replace(scenario, seed=seed))  # the run's seed (--seed included)
+    return scenario, plan
+
+
+def _run_metadata(recording: Path) -> tuple[dict, str, int]:
+    """The resolved scenario, the scenario file's name and the seed a recording's metadata
+    holds; one-line problems for a file that is not MCAP or not a hector-cosim recording."""
+    where = str(recording)
     try:
         metadata = read_metadata(recording)
     except Exception as error:  # not MCAP at all
@@ -159,10 +204,11 @@ def replay(
                 )
             ]
         ) from None
-    problems = apply_overrides(resolved, list(overrides or []), scenario_file)
-    base_dir = Path(scenario_file).parent if scenario_file else recording.parent
-    scenario = parse_scenario(resolved, file=scenario_file, base_dir=base_dir, problems=problems)
-    plan = check(dataclasses.replace(scenario, seed=seed))  # the run's seed (--seed included)
+    return resolved, scenario_file, seed
+
+
+def _description(plan: Plan, component: str, where: str) -> ComponentDescription:
+    """The description of ``component`` in ``plan``; a problem if there is no such component."""
     if component not in plan.descriptions:
         raise ProblemsError(
             [
@@ -174,11 +220,26 @@ def replay(
                 )
             ]
         )
+    return plan.descriptions[component]
+
+
+@dataclass
+class _Recorded:
+    """What a replay of one component takes from the recording."""
+
+    connections: dict[str, Connection]  # input name -> the connection that feeds it
+    sources: dict[str, History]  # connected input -> its producer's recorded samples
+    outputs: dict[str, list[tuple[int, bytes]]]  # output topic -> recorded (stamp, payload)s
+
+
+def _recorded_samples(recording: Path, scenario: Scenario, plan: Plan, component: str) -> _Recorded:
+    """The recorded samples of the producers of ``component``'s connected inputs and of its
+    outputs; problems where a producer is not recorded (or only every n-th sample of it) or
+    no output of the component is."""
+    where = str(recording)
     description = plan.descriptions[component]
     channels = {name for name, _, _, _ in read_messages(recording)}
-    problems = []
     connections = {c.target.variable: c for c in plan.inputs_by_consumer[component]}
-    sources: dict[str, History] = {}
     wanted = {topic(c.source.component, c.source.variable) for c in connections.values()}
     recorded_outputs = {topic(component, name) for name in description.outputs} & channels
     # the orchestrator's own history: a later sample of the same stamp replaces the earlier
@@ -189,7 +250,34 @@ def replay(
             samples[name].add(log_time, payload)
         if name in recorded_sequence:
             recorded_sequence[name].append((log_time, payload))
+    sources, problems = _sources(scenario, component, connections, samples, channels, where)
+    if not recorded_outputs:
+        problems.append(
+            Problem(
+                "--component",
+                f"the recording holds no output of {component!r} to compare with",
+                "record its outputs",
+                where,
+            )
+        )
+    if problems:
+        raise ProblemsError(problems)
+    return _Recorded(connections, sources, recorded_sequence)
+
+
+def _sources(
+    scenario: Scenario,
+    component: str,
+    connections: dict[str, Connection],
+    samples: dict[str, History],
+    channels: set[str],
+    where: str,
+) -> tuple[dict[str, History], list[Problem]]:
+    """Per connected input, its producer's recorded samples; the problems of the inputs whose
+    producer is not in the recording or was recorded only every n-th sample."""
     every = {(r.component, r.variable): n for r, n in scenario.record.every.items()}
+    sources: dict[str, History] = {}
+    problems = []
     for input_name, connection in connections.items():
         source = connection.source
         key = topic(source.component, source.variable)
@@ -214,33 +302,64 @@ def replay(
             )
         else:
             sources[input_name] = samples[key]
-    if not recorded_outputs:
-        problems.append(
-            Problem(
-                "--component",
-                f"the recording holds no output of {component!r} to compare with",
-                "record its outputs",
-                where,
-            )
-        )
-    if problems:
-        raise ProblemsError(problems)
+    return sources, problems
 
-    period = plan.periods_ns[component]
-    end_ns = max(t for name in recorded_outputs for t, _ in recorded_sequence[name])
-    host = ComponentHost(load_class(scenario.components[component].class_spec), component)
-    request = setup_request(plan, component, "replay", world_to_json(scenario))
-    fallbacks = start_payloads(plan, component)
-    schemas = {name: wire.schema_name(v) for name, v in description.inputs.items()}
-    out_dir = Path(out_dir)
-    _check_out_dir(out_dir)  # after every check of the input: nothing made before
-    recorded_names = {name.rsplit("/", 1)[1] for name in recorded_outputs}
-    recorder = Recorder(
-        out_dir / "replay.mcap",
-        {component: description},
-        {(component, name) for name in recorded_names},
-    )
-    produced: dict[str, list[tuple[int, bytes]]] = {name: [] for name in recorded_names}
+
+@dataclass
+class _Inputs:
+    """The component's inputs at a step time t, in lockstep as recorded: each connected input
+    the latest recorded sample of its producer stamped <= t - delay, every other input (and
+    a connected one before its first sample) its start value."""
+
+    component: str
+    description: ComponentDescription
+    recorded: _Recorded
+    fallbacks: dict[str, bytes]  # input name -> its start value's payload
+    where: str
+    schemas: dict[str, str] = field(init=False)  # input name -> its message name
+
+    def __post_init__(self) -> None:
+        self.schemas = {n: wire.schema_name(v) for n, v in self.description.inputs.items()}
+
+    def at(self, t_ns: int) -> list[wire.Port]:
+        ports = []
+        sources, connections = self.recorded.sources, self.recorded.connections
+        for input_name in self.description.inputs:
+            payload = None
+            if input_name in sources:
+                payload = sources[input_name].at(t_ns - connections[input_name].delay_ns)
+            if payload is None:
+                payload = self.fallbacks.get(input_name)
+            if payload is None:
+                raise ProblemsError(
+                    [
+                        Problem(
+                            f"{self.component}.{input_name}",
+                            f"has no value at t = {t_ns / 1e9:.3f} s",
+                            "give the input a start value",
+                            self.where,
+                        )
+                    ]
+                )
+            ports.append(
+                wire.Port(name=input_name, schema=self.schemas[input_name], payload=payload)
+            )
+        return ports
+
+
+def _step(
+    host: ComponentHost,
+    request: wire.SetupRequest,
+    inputs: _Inputs,
+    period: int,
+    end_ns: int,
+    recorder: Recorder,
+    produced: dict[str, list[tuple[int, bytes]]],
+) -> int:
+    """Set the component up and step it at its period until its outputs are stamped past
+    ``end_ns`` (the last recorded output); the outputs named in ``produced`` go there and to
+    ``recorder``. Ends the component and closes ``recorder``; returns the number of steps."""
+    component, description = inputs.component, inputs.description
     steps = 0
     try:
         for port in host.setup(request):
@@ -251,26 +370,7 @@ def replay(
         stamp_offset = 0 if description.feedthrough else period
         while t_ns + stamp_offset <= end_ns:
             step = wire.StepRequest(t_ns=t_ns, dt_ns=period)
-            for input_name in description.inputs:
-                payload = None
-                if input_name in sources:
-                    payload = sources[input_name].at(t_ns - connections[input_name].delay_ns)
-                if payload is None:
-                    payload = fallbacks.get(input_name)
-                if payload is None:
-                    raise ProblemsError(
-                        [
-                            Problem(
-                                f"{component}.{input_name}",
-                                f"has no value at t = {t_ns / 1e9:.3f} s",
-                                "give the input a start value",
-                                where,
-                            )
-                        ]
-                    )
-                step.inputs.append(
-                    wire.Port(name=input_name, schema=schemas[input_name], payload=payload)
-                )
+            step.inputs.extend(inputs.at(t_ns))
             for port in host.step(step):
                 if port.name in produced:
                     produced[port.name].append((t_ns + stamp_offset, port.payload))
@@ -280,15 +380,7 @@ def replay(
     finally:
         host.terminate()
         recorder.close()
-    report = ReplayReport(component, steps, recording=out_dir / "replay.mcap")
-    for name in sorted(recorded_names):
-        report.outputs[name] = _compare(
-            name,
-            description.outputs[name],
-            recorded_sequence[topic(component, name)],
-            produced[name],
-        )
-    return report
+    return steps
 
 
 def _compare(name, variable, recorded, produced) -> OutputComparison:
