@@ -564,7 +564,7 @@ def run_sweep(
     log(f"{len(jobs)} runs: {len(rows)} already complete, {len(todo)} to run")
     results = ResultsFile(out_dir / "results.csv", axes)
     results.start([rows[i] for i in sorted(rows)])
-    from orchestrator.sweep_gate import Gate
+    from orchestrator.sweep.landing import Gate
 
     gate = Gate(out_dir)  # runs land in out_dir only while the sweep is there to record them
     gate.open()
@@ -602,7 +602,7 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress, g
     from distributed import Client, LocalCluster, as_completed
     from distributed.client import FutureCancelledError
 
-    from orchestrator.sweep_gate import gated_sweep_task
+    from orchestrator.sweep.landing import gated_sweep_task
 
     cluster = client = None
     quiet: dict[str, int] = {}  # distributed's loggers silenced once the scheduler is lost
@@ -773,7 +773,7 @@ def run_one(
     settings = [] if record_images else ["record.images=false"]
     for item in settings + list(overrides):
         command += ["--set", item]
-    root = str(Path(__file__).resolve().parent.parent)
+    root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     env[PARENT_PID_ENV] = str(os.getpid())  # the run ends with this process (its worker)
