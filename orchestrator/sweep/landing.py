@@ -1,16 +1,23 @@
-"""A sweep's gate on its ``--out`` folder: no run folder lands there after the sweep has exited.
+"""Landing a sweep's runs in its ``--out`` folder: each run's attempt folder, its marker, and
+the sweep's gate, so that a run folder appears whole, once, and only while the sweep is there.
 
-A Dask task cannot always be stopped: once the scheduler is lost, the runs under way on the
-workers go on, and each would move its finished folder into place minutes after the sweep wrote
-its row as ``error`` and exited. So the tasks run in a staging folder of the sweep's own
-(``<out>/.staging/<sweep id>/<point>/trial<k>``, :func:`gated_sweep_task`) and land in
-``<out>/<point>/trial<k>`` only through the gate: under an exclusive ``flock`` on the gate's
-lock file, and only while the gate is open. :meth:`Gate.close` (the sweep's last act before it
-reads the run folders for results.csv) takes the same lock and closes it; a run that ends later
-removes its own staged folder. results.csv and the run folders thus agree at exit and after.
+Attempts: Dask runs a task again when its worker dies; each attempt at a run writes its own
+hidden folder beside the run's (:class:`Attempt`, under an exclusive ``flock`` while it is
+under way) and only a finished attempt is moved into place, with its marker (:data:`MARKER`:
+the run's key and row, so that a rerun of the same sweep skips it, :func:`completed_row`).
+
+The gate: a Dask task cannot always be stopped: once the scheduler is lost, the runs under way
+on the workers go on, and each would move its finished folder into place minutes after the
+sweep wrote its row as ``error`` and exited. So the tasks run in a staging folder of the
+sweep's own (``<out>/.staging/<sweep id>/<point>/trial<k>``,
+:func:`orchestrator.sweep.running.gated_sweep_task`) and land in ``<out>/<point>/trial<k>``
+only through the gate: under an exclusive ``flock`` on the gate's lock file, and only while the
+gate is open. :meth:`Gate.close` (the sweep's last act before it reads the run folders for
+results.csv) takes the same lock and closes it; a run that ends later removes its own staged
+folder. results.csv and the run folders thus agree at exit and after.
 
 ``flock`` on the shared ``--out`` must work across the hosts (local disks, NFSv4, CephFS do;
-the attempt folders of :class:`orchestrator.sweep.Attempt` rely on it too).
+the attempt folders rely on it too).
 """
 
 from __future__ import annotations
@@ -24,6 +31,8 @@ import shutil
 import uuid
 from pathlib import Path
 
+MARKER = "sweep_run.json"  # in each run's folder: {"key": ..., "row": ...} once the run is done
+FAILED = ("error", "fault")
 STAGING = ".staging"  # in --out: one folder per sweep under way (or with runs left behind)
 LOCK = "gate.lock"  # the gate's lock file, in the sweep's staging folder
 OPEN = "open"  # there while the sweep takes runs in
@@ -48,8 +57,8 @@ class Gate:
         (self.root / OPEN).touch()
 
     def staged(self, job: dict) -> dict:
-        """``job`` as :func:`gated_sweep_task` takes it: run in the staging folder, land in
-        the job's ``run_dir``."""
+        """``job`` as :func:`orchestrator.sweep.running.gated_sweep_task` takes it: run in the
+        staging folder, land in the job's ``run_dir``."""
         final = Path(job["run_dir"])
         staged = self.root / final.relative_to(self.out_dir)
         return {**job, "run_dir": str(staged), "final_run_dir": str(final), "gate": str(self.root)}
@@ -73,21 +82,10 @@ class Gate:
         return _remove_finished(self.root)
 
 
-def gated_sweep_task(job: dict) -> dict:
-    """One Dask task: :func:`orchestrator.sweep.sweep_task` in the staging folder, then the
-    finished folder moved to ``final_run_dir`` through the gate; its row. A run that finishes
-    after the gate closed removes its folder and lands nothing."""
-    from orchestrator.sweep import sweep_task
-
-    row = sweep_task(job)
-    return land(Path(job["run_dir"]), Path(job["final_run_dir"]), Path(job["gate"]), row)
-
-
 def land(staged: Path, final: Path, gate: Path, row: dict) -> dict:
     """Move the finished run folder ``staged`` to ``final`` if ``gate`` is open (else remove
     it); the row, its paths naming ``final``."""
     from orchestrator.metrics import write_summary
-    from orchestrator.sweep import MARKER, _relocated
 
     row = _relocated(row, str(staged), str(final))
     summary_path = staged / "summary.json"
@@ -135,8 +133,6 @@ def _move(staged: Path, final: Path) -> None:
 def _remove_finished(root: Path) -> list[Path]:
     """Remove everything under a closed staging folder ``root`` but the attempt folders whose
     run is under way (their lock is held); those, and ``root`` itself once empty."""
-    from orchestrator.sweep import Attempt
-
     live = []
     for point in _children(root):
         for folder in _children(point):
@@ -180,3 +176,125 @@ def _prune(folder: Path, stop: Path) -> None:
         except OSError:
             return
         folder = folder.parent
+
+
+def completed_row(run_dir: Path, key: str) -> dict | None:
+    """The stored row of a run folder whose marker holds ``key`` (else None)."""
+    try:
+        marker = json.loads((Path(run_dir) / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(marker, dict) or marker.get("key") != key:
+        return None
+    if (
+        not (Path(run_dir) / "summary.json").is_file()
+        and marker.get("row", {}).get("outcome") not in FAILED
+    ):
+        return None  # the outputs were deleted
+    return marker.get("row")
+
+
+class Attempt:
+    """One attempt at a run's folder ``run_dir``: a fresh hidden folder beside it,
+    ``.<name>.attempt-<12 hex>``, that only this attempt writes, moved into place once done.
+
+    While the attempt is under way its process holds an exclusive ``flock`` on the folder's
+    lock file (:data:`Attempt.LOCK`): the kernel lets go of it when the process ends, however
+    it ends, so an attempt folder whose lock can be taken is one whose worker died (its run
+    died with it, see :func:`orchestrator.sweep.running.run_one`), and only those are
+    removed."""
+
+    LOCK = ".attempt.lock"
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = Path(run_dir)
+        self.prefix = f".{self.run_dir.name}.attempt-"
+        self.folder = self.run_dir.with_name(f"{self.prefix}{uuid.uuid4().hex[:12]}")
+        self._lock: int | None = None
+
+    def __enter__(self) -> Attempt:
+        self.folder.mkdir(parents=True)
+        fresh = self.folder / f"{self.LOCK}.new"  # named LOCK only once locked
+        self._lock = os.open(fresh, os.O_CREAT | os.O_EXCL | os.O_RDWR)
+        fcntl.flock(self._lock, fcntl.LOCK_EX)
+        fresh.rename(self.folder / self.LOCK)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._release()
+
+    def _release(self) -> None:
+        """Remove the lock file, then let go of the lock (in this order: whoever gets the
+        lock afterwards sees the file gone, so never takes this folder for a dead one)."""
+        if self._lock is not None:
+            with contextlib.suppress(FileNotFoundError):
+                (self.folder / self.LOCK).unlink()
+            os.close(self._lock)
+            self._lock = None
+
+    def move_into_place(self) -> None:
+        """Rename the finished attempt's folder to ``run_dir`` (one rename: the folder appears
+        complete, marker included, or not at all); a folder already there (an older run of the
+        same point: another key, ``--retry-failed``, an attempt that finished too) is renamed
+        aside first and removed after. Then remove the folders of dead attempts."""
+        self._release()
+        replaced: list[Path] = []
+        try:
+            for _ in range(3):  # a concurrent finisher can put a folder back in between (rare)
+                try:
+                    os.rename(self.folder, self.run_dir)
+                    break
+                except OSError as error:
+                    if error.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                        raise
+                aside = f".{self.run_dir.name}.replaced-{uuid.uuid4().hex[:12]}"
+                replaced.append(self.run_dir.with_name(aside))
+                with contextlib.suppress(FileNotFoundError):
+                    os.rename(self.run_dir, replaced[-1])
+            else:
+                raise OSError(
+                    errno.EEXIST, f"cannot move {self.folder} into place", str(self.run_dir)
+                )
+        finally:
+            for folder in replaced:
+                shutil.rmtree(folder, ignore_errors=True)
+        remove_dead_attempts(self.run_dir)
+
+
+def remove_dead_attempts(run_dir: Path) -> None:
+    """Remove the folders of ``run_dir``'s attempts whose process ended without finishing
+    (:func:`_is_dead_attempt`; those under way are left alone)."""
+    prefix = f".{run_dir.name}.attempt-"
+    with contextlib.suppress(FileNotFoundError):
+        for other in run_dir.parent.iterdir():
+            if other.name.startswith(prefix) and _is_dead_attempt(other):
+                shutil.rmtree(other, ignore_errors=True)
+
+
+def _is_dead_attempt(folder: Path) -> bool:
+    """Whether ``folder``'s attempt ended without finishing: its lock file is there and its
+    lock free (a folder without one is starting, or finished and being moved: not dead)."""
+    try:
+        descriptor = os.open(folder / Attempt.LOCK, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False  # held: the attempt is under way
+    else:
+        return os.fstat(descriptor).st_nlink > 0  # 0: removed by an attempt that finished
+    finally:
+        os.close(descriptor)
+
+
+def _relocated(value, old: str, new: str):
+    """``value`` (JSON-like: dicts, lists, strings) with ``old`` replaced by ``new`` in every
+    string (the attempt folder's path by the run folder's)."""
+    if isinstance(value, str):
+        return value.replace(old, new)
+    if isinstance(value, dict):
+        return {k: _relocated(v, old, new) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_relocated(v, old, new) for v in value]
+    return value

@@ -296,7 +296,7 @@ def test_a_run_that_lands_while_the_sweep_stops_is_in_results_csv(
     """Ctrl-C while runs are still going: a run that finishes before its worker is stopped
     moves its folder into place; the sweep takes its row from there, so results.csv and the
     folders agree. (Here the interrupted run loop runs one job for real and is then cut.)"""
-    import orchestrator.sweep as sweep_module
+    import orchestrator.sweep.running as sweep_module
 
     path = write_scenario(COUNTING)
 
