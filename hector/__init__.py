@@ -47,10 +47,11 @@ __all__ = [
     "Signal",
     "SweepResult",
     "Trajectory",
+    "Variable",
     "load_run",
     "load_scenario",
     "run",
-    "sweep",
     "set_up",
+    "sweep",
     "validate",
 ]
