@@ -57,6 +57,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -137,13 +138,22 @@ def _wrap(angle: float) -> float:
     return math.remainder(angle, 2.0 * math.pi)
 
 
-def analyse(recording: Path, skip: int, method: str) -> dict:
-    """Per-frame comparison of the recorded EMD nearness with the true nearness (module doc)."""
+class Geometry(NamedTuple):
+    """What a recording's run saw with: the vision block's receptor grid and eq. 2, as the
+    recorded scenario and component description set them up."""
+
+    true: TrueNearness  #: the true maps on the receptor grid (``--method``)
+    point: TrueNearness  #: the nearest-pixel sampling (``true`` itself for ``nearest``)
+    sine: np.ndarray  #: |sin b| per receptor, b the angle from the optical axis
+    controller: DirectionController  #: eq. 2 with the recorded run's readings
+    ground_textured: bool
+    frequency: float  #: the texture's, cells per metre
+
+
+def geometry_of(recording: Path, method: str) -> Geometry:
     meta = read_metadata(recording)
     scenario = json.loads(meta["scenario"]["resolved"])
     world = scenario.get("world") or {}
-    ground_textured = bool((world.get("ground") or {}).get("texture", True))
-    floor_z = 0.0  # the room's floor / the ground plane
     vision_spec = scenario["components"]["vision"]
     description = descriptions_from_recording(recording)["vision"]
     p = resolve_parameters(description, vision_spec.get("parameters") or {})
@@ -166,130 +176,186 @@ def analyse(recording: Path, skip: int, method: str) -> dict:
             normalisation=p.get("nearness_normalisation", "none"),
         ),
     )
-    point = true if method == "nearest" else TrueNearness(lens, config, method="nearest")
-    sine = true.off_axis_sine()
-
-    small = read_signals(
-        recording, ["/vision/nearness", "/vision/phase", "/vision/comanv", "/dynamics/camera_pose"]
+    return Geometry(
+        true=true,
+        point=true if method == "nearest" else TrueNearness(lens, config, method="nearest"),
+        sine=true.off_axis_sine(),
+        controller=controller,
+        ground_textured=bool((world.get("ground") or {}).get("texture", True)),
+        frequency=float((world.get("texture") or {}).get("frequency", 2.0)),
     )
-    t_vision, nearness = _series(small, "/vision/nearness")
-    t_phase, phase_values = _series(small, "/vision/phase")
-    t_comanv, comanv_values = _series(small, "/vision/comanv")
-    t_pose, poses = _series(small, "/dynamics/camera_pose")
-    phase = {int(t): int(v) for t, v in zip(t_phase, phase_values, strict=True)}
-    recorded_comanv = {int(t): v for t, v in zip(t_comanv, comanv_values, strict=True)}
-    emd = {int(t): m for t, m in zip(t_vision, nearness, strict=True)}
-    poses = np.asarray(poses, dtype=np.float64)
 
-    def pose_at(t_ns: int) -> np.ndarray:  # the latest sample stamped <= t (the engine's rule)
-        index = int(np.searchsorted(t_pose, t_ns, side="right")) - 1
-        return poses[max(index, 0)]
 
-    # frames to use: translation, >= skip frames after the last phase switch / the run start
-    times = sorted(phase)
-    selected: set[int] = set()
-    last_switch = 0
-    for k, t in enumerate(times):
-        if k > 0 and phase[t] != phase[times[k - 1]]:
-            last_switch = k
-        if phase[t] == 0 and k - last_switch >= skip:
-            selected.add(t)
-    period = int(np.median(np.diff(times))) if len(times) > 1 else 50_000_000
+class Recorded:
+    """The recording's small signals: the EMD map, the phase and COMANV per frame time, and the
+    camera pose series."""
 
-    correlations: dict[str, list[float]] = {key: [] for key, _ in VARIANTS}
-    correlations["inv_d_nearest"] = []
-    psi: dict[str, list[float]] = {"emd": [], "inv_d": [], "flow": []}
-    can_ratio: list[float] = []
-    can_flow_ratio: list[float] = []
-    can_emd: list[float] = []
-    can_true: list[float] = []
-    rotational_share: list[float] = []  # mean |rotational flow| / mean |translational flow|
-    yaw_rates: list[float] = []
-    comanv_error = 0.0
+    def __init__(self, recording: Path):
+        topics = ["/vision/nearness", "/vision/phase", "/vision/comanv", "/dynamics/camera_pose"]
+        small = read_signals(recording, topics)
+        t_vision, nearness = _series(small, "/vision/nearness")
+        t_phase, phase_values = _series(small, "/vision/phase")
+        t_comanv, comanv_values = _series(small, "/vision/comanv")
+        self.t_pose, poses = _series(small, "/dynamics/camera_pose")
+        self.phase = {int(t): int(v) for t, v in zip(t_phase, phase_values, strict=True)}
+        self.comanv = {int(t): v for t, v in zip(t_comanv, comanv_values, strict=True)}
+        self.emd = {int(t): m for t, m in zip(t_vision, nearness, strict=True)}
+        self.poses = np.asarray(poses, dtype=np.float64)
+
+    def pose_at(self, t_ns: int) -> np.ndarray:
+        """The latest sample stamped <= t (the engine's rule)."""
+        index = int(np.searchsorted(self.t_pose, t_ns, side="right")) - 1
+        return self.poses[max(index, 0)]
+
+    def translation_frames(self, skip: int) -> tuple[list[int], set[int], int]:
+        """The frame times, those used (translation, >= ``skip`` frames after the last phase
+        switch or the run start) and the frame period [ns]."""
+        times = sorted(self.phase)
+        selected: set[int] = set()
+        last_switch = 0
+        for k, t in enumerate(times):
+            if k > 0 and self.phase[t] != self.phase[times[k - 1]]:
+                last_switch = k
+            if self.phase[t] == 0 and k - last_switch >= skip:
+                selected.add(t)
+        period = int(np.median(np.diff(times))) if len(times) > 1 else 50_000_000
+        return times, selected, period
+
+
+def true_maps(geometry: Geometry, distance, pose, previous, dt: float) -> tuple[dict, float, float]:
+    """One frame's true receptor maps (:data:`VARIANTS`), from its distance image and the camera's
+    motion since the previous frame; the rotational over the translational ideal flow (nan where
+    there is no translational flow) and the yaw rate [rad/s]."""
+    true = geometry.true
+    yaw, yaw_before = yaw_from_pose(pose), yaw_from_pose(previous)
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy, dz = (pose[:3] - previous[:3]) / dt
+    velocity = np.array([c * dx + s * dy, -s * dx + c * dy, dz])  # camera frame
+    yaw_rate = _wrap(yaw - yaw_before) / dt
+    inv_d = true.nearness(distance)
+    textured = (  # the floor of the room / the ground plane is at z = 0
+        inv_d
+        if geometry.ground_textured
+        else true.nearness(distance, camera_z=float(pose[2]), exclude_floor=True, floor_z=0.0)
+    )
+    maps = {
+        "inv_d": inv_d,
+        "sin_d": inv_d * geometry.sine,
+        "sin_d_tex": textured * geometry.sine,
+        "flow": true.flow_magnitude(textured, velocity, yaw_rate),
+    }
+    translational = true.flow_magnitude(textured, velocity, 0.0)
+    rotational = true.flow_magnitude(textured, np.zeros(3), yaw_rate)
+    share = (
+        float(rotational.mean() / translational.mean()) if translational.mean() > 0 else math.nan
+    )
+    return maps, share, yaw_rate
+
+
+class FrameStats:
+    """The per-frame comparisons :func:`analyse` reports, frame by frame."""
+
+    def __init__(self):
+        self.correlations: dict[str, list[float]] = {key: [] for key, _ in VARIANTS}
+        self.correlations["inv_d_nearest"] = []
+        self.psi: dict[str, list[float]] = {"emd": [], "inv_d": [], "flow": []}
+        self.can_ratio: list[float] = []
+        self.can_flow_ratio: list[float] = []
+        self.can_emd: list[float] = []
+        self.can_true: list[float] = []
+        self.rotational_share: list[float] = []  # mean |rotational| / mean |translational| flow
+        self.yaw_rates: list[float] = []
+        self.comanv_error = 0.0
+
+    def add(self, geometry: Geometry, distance, maps, share, yaw_rate, emd, recorded) -> None:
+        """One frame: its true ``maps`` (:func:`true_maps`), the EMD map and the recorded
+        COMANV (None where the frame has none)."""
+        if math.isfinite(share):
+            self.rotational_share.append(share)
+        self.yaw_rates.append(yaw_rate)
+        m_emd = azimuth_profile(emd)
+        profiles = {key: azimuth_profile(value) for key, value in maps.items()}
+        for key, profile in profiles.items():
+            self.correlations[key].append(pearson(m_emd, profile))
+        point = geometry.point
+        nearest = (
+            profiles["inv_d"]
+            if point is geometry.true
+            else azimuth_profile(point.nearness(distance))
+        )
+        self.correlations["inv_d_nearest"].append(pearson(m_emd, nearest))
+        controller = geometry.controller
+        vector_emd = controller.comanv(emd)
+        vector_true = controller.comanv(maps["inv_d"].astype(np.float32))
+        vector_flow = controller.comanv(maps["flow"].astype(np.float32))
+        if recorded is not None:
+            self.comanv_error = max(
+                self.comanv_error,
+                float(np.max(np.abs(np.asarray(vector_emd) - recorded)))
+                / max(1e-12, math.hypot(*vector_emd)),
+            )
+        for key, vector in (("emd", vector_emd), ("inv_d", vector_true), ("flow", vector_flow)):
+            self.psi[key].append(comanv_direction(vector))
+        self.can_emd.append(math.hypot(*vector_emd))
+        self.can_true.append(math.hypot(*vector_true))
+        if self.can_true[-1] > 0:
+            self.can_ratio.append(self.can_emd[-1] / self.can_true[-1])
+        if math.hypot(*vector_flow) > 0:
+            self.can_flow_ratio.append(self.can_emd[-1] / math.hypot(*vector_flow))
+
+
+def analyse(recording: Path, skip: int, method: str) -> dict:
+    """Per-frame comparison of the recorded EMD nearness with the true nearness (module doc)."""
+    geometry = geometry_of(recording, method)
+    recorded = Recorded(recording)
+    times, selected, period = recorded.translation_frames(skip)
+    stats = FrameStats()
     descriptions = descriptions_from_recording(recording)
     distance_variable = descriptions["renderer"].outputs["distance"]
     for _, _, t, payload in read_messages(recording, ["/renderer/distance"]):
-        if t not in selected or t not in emd:
+        if t not in selected or t not in recorded.emd:
             continue
         distance = wire.decode(distance_variable, payload)
-        pose, previous = pose_at(t), pose_at(t - period)
-        camera_z = float(pose[2])
-        yaw, yaw_before = yaw_from_pose(pose), yaw_from_pose(previous)
-        dt = period / 1e9
-        c, s = math.cos(yaw), math.sin(yaw)
-        dx, dy, dz = (pose[:3] - previous[:3]) / dt
-        velocity = np.array([c * dx + s * dy, -s * dx + c * dy, dz])  # camera frame
-        yaw_rate = _wrap(yaw - yaw_before) / dt
-        inv_d = true.nearness(distance)
-        textured = (
-            inv_d
-            if ground_textured
-            else true.nearness(distance, camera_z=camera_z, exclude_floor=True, floor_z=floor_z)
+        pose, previous = recorded.pose_at(t), recorded.pose_at(t - period)
+        maps, share, yaw_rate = true_maps(geometry, distance, pose, previous, period / 1e9)
+        stats.add(
+            geometry, distance, maps, share, yaw_rate, recorded.emd[t], recorded.comanv.get(t)
         )
-        maps = {
-            "inv_d": inv_d,
-            "sin_d": inv_d * sine,
-            "sin_d_tex": textured * sine,
-            "flow": true.flow_magnitude(textured, velocity, yaw_rate),
-        }
-        translational = true.flow_magnitude(textured, velocity, 0.0)
-        rotational = true.flow_magnitude(textured, np.zeros(3), yaw_rate)
-        if translational.mean() > 0:
-            rotational_share.append(float(rotational.mean() / translational.mean()))
-        yaw_rates.append(yaw_rate)
-        m_emd = azimuth_profile(emd[t])
-        profiles = {key: azimuth_profile(value) for key, value in maps.items()}
-        for key, profile in profiles.items():
-            correlations[key].append(pearson(m_emd, profile))
-        nearest_profile = (
-            profiles["inv_d"] if point is true else azimuth_profile(point.nearness(distance))
-        )
-        correlations["inv_d_nearest"].append(pearson(m_emd, nearest_profile))
-        vector_emd = controller.comanv(emd[t])
-        vector_true = controller.comanv(maps["inv_d"].astype(np.float32))
-        vector_flow = controller.comanv(maps["flow"].astype(np.float32))
-        if t in recorded_comanv:
-            comanv_error = max(
-                comanv_error,
-                float(np.max(np.abs(np.asarray(vector_emd) - recorded_comanv[t])))
-                / max(1e-12, math.hypot(*vector_emd)),
-            )
-        psi["emd"].append(comanv_direction(vector_emd))
-        psi["inv_d"].append(comanv_direction(vector_true))
-        psi["flow"].append(comanv_direction(vector_flow))
-        can_emd.append(math.hypot(*vector_emd))
-        can_true.append(math.hypot(*vector_true))
-        if can_true[-1] > 0:
-            can_ratio.append(can_emd[-1] / can_true[-1])
-        if math.hypot(*vector_flow) > 0:
-            can_flow_ratio.append(can_emd[-1] / math.hypot(*vector_flow))
+    return result_of(recording, geometry, stats, len(times), skip, method)
 
+
+def result_of(
+    recording: Path, geometry: Geometry, stats: FrameStats, frames: int, skip: int, method: str
+) -> dict:
+    """:func:`analyse`'s result: the run's summary, the medians and quartiles, the eq. 2
+    direction's agreement."""
     summary_path = recording.parent / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    yaw_rates = stats.yaw_rates
     result = {
         "recording": str(recording),
-        "frequency": float((world.get("texture") or {}).get("frequency", 2.0)),
+        "frequency": geometry.frequency,
         "method": method,
-        "ground_textured": ground_textured,
-        "frames_total": len(times),
-        "frames_used": len(psi["emd"]),
+        "ground_textured": geometry.ground_textured,
+        "frames_total": frames,
+        "frames_used": len(stats.psi["emd"]),
         "skip": skip,
         "outcome": summary.get("outcome"),
         "simulated_time_s": summary.get("simulated_time_s"),
-        "comanv_max_rel_error_vs_recorded": comanv_error,
-        "correlation": {key: _quartiles(values) for key, values in correlations.items()},
-        "can_ratio": _quartiles(can_ratio),
-        "can_ratio_flow_counts2_s_per_rad": _quartiles(can_flow_ratio),
-        "can_emd": _quartiles(can_emd),
-        "can_true_per_m": _quartiles(can_true),
-        "comanv_azimuth": controller.config.comanv_azimuth,
-        "rotational_over_translational_flow": _quartiles(rotational_share),
+        "comanv_max_rel_error_vs_recorded": stats.comanv_error,
+        "correlation": {key: _quartiles(values) for key, values in stats.correlations.items()},
+        "can_ratio": _quartiles(stats.can_ratio),
+        "can_ratio_flow_counts2_s_per_rad": _quartiles(stats.can_flow_ratio),
+        "can_emd": _quartiles(stats.can_emd),
+        "can_true_per_m": _quartiles(stats.can_true),
+        "comanv_azimuth": geometry.controller.config.comanv_azimuth,
+        "rotational_over_translational_flow": _quartiles(stats.rotational_share),
         "yaw_rate_rms_deg_s": math.degrees(math.sqrt(float(np.mean(np.square(yaw_rates)))))
         if yaw_rates
         else math.nan,
     }
     for key in ("inv_d", "flow"):
-        a, b = np.asarray(psi["emd"]), np.asarray(psi[key])
+        a, b = np.asarray(stats.psi["emd"]), np.asarray(stats.psi[key])
         result[f"psi_correlation_{key}"] = pearson(a, b) if a.size > 2 else math.nan
         diffs = [abs(math.degrees(_wrap(x - y))) for x, y in zip(a, b, strict=True)]
         result[f"psi_abs_diff_deg_{key}"] = statistics.median(diffs) if diffs else math.nan
