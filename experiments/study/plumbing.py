@@ -109,7 +109,7 @@ def scenario_for(candidate: str, scenario: Path, folder: Path) -> Path:
     derived = folder / f"{scenario.stem}_{CANDIDATES[candidate]['nearness_source']}.yaml"
     derived.write_text(
         f"# {scenario.name} with the true front end's connections added "
-        "(experiments/reproduction.py scenario_for)\n" + yaml.safe_dump(data, sort_keys=False)
+        "(experiments/study/plumbing.py scenario_for)\n" + yaml.safe_dump(data, sort_keys=False)
     )
     return derived
 
