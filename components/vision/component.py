@@ -259,6 +259,9 @@ class Vision(Component):
         "nearness_source": NEARNESS_SOURCES,
         "goal_outside_view": GOAL_OUTSIDE_VIEW,
     }
+    #: the frames' intensity conversion, for a host that has only the class (the free-running
+    #: block's start line); the module's function of the same name
+    intensity_factors = staticmethod(intensity_factors)
 
     @classmethod
     def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
