@@ -36,6 +36,7 @@ import yaml
 
 from components.sdk.problems import Problem, ProblemsError, writable_folder
 from orchestrator.faults import ComponentFault
+from orchestrator.options import API, RunOptions, run_options, sweep_options
 from orchestrator.scenario import Scenario
 
 __all__ = [
@@ -52,7 +53,6 @@ __all__ = [
 
 #: what ``set`` takes: ``{"vision.gain": 2}`` or ``["vision.gain=2"]`` (the CLI's ``--set``)
 Overrides = Mapping[str, Any] | Sequence[str] | None
-EXECUTIONS = ("in_process", "bus")
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -304,14 +304,14 @@ def _out_folder(out: str | Path | None, prefix: str) -> tuple[Path, bool]:
     return writable_folder(out, "out"), False
 
 
-def _run_folder(out: str | Path | None, force: bool) -> tuple[Path, bool]:
+def _run_folder(options: RunOptions) -> tuple[Path, bool]:
     """A run's folder (:func:`_out_folder`); one that holds another run is refused unless
     ``force`` clears that run's files first, as ``hector run --out ... --force``."""
-    if out is None:
+    if options.out is None:
         return _out_folder(None, "hector-run-")
     from orchestrator.runs import claim_run_folder
 
-    return claim_run_folder(Path(out), force, "out", "force=True"), False
+    return claim_run_folder(options.out, options.force, "out", "force=True"), False
 
 
 def run(
@@ -338,24 +338,22 @@ def run(
     fresh child process (its models, GL context and memory go with it; what a study of many
     runs uses); the result is the same. ``progress(t_ns, stop_ns)`` is called as the run goes.
     An ``out`` that holds another run is refused unless ``force`` (its run's files removed
-    first), as ``hector run --out DIR --force``.
+    first), as ``hector run --out DIR --force`` (``force`` without ``out`` is refused, as
+    ``--force`` without ``--out``).
 
     Invalid input is a :class:`ProblemsError` (the CLI's lines) before anything is written; a
     component fault is a :class:`~orchestrator.faults.ComponentFault` whose ``result`` holds
     the run up to the fault (its summary says ``fault``).
     """
-    if execution not in EXECUTIONS:
-        raise ProblemsError(
-            [Problem("execution", f"must be 'in_process' or 'bus', got {execution!r}", "")]
-        )
+    options = run_options(API, execution, out=out, force=force)  # hector run's rules
     overrides = overrides_list(set) + ([] if record_images else ["record.images=false"])
     plan = _plan(scenario, overrides, seed)  # every problem before a folder is made
-    folder, owned = _run_folder(out, force)
+    folder, owned = _run_folder(options)
     try:
         if isolate:
-            _run_in_child(str(scenario), overrides, seed, execution, folder)
+            _run_in_child(str(scenario), overrides, seed, options, folder)
         else:
-            _run_plan(plan, execution, folder, progress)
+            _run_plan(plan, options, folder, progress)
     except ComponentFault as fault:
         if (folder / "summary.json").is_file():
             fault.result = RunResult(
@@ -382,40 +380,33 @@ def _plan(scenario: str | Path, overrides: list[str], seed: int | None):
     return check(parse(scenario, overrides, seed))
 
 
-def _run_plan(plan, execution: str, folder: Path, progress) -> None:
+def _run_plan(plan, options: RunOptions, folder: Path, progress) -> None:
     from orchestrator.runs import run_scenario
 
-    batch_ticks = 1
-    if execution == "bus":  # hector run's default on the bus
-        from orchestrator.engine import default_batch_ticks
-
-        batch_ticks = default_batch_ticks(None, [], [])
-    run_scenario(plan, folder, progress=progress, execution=execution, batch_ticks=batch_ticks)
+    run_scenario(plan, folder, progress=progress, **options.engine_arguments())
 
 
 def _run_in_child(
-    scenario: str, overrides: list[str], seed: int | None, execution: str, folder: Path
+    scenario: str, overrides: list[str], seed: int | None, options: RunOptions, folder: Path
 ) -> None:
     """The run in a fresh (spawned) process that ends with this one; its problems and faults
     come back as this process's exceptions."""
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        kind, detail = pool.submit(
-            _child, scenario, overrides, seed, execution, str(folder)
-        ).result()
+        kind, detail = pool.submit(_child, scenario, overrides, seed, options, str(folder)).result()
     if kind == "problems":
         raise ProblemsError([Problem(**p) for p in detail])
     if kind == "fault":
         raise ComponentFault(*detail)
 
 
-def _child(scenario: str, overrides: list[str], seed, execution: str, folder: str):
+def _child(scenario: str, overrides: list[str], seed, options: RunOptions, folder: str):
     import signal
 
     from components.sdk.runner import die_with_parent
 
     die_with_parent(signal.SIGKILL)  # no run left behind if the caller dies
     try:
-        _run_plan(_plan(scenario, overrides, seed), execution, Path(folder), None)
+        _run_plan(_plan(scenario, overrides, seed), options, Path(folder), None)
     except ProblemsError as error:  # its own pickling loses the problems: send them as data
         return "problems", [dataclasses.asdict(p) for p in error.problems]
     except ComponentFault as fault:
@@ -527,33 +518,28 @@ def sweep(
     overrides = overrides_list(set)
     axes = _axes(vary)
     checked = _plan(scenario, overrides, seed).scenario  # the scenario, as hector sweep does
-    problems = []
-    if trials < 1:
-        problems.append(Problem("trials", f"must be >= 1, got {trials}", "e.g. trials=3"))
-    if scheduler is None and workers < 1:
-        problems.append(Problem("workers", f"must be >= 1, got {workers}", "e.g. workers=2"))
-    if timeout is not None and not timeout > 0:
-        problems.append(Problem("timeout", f"must be > 0, got {timeout}", "e.g. 600"))
-    if problems:
-        raise ProblemsError(problems)
-    check_sweep(Path(scenario), axes, overrides, checked.seed, trials)
+    options = sweep_options(
+        API,
+        trials=trials,
+        seed=checked.seed,
+        workers=workers if scheduler is None else None,  # a cluster's own workers are its own
+        scheduler=scheduler,
+        timeout=timeout,
+        record_images=record_images,
+        bus=bus,
+        retry_failed=retry_failed,
+    )
+    check_sweep(Path(scenario), axes, overrides, options.seed, options.trials)
     folder, owned = _out_folder(out, "hector-sweep-")
     try:
         rows = run_sweep(
             Path(scenario),
             axes,
             folder,
-            trials=trials,
-            seed=checked.seed,
-            workers=workers,
             overrides=overrides,
             log=log or (lambda line: None),
-            record_images=record_images,
-            bus=bus,
-            scheduler=scheduler,
-            retry_failed=retry_failed,
-            timeout=timeout,
             check=False,  # done above
+            **options.sweep_arguments(),
         )
     except BaseException:
         if owned:
