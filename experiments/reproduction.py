@@ -37,6 +37,7 @@ from experiments.study import (  # noqa: E402
     clutter,
     figure3,
     posture,
+    readings,
     run_folders,
     single_cylinder,
 )
@@ -50,6 +51,8 @@ COMMANDS = (
     clutter.add_forest,
     clutter.add_worlds,
     clutter.add_paired,
+    readings.add_readings,
+    readings.add_overlaps,
     run_folders.add_trajectories,
     run_folders.add_anatomy,
     posture.add_posture,
