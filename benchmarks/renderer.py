@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from components.renderer.component import Renderer  # noqa: E402
 from components.sdk.protocol import set_up
-from components.world import parse_world  # noqa: E402
+from components.world.reader import parse_world  # noqa: E402
 
 
 def main() -> None:

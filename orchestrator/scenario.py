@@ -66,7 +66,8 @@ from components.sdk.problems import (
     check_seed,
     number_fix,
 )
-from components.world import WORLD_FIELDS, World, parse_world
+from components.world import World
+from components.world.reader import WORLD_FIELDS, parse_world
 from orchestrator import registry
 from orchestrator.recording import ZSTD_LEVEL, ZSTD_LEVELS, zstd_level_problem
 

@@ -126,7 +126,8 @@ def one_line(error: BaseException | str, limit: int = 300) -> str:
 
 
 # --------------------------------------------------------------------------- field tables
-#: What a :class:`Field` holds (``kind``); ``orchestrator.schema`` maps each to JSON Schema.
+#: What a :class:`Field` holds (``kind``); ``orchestrator.scenario.schema`` maps each to JSON
+#: Schema.
 FIELD_KINDS = (
     "any",  # any value (read with str(), e.g. a description or a name)
     "name",  # a non-empty string
@@ -153,8 +154,9 @@ FIELD_KINDS = (
 @dataclass(frozen=True)
 class Field:
     """One field of a mapping in a scenario: what the validator accepts there (``kind`` and its
-    bounds), its default, unit and meaning. The parsers take their field names and defaults from
-    these tables (``orchestrator.scenario``, ``components.world``); ``orchestrator.schema``
+    bounds), its default, unit and meaning. The readers take their field names, defaults and
+    rules from these tables (``orchestrator.scenario.reader``, ``components.world.reader``,
+    both through :class:`components.sdk.fields.FieldReader`); ``orchestrator.scenario.schema``
     writes the same tables as a JSON Schema, so the two cannot disagree about a field's name."""
 
     kind: str
@@ -170,6 +172,8 @@ class Field:
     pattern: str | None = None  # a string's regular expression (re.search, as JSON Schema does)
     choices: tuple[str, ...] = ()
     fields: Any = None  # dict[str, Field] of a mapping, list or instances
+    fix: str = ""  # the fix of a wrong value where the kind's rule has none of its own (a
+    # choice's meaning, a list's or a section's example): components.sdk.fields
 
     def __post_init__(self) -> None:
         if self.kind not in FIELD_KINDS:

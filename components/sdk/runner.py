@@ -41,7 +41,7 @@ from components.sdk.samples import (
     end_attachment,
     stamp_attachment,
 )
-from components.world import world_from_dict
+from components.world import World
 
 
 class ComponentHost:
@@ -63,7 +63,7 @@ class ComponentHost:
         """Set the component up; its initial outputs (those it gives), stamped ``start_ns``."""
         given = json.loads(request.parameters_json or "{}")
         self.description, self.parameters = host_parameters(self.component_class, given)
-        world = world_from_dict(json.loads(request.world_json)) if request.world_json else None
+        world = World.from_dict(json.loads(request.world_json)) if request.world_json else None
         self._outputs = self.description.outputs  # name -> Variable, for output_samples
         self.component = self.component_class()
         initial = self.component.setup(

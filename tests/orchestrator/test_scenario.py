@@ -210,7 +210,7 @@ def test_cli_prints_one_line_per_problem_without_traceback(write_scenario):
 def test_world_geometry_helpers_and_seeded_clutter():
     import numpy as np
 
-    from components.world import parse_world
+    from components.world.reader import parse_world
 
     data = {
         "room": {"size": [25, 25, 10]},
@@ -248,7 +248,8 @@ def test_clearance_is_the_norm_to_every_cylinder_wall_and_mesh_vertex_bit_for_bi
     np.linalg.norm over every obstacle: the same floats, the same names."""
     import numpy as np
 
-    from components.world import WALL_NAMES, mesh_vertices_world, parse_world
+    from components.world import WALL_NAMES, mesh_vertices_world
+    from components.world.reader import parse_world
 
     rng = np.random.default_rng(5)
     vertices = rng.uniform(-1.0, 1.0, (500, 3))
@@ -300,7 +301,7 @@ def test_clearance_at_one_point_is_the_arrays_clearance_bit_for_bit():
     path: the same floats and names, ties included (the first obstacle, as np.argmin)."""
     import numpy as np
 
-    from components.world import parse_world
+    from components.world.reader import parse_world
 
     world, problems = parse_world(
         {

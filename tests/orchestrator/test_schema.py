@@ -15,7 +15,7 @@ import yaml
 from jsonschema import Draft7Validator, Draft202012Validator
 
 from components.sdk.problems import ProblemsError
-from components.world import WORLD_FIELDS
+from components.world.reader import WORLD_FIELDS
 from orchestrator.graph import check
 from orchestrator.scenario import TOP_LEVEL_FIELDS, load_scenario, read_scenario_text, read_yaml
 from orchestrator.schema import build_schema, schema_text

@@ -26,7 +26,7 @@ from components.lens import EquisolidLens
 from components.renderer.engine import EngineOptions, FisheyeEngine
 from components.renderer.scene import SceneOptions, build_scene
 from components.renderer.textures import TextureCache
-from components.world import parse_world
+from components.world.reader import parse_world
 
 WALL_DISTANCE = 25.0  # [m]
 BOUND = 0.20

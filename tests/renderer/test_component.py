@@ -12,7 +12,7 @@ from components.lens import direction_from_angles
 from components.renderer.component import Renderer
 from components.renderer.engine import GLUnavailableError
 from components.sdk.protocol import Causality, set_up
-from components.world import parse_world
+from components.world.reader import parse_world
 
 FAST = {"texels_per_m": 32.0, "texture_cache": "none"}
 

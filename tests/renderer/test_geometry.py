@@ -139,7 +139,7 @@ def test_gl_and_cpu_fisheye_passes_agree(lens, tools):
     """Both resampling paths give the same image (to 1 unit of 10 bits) and distance."""
     from components.renderer.scene import SceneOptions, build_scene
     from components.renderer.textures import TextureCache
-    from components.world import parse_world
+    from components.world.reader import parse_world
 
     world, _ = parse_world(
         {"room": {"size": [8, 8, 4]}, "cylinders": [{"center": [2, 0.5], "radius": 0.4}]}
@@ -165,7 +165,7 @@ def test_per_face_fallback_matches_instanced_drawing(lens, tools):
     from components.renderer.engine import EngineOptions, FisheyeEngine
     from components.renderer.scene import SceneOptions, build_scene
     from components.renderer.textures import TextureCache
-    from components.world import parse_world
+    from components.world.reader import parse_world
 
     world, _ = parse_world(
         {"room": {"size": [6, 6, 3]}, "cylinders": [{"center": [1.5, -0.5], "radius": 0.3}]}

@@ -13,7 +13,8 @@ from components.renderer.component import Renderer
 from components.renderer.scene import SceneOptions, build_scene, grained_tile
 from components.renderer.textures import NoiseSpec, TextureCache, periodic_tile, tile_cells
 from components.sdk.protocol import set_up
-from components.world import MeshTexture, parse_world, world_from_dict
+from components.world import MeshTexture, World
+from components.world.reader import parse_world
 
 FAST = {"texels_per_m": 32.0, "texture_cache": "none"}
 
@@ -148,7 +149,7 @@ def test_mesh_texture_schema(tmp_path):
     assert not problems
     # the fields left out are the world texture's
     assert world.meshes[0].texture == MeshTexture(3.0, 3, 3, 0.8, 4.0)
-    assert world_from_dict(world.to_dict()) == world
+    assert World.from_dict(world.to_dict()) == world
     # no override: no texture key, the dict is what it was before overrides existed
     plain, _ = parse_world({"meshes": [{"path": str(path)}]})
     assert plain.meshes[0].texture is None and "texture" not in plain.to_dict()["meshes"][0]

@@ -17,7 +17,8 @@ from components.renderer.engine import quaternion_matrix
 from components.renderer.scene import SceneOptions, build_scene
 from components.renderer.textures import TextureCache, texels_per_cell
 from components.sdk.protocol import set_up
-from components.world import parse_world, world_from_dict
+from components.world import World
+from components.world.reader import parse_world
 
 #: mean-level crossings per lattice cell of one octave along a line (the README's 0.84 f)
 CROSSINGS_PER_CELL = 0.84
@@ -317,7 +318,7 @@ def test_mapping_fields_read_round_trip_and_bad_values_are_one_line_problems(tmp
     world, problems = parse_world({"texture": {"mapping": "per_object", "cells_per_object": 12}})
     assert not problems
     assert world.texture.mapping == "per_object" and world.texture.cells_per_object == 12.0
-    assert world_from_dict(world.to_dict()) == world
+    assert World.from_dict(world.to_dict()) == world
     plain, _ = parse_world({"texture": {"seed": 1}})  # defaults: the dict it had before
     assert set(plain.to_dict()["texture"]) == {"frequency", "octaves", "seed", "contrast"}
     assert (plain.texture.mapping, plain.texture.cells_per_object) == ("world", 20.0)

@@ -9,7 +9,7 @@ import numpy as np
 
 from components.renderer.scene import SceneOptions, build_scene
 from components.renderer.textures import NoiseSpec, TextureCache, periodic_tile, solid_noise
-from components.world import parse_world
+from components.world.reader import parse_world
 
 
 def _crossings_per_metre(values: np.ndarray, length_m: float) -> float:

@@ -106,9 +106,9 @@ class Block:
             )
         world = None
         if self.spec.world is not None:
-            from components.world import world_from_dict
+            from components.world import World
 
-            world = world_from_dict(self.spec.world)
+            world = World.from_dict(self.spec.world)
         self.component = self.component_class()
         initial = self.component.setup(values, int(self.spec.seed), self.start_ns, world)
         self._store(initial or {})
