@@ -19,14 +19,14 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from components.sdk.auth import ENV_VAR as RUN_KEY_ENV
+from components.sdk.auth import RunKey, RunKeyError
 from components.sdk.problems import SEED_MAX, Problem, ProblemsError
 
 #: the executions a run has: every component in this process, or each its own over Zenoh
 EXECUTIONS = ("in_process", "bus")
 #: the fastest pacing a realtime run takes [simulated s per wall s]; faster is an unpaced run
 MAX_SPEED = 1e6
-#: where a run's signing key comes from (components.sdk.auth)
-RUN_KEY_ENV = "HECTOR_RUN_KEY"
 
 
 @dataclass(frozen=True)
@@ -262,8 +262,6 @@ def _key_problems(door: Door, execution: str, external: tuple, remote: tuple) ->
     problems = []
     key = os.environ.get(RUN_KEY_ENV)
     if execution == "bus" and key:
-        from components.sdk.auth import RunKey, RunKeyError
-
         try:
             RunKey.from_environment()
         except RunKeyError as error:
