@@ -30,6 +30,25 @@ def test_help_everywhere(hector):
         assert done.returncode == 0 and "usage: hector" in done.stdout
 
 
+def test_help_lists_every_command_in_order(hector):
+    done = hector("--help")
+    commands = "validate,schema,graph,run,sweep,replay,component,recover,export-rosbag,"
+    assert "{" + commands + "export-fmu,check-component}" in done.stdout.replace("\n", "")
+
+
+def test_parsing_the_command_line_imports_nothing_heavy():
+    """`hector --help` and `hector validate` stay fast: the commands import what they run."""
+    heavy = ("numpy", "zenoh", "dask", "distributed", "dartpy", "moderngl", "matplotlib", "tqdm")
+    code = (
+        "import sys; from orchestrator.cli import build_parser; build_parser(); "
+        f"print(sorted(set({heavy!r}) & set(sys.modules)))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr
+
+
 def test_graph_of_the_closed_loop_names_every_connection(hector):
     done = hector("graph", "scenarios/single_cylinder.yaml")
     assert done.returncode == 0, done.stderr
