@@ -24,8 +24,8 @@ sys.path.insert(0, str(ROOT / "tests" / "orchestrator"))
 from test_batches import MULTI_RATE  # noqa: E402
 
 from orchestrator.engine import ComponentFault, Orchestrator  # noqa: E402
-from orchestrator.graph import check  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
+from orchestrator.scenario.graph import check  # noqa: E402
 
 RUNS = 10
 BATCHES = (1, 4, 8, 16)

@@ -27,9 +27,9 @@ def messages_of_a_run(folder: Path) -> list[tuple[str, str, bytes, int, int, byt
     """(topic, schema name, schema bytes, log time, publish time, data) of a 2 s closed loop."""
     from mcap.reader import make_reader
 
-    from orchestrator.graph import check
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     scenario = load_scenario(ROOT / "scenarios" / "single_cylinder.yaml", ["stop_time=2"])
     run_scenario(check(scenario), folder, execution="in_process")

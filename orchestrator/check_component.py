@@ -15,7 +15,7 @@ from components.sdk.check import STEPS, CheckReport, check_component
 from components.sdk.problems import Problem, ProblemsError
 from components.sdk.protocol import Component
 from components.sdk.runner import load_class
-from orchestrator import registry
+from orchestrator.scenario import registry
 
 
 def resolve_class(name: str) -> tuple[str, type[Component]]:

@@ -43,7 +43,6 @@ from components.sdk.runner import CACHE_SAMPLES, PARENT_PID_ENV
 from components.sdk.samples import Sample, SampleStore
 from orchestrator.control import ControlPlane
 from orchestrator.faults import ComponentFault, _Unanswered  # noqa: F401 - re-exported
-from orchestrator.graph import Plan
 from orchestrator.history import (  # noqa: F401 - re-exported
     LARGE_BYTES,
     RECORD_WAIT_S,
@@ -56,6 +55,7 @@ from orchestrator.history import (  # noqa: F401 - re-exported
     world_to_json,
 )
 from orchestrator.lockstep import LockstepEngine, RunResult, request_stop  # noqa: F401
+from orchestrator.scenario.graph import Plan
 from orchestrator.supervisor import (  # noqa: F401 - re-exported
     POLL_S,
     STOPPED_GRACE_S,

@@ -52,8 +52,8 @@ def resolve_target(
     :class:`ProblemsError` (one line each) for a name or setting that does not work."""
     overrides = list(overrides or [])
     if scenario_file is not None:
-        from orchestrator.graph import check
         from orchestrator.scenario import load_scenario
+        from orchestrator.scenario.graph import check
 
         scenario = load_scenario(scenario_file, overrides, seed)
         plan = check(scenario)

@@ -11,7 +11,7 @@ import numpy as np
 
 from components.sdk import wire
 from components.sdk.samples import Sample, SampleStore
-from orchestrator.graph import Plan
+from orchestrator.scenario.graph import Plan
 
 
 class History:

@@ -5,9 +5,9 @@ the bus execution, :mod:`orchestrator.engine`, runs too) with direct calls: ever
 very adapter that serves it on the bus), and a life-cycle call is a method call instead of a
 Zenoh query. A port's value goes from producer to consumer as the array it is (a read-only
 :class:`components.sdk.samples.Sample`) and is encoded only where it is recorded or published, in
-the same bytes as on the bus; the schedule is the same :class:`orchestrator.graph.Plan`, and a
-wave's outputs are stored in the wave's fixed order, so the recording is byte-identical to the
-bus run of the same scenario and seed (only the ``run`` metadata's ``run_id`` and
+the same bytes as on the bus; the schedule is the same :class:`orchestrator.scenario.graph.Plan`,
+and a wave's outputs are stored in the wave's fixed order, so the recording is byte-identical to
+the bus run of the same scenario and seed (only the ``run`` metadata's ``run_id`` and
 ``execution`` differ).
 
 What the bus adds and this mode does not have: process isolation (a component that crashes the
@@ -50,7 +50,7 @@ _NEVER = 2**63 - 1
 
 
 class InProcessOrchestrator(LockstepEngine):
-    """Runs a :class:`~orchestrator.graph.Plan` with every component in this process.
+    """Runs a :class:`~orchestrator.scenario.graph.Plan` with every component in this process.
 
     By default every call is made on the calling thread, with the pipeline (the module's
     docstring): steps whose outputs are not needed yet are finished when they are;

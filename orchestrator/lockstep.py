@@ -1,8 +1,8 @@
 """The lockstep loop that the bus and the in-process execution share: the clock (one tick of
 the base step after the other, paced to the wall clock if asked), the schedule (the components
-due at a tick, wave by wave, :class:`orchestrator.graph.Plan`), the samples each consumer is
-given (:mod:`orchestrator.history`), and what every output sample goes to (the recording,
-tick by tick; the live view; the observers). How a wave's components are stepped is the
+due at a tick, wave by wave, :class:`orchestrator.scenario.graph.Plan`), the samples each
+consumer is given (:mod:`orchestrator.history`), and what every output sample goes to (the
+recording, tick by tick; the live view; the observers). How a wave's components are stepped is the
 subclass's: :class:`orchestrator.engine.Orchestrator` (processes on the bus) and
 :class:`orchestrator.in_process.InProcessOrchestrator` (direct calls).
 """
@@ -23,9 +23,9 @@ from components.sdk import wire
 from components.sdk.samples import Sample
 from orchestrator.environment import software_environment
 from orchestrator.faults import ComponentFault, RecordingError, terminated_reason
-from orchestrator.graph import Plan
 from orchestrator.history import History, setup_request, start_samples, world_to_json
 from orchestrator.recording import Recorder
+from orchestrator.scenario.graph import Plan
 
 #: set by :func:`request_stop` (the CLI's Ctrl-C / SIGTERM handler); the lockstep loop checks
 #: it between ticks, so an interrupted run ends at a tick boundary, never inside a call

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from orchestrator.engine import Orchestrator
 from orchestrator.faults import ComponentFault, OutputsError, RecordingError, describe_unwritten
-from orchestrator.graph import Plan
 from orchestrator.in_process import InProcessOrchestrator
 from orchestrator.metrics import RunMetrics, plot_trajectory, write_summary, write_trajectory
+from orchestrator.scenario.graph import Plan
 
 #: What a run writes into its folder (``logs`` is a folder of the components' logs). A folder
 #: holding any of them holds a run: ``hector run`` refuses it unless told to clear it.

@@ -13,9 +13,9 @@ import pytest
 from mcap.stream_reader import StreamReader
 
 from orchestrator.engine import Orchestrator
-from orchestrator.graph import check
 from orchestrator.recording import read_signals
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 ROOT = Path(__file__).resolve().parent.parent
 

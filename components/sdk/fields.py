@@ -43,12 +43,14 @@ class FieldReader:
         self.problems.append(Problem(f"{self.prefix}{where}", message, fix, self.file))
 
     # ----------------------------------------------------------------- mappings and lists
-    def section(self, value: Any, where: str, fix: str | None = None) -> Mapping | None:
-        """A mapping of a field table: None (left out) reads as ``{}``; anything else that is
-        not a mapping is a problem, and None. Without ``fix`` the message names the type
-        found (fix: ``use key: value``); with it (a section's own example), it is ``must be a
-        mapping`` and that fix."""
-        if value is None:
+    def section(
+        self, value: Any, where: str, fix: str | None = None, nullable: bool = True
+    ) -> Mapping | None:
+        """A mapping of a field table: None (left out) reads as ``{}`` if ``nullable``;
+        anything else that is not a mapping is a problem, and None. Without ``fix`` the
+        message names the type found (fix: ``use key: value``); with it (a section's own
+        example), it is ``must be a mapping`` and that fix."""
+        if value is None and nullable:
             return {}
         if isinstance(value, Mapping):
             return value
@@ -133,7 +135,7 @@ class FieldReader:
             return self.duration(value, where, allow_zero=spec.minimum == 0)
         if kind == "number_or_boolean":
             return self.number_or_boolean(value, where, spec.fix)
-        if kind in ("list", "vectors", "signals"):
+        if kind in ("list", "signals"):
             return self.items(value, where, spec.fix)
         if kind == "counts" or (kind == "mapping" and spec.fields is None):
             return self.entries(value, where, spec.fix)

@@ -42,7 +42,7 @@ import abc
 import enum
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
@@ -261,7 +261,8 @@ class Component(abc.ABC):
         return host_parameters(cls, parameters)[1]
 
     #: String parameters that take one of a few values: name -> the values. ``hector validate``
-    #: checks them (``orchestrator.graph.check``) and the scenario schema lists them as an enum.
+    #: checks them (``orchestrator.scenario.graph.check``) and the scenario schema lists them as
+    #: an enum.
     PARAMETER_CHOICES: ClassVar[Mapping[str, tuple[str, ...]]] = {}
 
     @classmethod
@@ -353,26 +354,63 @@ def resolve_parameters(
     return values
 
 
+@dataclass(frozen=True)
+class ParameterReport:
+    """What :func:`parameter_report` found for one component: ``values`` as ``setup`` receives
+    them (None where they do not resolve), the resolution's messages (``unresolved``, one per
+    problem), the class's own check's (``rejected``) and the exception that check raised
+    (``failure``: a user's class whose check itself fails)."""
+
+    values: dict[str, Any] | None
+    unresolved: tuple[str, ...] = ()
+    rejected: list[str] = field(default_factory=list)
+    failure: Exception | None = None
+
+
+def parameter_report(
+    component_class: type[Component],
+    description: ComponentDescription,
+    given: Mapping[str, Any] | None,
+) -> ParameterReport:
+    """The one resolution and check of a component's parameters: the scenario's values
+    ``given`` for the class's ``description`` of them, with the defaults filled in, the types
+    coerced and NaN/inf refused (:func:`resolve_parameters`), then checked by the class's
+    :meth:`Component.check_parameters` (choices, ranges), which is not asked when they do not
+    resolve. Every host sets a component up with it (:func:`host_parameters`), and ``hector
+    validate`` reports it (:func:`orchestrator.scenario.graph.check`)."""
+    try:
+        values = resolve_parameters(description, given)
+    except ValueError as error:
+        return ParameterReport(None, tuple(str(error).split("; ")))
+    try:
+        rejected = component_class.check_parameters(values)
+    except Exception as error:  # a user's class whose check itself fails
+        return ParameterReport(values, failure=error)
+    return ParameterReport(values, rejected=rejected)
+
+
 def host_parameters(
     component_class: type[Component], given: Mapping[str, Any] | None
 ) -> tuple[ComponentDescription, dict[str, Any]]:
-    """The one place where a component's parameters are resolved for its :meth:`setup`, used by
-    every host (the bus runner and the in-process engine through
-    :class:`components.sdk.runner.ComponentHost`, the replay, the free-running block, an exported
-    FMU): the description for the scenario's values ``given``, and the values with the
-    defaults filled in, the types coerced and NaN/inf refused (:func:`resolve_parameters`),
-    then checked by the class's :meth:`Component.check_parameters` (choices, ranges).
+    """A component's parameters as its :meth:`setup` receives them, from every host (the bus
+    runner and the in-process engine through :class:`components.sdk.runner.ComponentHost`, the
+    replay, the free-running block, an exported FMU): the description for the scenario's
+    values ``given``, and the values of :func:`parameter_report`.
 
     Raises one ``ValueError`` naming every problem: the resolution's messages as they are,
-    the check's prefixed with the component's name (``"vision: gain must be ..."``).
+    the check's prefixed with the component's name (``"vision: gain must be ..."``); an
+    exception of the check itself as it is.
     """
     given = dict(given or {})
     description = component_class.describe(given)
-    values = resolve_parameters(description, given)
-    problems = component_class.check_parameters(values)
-    if problems:
-        raise ValueError(f"{description.name}: " + "; ".join(problems))
-    return description, values
+    report = parameter_report(component_class, description, given)
+    if report.unresolved:
+        raise ValueError("; ".join(report.unresolved))
+    if report.failure is not None:
+        raise report.failure
+    if report.rejected:
+        raise ValueError(f"{description.name}: " + "; ".join(report.rejected))
+    return description, report.values
 
 
 def set_up(

@@ -14,7 +14,14 @@ import pytest
 from components.sdk import wire
 from components.sdk.fmi.block import SPEC_FILE, Block, ExportSpec
 from components.sdk.free_running import FreeRunner
-from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
+from components.sdk.protocol import (
+    Causality,
+    Component,
+    ComponentDescription,
+    ParameterReport,
+    Variable,
+    parameter_report,
+)
 from components.sdk.runner import ComponentHost
 from components.walknet.component import Walknet
 
@@ -108,3 +115,32 @@ def test_no_component_resolves_its_parameters_again():
         if pattern.search(line)
     ]
     assert offenders == []
+
+
+class FailingCheck(Strict):
+    @classmethod
+    def check_parameters(cls, parameters) -> list[str]:
+        raise RuntimeError("the check itself fails")
+
+
+def test_one_report_of_the_resolution_and_the_check_for_hosts_and_validate():
+    """parameter_report is what host_parameters raises from and what `hector validate`
+    reports (orchestrator.scenario.graph.check): the resolution's messages one by one, the
+    check's, or the exception of a check that fails (raised as it is by a host)."""
+    description = Strict.describe({})
+    assert parameter_report(Strict, description, {"level": 0.25}) == ParameterReport(
+        {"level": 0.25, "size": 3}
+    )
+    found = parameter_report(Strict, description, {"level": "x", "zz": 1})
+    assert found.values is None and found.rejected == []
+    assert found.unresolved == (
+        "unknown parameter 'zz'",
+        "parameter 'level': expected numbers, got 'x'",
+    )
+    assert parameter_report(Strict, description, {"level": 3.0}).rejected == [
+        "level must be in 0..1, got 3.0"
+    ]
+    failed = parameter_report(FailingCheck, description, {})
+    assert isinstance(failed.failure, RuntimeError) and failed.values == {"level": 0.5, "size": 3}
+    with pytest.raises(RuntimeError, match="^the check itself fails$"):
+        host_setup(FailingCheck, {})

@@ -12,9 +12,8 @@ import sys
 import textwrap
 from pathlib import Path
 
-from orchestrator import registry
 from orchestrator.recording import read_signals
-from orchestrator.scenario import BUILTIN_COMPONENTS
+from orchestrator.scenario import BUILTIN_COMPONENTS, registry
 
 ROOT = Path(__file__).resolve().parents[2]
 

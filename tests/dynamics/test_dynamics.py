@@ -306,10 +306,10 @@ def test_camera_yaw_smoothing_takes_out_the_stride_coupled_yaw(tmp_path) -> None
     from pathlib import Path
 
     from components.world import yaw_from_pose
-    from orchestrator.graph import check
     from orchestrator.recording import read_signals
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     walk = Path(__file__).resolve().parents[2] / "scenarios" / "walk.yaml"
     series = {}

@@ -113,8 +113,8 @@ def test_every_candidate_names_its_eq2_azimuths():
 
 
 def test_a_true_source_candidate_runs_a_copy_with_the_true_inputs_wired(tmp_path):
-    from orchestrator.graph import check
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     cluttered = plumbing.CLUTTERED
     assert plumbing.scenario_for("stretched_opposite_comanv", cluttered, tmp_path) == cluttered
@@ -161,9 +161,9 @@ def test_collision_anatomy_names_the_obstacle_touched_not_the_nearest_one(tmp_pa
     nearest_obstacle, replaced here by another name)."""
     import json
 
-    from orchestrator.graph import check
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     overrides = ["world.start.position=[-2.3, 0]", "vision.threshold=1.0e+9", "stop_time=8"]
     overrides += ["record.images=false", "world.collision_margin=0.0"]

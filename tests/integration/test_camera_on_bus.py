@@ -9,10 +9,10 @@ import pytest
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from components.lens import EquisolidLens
-from orchestrator.graph import check
 from orchestrator.recording import read_messages
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 CAMERA = Path(__file__).resolve().parents[2] / "scenarios" / "camera.yaml"
 

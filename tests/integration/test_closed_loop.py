@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from components.world import yaw_from_pose
-from orchestrator.graph import check
 from orchestrator.recording import read_messages, read_metadata
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"
 MS = 1_000_000

@@ -18,9 +18,9 @@ import pytest
 from components.dynamics.component import Dynamics
 from components.sdk.protocol import set_up
 from components.world import Pose2D
-from orchestrator.graph import check
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 ROOT = Path(__file__).resolve().parents[2]
 FOREST = ROOT / "scenarios" / "forest.yaml"

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.graph import check
 from orchestrator.metrics import read_trajectory
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 WALK = Path(__file__).resolve().parents[2] / "scenarios" / "walk.yaml"
 STRAIGHT_S, TURN_S, TURN_RATE = 6.0, 4.0, 0.2

@@ -15,8 +15,8 @@ import pytest
 
 from components.sdk import bus
 from components.sdk.problems import INT64_MAX, SEED_MAX, ProblemsError
-from orchestrator.graph import check
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 ROOT = Path(__file__).resolve().parents[2]
 COUNTER = "components:\n  a: {component: counter}\n"

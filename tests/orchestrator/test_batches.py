@@ -22,10 +22,10 @@ from orchestrator.engine import (
     batches_refused,
     default_batch_ticks,
 )
-from orchestrator.graph import check
 from orchestrator.history import setup_request, world_to_json
 from orchestrator.recording import read_messages, read_signals
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"
 

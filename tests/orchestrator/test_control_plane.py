@@ -18,10 +18,10 @@ import pytest
 
 from components.sdk import auth, bus
 from orchestrator.engine import Orchestrator
-from orchestrator.graph import check
 from orchestrator.metrics import RunMetrics
 from orchestrator.recording import read_messages
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 SCENARIO = """
 base_step: 0.01

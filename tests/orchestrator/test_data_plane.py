@@ -14,10 +14,10 @@ from components.sdk import bus, wire
 from components.sdk.runner import ComponentHost, DataPlane
 from components.sdk.samples import Sample, SampleEnded, SampleStore, stamp_attachment
 from orchestrator.engine import Orchestrator, Published
-from orchestrator.graph import check
 from orchestrator.in_process import InProcessOrchestrator
 from orchestrator.recording import read_messages
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 
 def test_store_waits_for_a_sample_and_names_one_that_does_not_come():

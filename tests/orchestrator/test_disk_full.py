@@ -70,10 +70,10 @@ def test_a_run_onto_a_full_disk_ends_in_one_line_with_its_summary(tmp_path, exec
 
 
 def test_outputs_that_do_not_fit_are_named_and_none_is_half_written(tmp_path):
-    from orchestrator.graph import check
     from orchestrator.metrics import RunMetrics
     from orchestrator.runs import _write_outputs
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     plan = check(load_scenario(CAMERA))
     metrics = RunMetrics(plan.scenario)

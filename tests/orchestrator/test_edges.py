@@ -18,9 +18,9 @@ import pytest
 from components.sdk import bus
 from components.sdk.problems import ProblemsError
 from components.sdk.protocol import Causality, ComponentDescription, Variable, resolve_parameters
-from orchestrator.graph import check
 from orchestrator.runs import RUN_FILES, clear_run_files, new_run_folder, run_files_in
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 ROOT = Path(__file__).resolve().parents[2]
 CYLINDER = ROOT / "scenarios" / "single_cylinder.yaml"

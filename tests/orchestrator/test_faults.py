@@ -10,9 +10,9 @@ import pytest
 
 from components.sdk import bus
 from orchestrator.engine import ComponentFault, Orchestrator
-from orchestrator.graph import check
 from orchestrator.recording import read_messages
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 SCENARIO = """
 base_step: 0.01

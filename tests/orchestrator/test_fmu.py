@@ -163,9 +163,9 @@ def test_fmi3_description_keeps_array_shapes_and_types(fmi3_fmus):
 def test_fmi3_fmus_on_the_bus_and_in_process_equal_fmpys_simulation(
     fmi3_fmus, write_scenario, run_scenario_file, read_recording, mcap_records, tmp_path
 ):
-    from orchestrator.graph import check
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     walk, signals = fmi3_fmus
     path = write_scenario(
@@ -240,9 +240,9 @@ def test_a_terminating_fmi2_fmu_ends_the_run_at_its_last_good_step_exit_0(
 
 @pytest.mark.parametrize("discard", [True, False])
 def test_a_terminating_fmi3_fmu_ends_the_run(stairs, write_scenario, tmp_path, discard):
-    from orchestrator.graph import check
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     _, stair3 = stairs
     path = write_scenario(
@@ -294,9 +294,9 @@ def image_stats(tmp_path_factory):
 def test_a_c_written_fmi3_fmu_takes_a_uint16_image_and_gives_float32(
     image_stats, write_scenario, run_scenario_file, read_recording, mcap_records, tmp_path
 ):
-    from orchestrator.graph import check
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     described = FmuComponent.describe({"fmu": str(image_stats)})
     image = described.inputs["image"]
@@ -327,9 +327,9 @@ def test_a_c_written_fmi3_fmu_takes_a_uint16_image_and_gives_float32(
 
 
 def test_a_c_written_fmi3_fmu_that_ends_the_simulation(image_stats, write_scenario, tmp_path):
-    from orchestrator.graph import check
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     path = write_scenario(
         f"base_step: 0.01\nstop_time: 1\ncomponents:\n  stats: {{fmu: {image_stats}, "

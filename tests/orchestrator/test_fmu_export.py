@@ -16,9 +16,9 @@ from components.sdk.fmi.export import export_fmu
 from components.sdk.problems import ProblemsError
 from components.sdk.protocol import resolve_parameters
 from orchestrator.fmu_export import export_component
-from orchestrator.graph import check
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import BUILTIN_COMPONENTS, load_scenario
+from orchestrator.scenario.graph import check
 from tests.orchestrator.fmpy_run import simulate
 
 SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"

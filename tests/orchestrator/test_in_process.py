@@ -8,10 +8,10 @@ import sys
 import pytest
 
 from orchestrator.engine import ComponentFault, Orchestrator
-from orchestrator.graph import check
 from orchestrator.in_process import MAX_UNWRITTEN_TICKS, InProcessOrchestrator
 from orchestrator.recording import read_messages, read_metadata
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 MULTI_RATE = """
 base_step: 0.01

@@ -6,9 +6,9 @@ import time
 
 from components.sdk import bus
 from orchestrator.engine import Orchestrator
-from orchestrator.graph import check
 from orchestrator.recording import read_messages
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 NOISY = """
 base_step: 0.01

@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 
 from components.sdk.problems import ProblemsError
-from orchestrator.graph import check
 from orchestrator.recording import read_messages
 from orchestrator.replay import replay
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 SINGLE_CYLINDER = Path(__file__).resolve().parents[2] / "scenarios" / "single_cylinder.yaml"
 

@@ -6,8 +6,8 @@ import sys
 import pytest
 
 from components.sdk.problems import ProblemsError
-from orchestrator.graph import check
 from orchestrator.scenario import load_scenario
+from orchestrator.scenario.graph import check
 
 GOOD = """
 base_step: 0.01
@@ -176,6 +176,57 @@ def test_overrides_set_top_level_fields_and_component_parameters(write_scenario)
     assert load_scenario(path, seed=4).seed == 4
     with pytest.raises(ProblemsError, match="neither a top-level field nor a component"):
         load_scenario(path, ["nothing.here=1"])
+
+
+def test_the_scenario_keeps_its_files_text(write_scenario):
+    """``source_text`` is the file's text, whatever the file says (``record.every`` too)."""
+    text = GOOD + "record: {every: {a.count: 2}, exclude: [g.y]}\n"
+    path = write_scenario(text)
+    scenario = load_scenario(path)
+    assert scenario.source_text == path.read_text()
+    assert {str(ref): n for ref, n in scenario.record.every.items()} == {"a.count": 2}
+
+
+def test_the_check_loads_each_class_once_and_reports_what_setup_would_reject(
+    write_scenario, monkeypatch
+):
+    """The wiring check resolves and checks parameters as every host does
+    (components.sdk.protocol.parameter_report): one class load per component, the check's
+    messages and a failing check each one line."""
+    from orchestrator.scenario import graph
+
+    loaded = []
+    real = graph.load_class
+
+    def counting(spec):
+        loaded.append(spec)
+        return real(spec)
+
+    monkeypatch.setattr(graph, "load_class", counting)
+    plan = check(load_scenario(write_scenario(GOOD)))
+    assert sorted(loaded) == sorted(spec.class_spec for spec in plan.scenario.components.values())
+    assert plan.parameters["g"] == {"gain": 1.0}
+
+    from components.examples.component import Gain
+
+    def rejecting(cls, parameters):
+        return ["gain is too large", "gain is odd"]
+
+    monkeypatch.setattr(Gain, "check_parameters", classmethod(rejecting))
+    with pytest.raises(ProblemsError) as caught:
+        check(load_scenario(write_scenario(GOOD)))
+    assert [p.line().split(": ", 1)[1] for p in caught.value.problems] == [
+        "components.g.parameters: gain is too large (fix: see the component README)",
+        "components.g.parameters: gain is odd (fix: see the component README)",
+    ]
+
+    def failing(cls, parameters):
+        raise RuntimeError("no\ncheck")
+
+    monkeypatch.setattr(Gain, "check_parameters", classmethod(failing))
+    with pytest.raises(ProblemsError) as caught:
+        check(load_scenario(write_scenario(GOOD)))
+    assert [p.message for p in caught.value.problems] == ["check_parameters failed: no; check"]
 
 
 def test_cli_prints_one_line_per_problem_without_traceback(write_scenario):

@@ -16,9 +16,9 @@ from jsonschema import Draft7Validator, Draft202012Validator
 
 from components.sdk.problems import ProblemsError
 from components.world.reader import WORLD_FIELDS
-from orchestrator.graph import check
 from orchestrator.scenario import TOP_LEVEL_FIELDS, load_scenario, read_scenario_text, read_yaml
-from orchestrator.schema import build_schema, schema_text
+from orchestrator.scenario.graph import check
+from orchestrator.scenario.schema import build_schema, schema_text
 
 ROOT = Path(__file__).resolve().parents[2]
 COMMITTED = ROOT / "docs" / "scenario.schema.json"
@@ -34,7 +34,7 @@ def validator():
 @pytest.fixture(scope="module")
 def draft7():
     """The schema read as draft-07, the draft of the YAML language server (VS Code's YAML
-    extension): it must mean the same there (orchestrator.schema uses no newer keyword)."""
+    extension): it must mean the same there (orchestrator.scenario.schema uses no newer keyword)."""
     schema = build_schema()
     del schema["$schema"]
     return Draft7Validator(schema)

@@ -102,9 +102,9 @@ def test_true_flow_is_zero_at_rest_and_grows_with_speed():
 def test_the_shipped_true_source_scenario_steps_in_the_closed_loop(
     tmp_path, read_recording, source
 ):
-    from orchestrator.graph import check
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     scenario = load_scenario(
         SCENARIO, ["stop_time=1.0", f"vision.nearness_source={source}", "record.images=false"]

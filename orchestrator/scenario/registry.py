@@ -31,7 +31,7 @@ from pathlib import Path
 GROUP = "hector.components"
 #: this project's distribution name (its entry points are the built-ins)
 PROJECT = "hector-cosim"
-_PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
+_PYPROJECT = Path(__file__).resolve().parents[2] / "pyproject.toml"
 
 
 @dataclass(frozen=True)

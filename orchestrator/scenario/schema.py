@@ -1,14 +1,15 @@
 """The scenario format as a JSON Schema (draft 2020-12), for editors: ``hector schema``.
 
 Built from the validator's own definitions, never a second list of field names: the field tables
-of :mod:`orchestrator.scenario` and :mod:`components.world` (:class:`components.sdk.problems.Field`:
-kind, default, unit, bounds), the built-in components (``BUILTIN_COMPONENTS``) and, per built-in
-component type, its parameters from its ``describe()`` (dtype and shape as the type, the default
-as ``default``, unit and default in ``description``, ``PARAMETER_CHOICES`` as an ``enum``),
-selected with ``if``/``then`` on ``component:``. An ``fmu:`` or ``class:`` component takes any
-parameters (its description is only known by importing it or reading its file). The committed
-copy is ``docs/scenario.schema.json``; every shipped scenario points an editor at it with a
-first line ``# yaml-language-server: $schema=../docs/scenario.schema.json``.
+of :mod:`orchestrator.scenario.reader` and :mod:`components.world.reader`
+(:class:`components.sdk.problems.Field`: kind, default, unit, bounds), the built-in components
+(``BUILTIN_COMPONENTS``) and, per built-in component type, its parameters from its
+``describe()`` (dtype and shape as the type, the default as ``default``, unit and default in
+``description``, ``PARAMETER_CHOICES`` as an ``enum``), selected with ``if``/``then`` on
+``component:``. An ``fmu:`` or ``class:`` component takes any parameters (its description is
+only known by importing it or reading its file). The committed copy is
+``docs/scenario.schema.json``; every shipped scenario points an editor at it with a first line
+``# yaml-language-server: $schema=../docs/scenario.schema.json``.
 
 The schema uses only keywords that mean the same in draft-07, the draft the YAML language server
 (VS Code's YAML extension) implements: no ``prefixItems``, ``unevaluated*`` or ``dependent*``,
@@ -58,12 +59,8 @@ from typing import Any
 import numpy as np
 
 from components.sdk.problems import INT64_MAX, SEED_MAX, Field
-from orchestrator.scenario import (
-    BUILTIN_COMPONENTS,
-    COMPONENT_KINDS,
-    PACKAGED,
-    TOP_LEVEL_FIELDS,
-)
+from orchestrator.scenario.model import BUILTIN_COMPONENTS, COMPONENT_KINDS, PACKAGED
+from orchestrator.scenario.reader import TOP_LEVEL_FIELDS
 
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 SCHEMA_ID = "urn:hector-cosim:scenario.schema.json"

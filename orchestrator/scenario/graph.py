@@ -18,13 +18,14 @@ Stepping semantics (see also ``components.sdk.protocol``):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import reduce
 
 from components.sdk.problems import INT64_MAX, Problem, ProblemsError, one_line
-from components.sdk.protocol import ComponentDescription, Variable, resolve_parameters
+from components.sdk.protocol import ComponentDescription, Variable, parameter_report
 from components.sdk.runner import load_class
-from orchestrator.scenario import Connection, Scenario
+from orchestrator.scenario.model import Connection, Scenario
 
 
 @dataclass(frozen=True)
@@ -64,28 +65,48 @@ class Plan:
         return {v.name: v for v in self.descriptions[component].variables}[name]
 
 
-def describe_component(spec) -> ComponentDescription:
-    """The static description of a scenario component (imports its class; reads an FMU)."""
-    component_class = load_class(spec.class_spec)
-    return component_class.describe(spec.effective_parameters())
+#: how a check reports a problem: (field, message, fix)
+Report = Callable[[str, str, str], None]
 
 
 def check(scenario: Scenario) -> Plan:
     """Check the wiring against the components' descriptions; raise ProblemsError with all
     problems at once."""
-    file = scenario.file
     problems: list[Problem] = []
 
     def report(field: str, message: str, fix: str = "") -> None:
-        problems.append(Problem(field, message, fix, file))
+        problems.append(Problem(field, message, fix, scenario.file))
 
+    descriptions, parameters, periods = _check_components(scenario, report)
+    inputs_by_consumer, driven = _check_connections(scenario, descriptions, report)
+    _check_unconnected(descriptions, driven, report)
+    _check_references(scenario, descriptions, report)
+    direct = _check_loops(scenario, descriptions, inputs_by_consumer, report)
+    if problems:
+        raise ProblemsError(problems)
+    return Plan(
+        scenario,
+        descriptions,
+        parameters,
+        periods,
+        {k: tuple(v) for k, v in inputs_by_consumer.items()},
+        {k: frozenset(v) for k, v in direct.items()},
+    )
+
+
+def _check_components(
+    scenario: Scenario, report: Report
+) -> tuple[dict[str, ComponentDescription], dict[str, dict], dict[str, int]]:
+    """Each component's description, parameters (:func:`parameter_report`, as every host
+    resolves them) and period; its class is loaded once."""
     descriptions: dict[str, ComponentDescription] = {}
     parameters: dict[str, dict] = {}
     periods: dict[str, int] = {}
     for name, spec in scenario.components.items():
         where = f"components.{name}"
         try:
-            description = describe_component(spec)
+            component_class = load_class(spec.class_spec)
+            description = component_class.describe(spec.effective_parameters())
         except ModuleNotFoundError as error:
             report(
                 where, f"cannot import the component ({error})", "check the class/component name"
@@ -97,47 +118,67 @@ def check(scenario: Scenario) -> Plan:
             )
             continue
         descriptions[name] = description
-        try:
-            parameters[name] = resolve_parameters(description, spec.effective_parameters())
-        except ValueError as error:
-            for part in str(error).split("; "):
-                report(
-                    f"{where}.parameters",
-                    part,
-                    "see the component's README, or its parameters in `hector schema`",
-                )
-        else:  # what the component's setup would reject: checked here, before anything starts
-            component_class = load_class(spec.class_spec)
-            try:
-                rejected = component_class.check_parameters(parameters[name])
-            except Exception as error:  # a user's class whose check itself fails
-                rejected = [f"check_parameters failed: {one_line(error)}"]
-            for message in rejected:
-                report(f"{where}.parameters", message, "see the component README")
-        period = spec.period_ns or description.period_ns
-        if isinstance(period, bool) or not isinstance(period, int) or not 0 < period <= INT64_MAX:
-            report(
-                f"{where}.period",
-                f"the component's period {period!r} ns is not a positive int64 of nanoseconds",
-                "give it a period: in seconds",
-            )
-            continue
-        if scenario.stop_time_ns > INT64_MAX - period:
-            report(
-                "stop_time",
-                f"stop_time + the period of {name} ({period / 1e9:g} s) overflows int64 "
-                "nanoseconds (the last step's outputs are stamped after stop_time)",
-                "use a smaller stop_time",
-            )
-            continue
-        if scenario.base_step_ns and period % scenario.base_step_ns:
-            report(
-                f"{where}.period",
-                f"period {period / 1e9:g} s is not a multiple of base_step {scenario.base_step_ns / 1e9:g} s",
-                "make every period an exact multiple of base_step",
-            )
-        periods[name] = period
+        values = _check_parameters(component_class, description, spec, where, report)
+        if values is not None:
+            parameters[name] = values
+        period = _check_period(scenario, name, spec.period_ns or description.period_ns, report)
+        if period is not None:
+            periods[name] = period
+    return descriptions, parameters, periods
 
+
+def _check_parameters(
+    component_class, description: ComponentDescription, spec, where: str, report: Report
+) -> dict | None:
+    """The parameters' problems, what the component's setup would reject among them too
+    (checked here, before anything starts); the values, None where they do not resolve."""
+    found = parameter_report(component_class, description, spec.effective_parameters())
+    for message in found.unresolved:
+        report(
+            f"{where}.parameters",
+            message,
+            "see the component's README, or its parameters in `hector schema`",
+        )
+    rejected = found.rejected
+    if found.failure is not None:
+        rejected = [f"check_parameters failed: {one_line(found.failure)}"]
+    for message in rejected:
+        report(f"{where}.parameters", message, "see the component README")
+    return found.values
+
+
+def _check_period(scenario: Scenario, name: str, period, report: Report) -> int | None:
+    """A component's period [ns] (the scenario's, else its own), None if it cannot be one."""
+    where = f"components.{name}"
+    if isinstance(period, bool) or not isinstance(period, int) or not 0 < period <= INT64_MAX:
+        report(
+            f"{where}.period",
+            f"the component's period {period!r} ns is not a positive int64 of nanoseconds",
+            "give it a period: in seconds",
+        )
+        return None
+    if scenario.stop_time_ns > INT64_MAX - period:
+        report(
+            "stop_time",
+            f"stop_time + the period of {name} ({period / 1e9:g} s) overflows int64 "
+            "nanoseconds (the last step's outputs are stamped after stop_time)",
+            "use a smaller stop_time",
+        )
+        return None
+    if scenario.base_step_ns and period % scenario.base_step_ns:
+        report(
+            f"{where}.period",
+            f"period {period / 1e9:g} s is not a multiple of base_step {scenario.base_step_ns / 1e9:g} s",
+            "make every period an exact multiple of base_step",
+        )
+    return period
+
+
+def _check_connections(
+    scenario: Scenario, descriptions: dict[str, ComponentDescription], report: Report
+) -> tuple[dict[str, list[Connection]], dict[tuple[str, str], int]]:
+    """The connections of each consumer, and which connection drives each input
+    (component, input) -> index."""
     inputs_by_consumer: dict[str, list[Connection]] = {name: [] for name in scenario.components}
     seen_targets: dict[tuple[str, str], int] = {}
     for i, connection in enumerate(scenario.connections):
@@ -190,16 +231,28 @@ def check(scenario: Scenario) -> Plan:
             continue
         seen_targets[key] = i
         inputs_by_consumer[target.component].append(connection)
+    return inputs_by_consumer, seen_targets
 
+
+def _check_unconnected(
+    descriptions: dict[str, ComponentDescription],
+    driven: dict[tuple[str, str], int],
+    report: Report,
+) -> None:
     for name, description in descriptions.items():
         for input_name, variable in description.inputs.items():
-            if (name, input_name) not in seen_targets and variable.start is None:
+            if (name, input_name) not in driven and variable.start is None:
                 report(
                     f"components.{name}",
                     f"input {input_name!r} is not connected and has no start value",
                     f"connect it: - {{from: <component>.<output>, to: {name}.{input_name}}}",
                 )
 
+
+def _check_references(
+    scenario: Scenario, descriptions: dict[str, ComponentDescription], report: Report
+) -> None:
+    """The outputs that ``robot``, ``stop_when`` and ``record`` name exist (poses are poses)."""
     for ref_field, ref in (
         (
             ("robot.body_pose", scenario.robot.body_pose),
@@ -223,6 +276,14 @@ def check(scenario: Scenario) -> Plan:
         elif ref_field.endswith("pose") and outputs[ref.variable].kind != "pose":
             report(ref_field, f"{ref} is not a pose", "name a pose output")
 
+
+def _check_loops(
+    scenario: Scenario,
+    descriptions: dict[str, ComponentDescription],
+    inputs_by_consumer: dict[str, list[Connection]],
+    report: Report,
+) -> dict[str, set[str]]:
+    """The direct predecessors of each component; a cycle of them is an algebraic loop."""
     direct: dict[str, set[str]] = {name: set() for name in scenario.components}
     direct_edges: dict[tuple[str, str], Connection] = {}
     for consumer, connections in inputs_by_consumer.items():
@@ -242,16 +303,7 @@ def check(scenario: Scenario) -> Plan:
             f"algebraic loop: {path}",
             "add a delay (e.g. one period of the producer) to one connection of the loop",
         )
-    if problems:
-        raise ProblemsError(problems)
-    return Plan(
-        scenario,
-        descriptions,
-        parameters,
-        periods,
-        {k: tuple(v) for k, v in inputs_by_consumer.items()},
-        {k: frozenset(v) for k, v in direct.items()},
-    )
+    return direct
 
 
 def find_cycle(predecessors: dict[str, set[str]]) -> list[str] | None:
