@@ -81,8 +81,8 @@ def _yaml_text(value: Any) -> str:
 def load_scenario(path: str | Path, *, set: Overrides = None, seed: int | None = None) -> Scenario:
     """Read and validate a scenario file with its overrides, wiring included (what ``hector
     validate`` checks); every problem at once as a :class:`ProblemsError`."""
-    from orchestrator.graph import check
     from orchestrator.scenario import load_scenario as parse
+    from orchestrator.scenario.graph import check
 
     scenario = parse(path, overrides_list(set), seed)
     check(scenario)
@@ -374,8 +374,8 @@ def run(
 
 
 def _plan(scenario: str | Path, overrides: list[str], seed: int | None):
-    from orchestrator.graph import check
     from orchestrator.scenario import load_scenario as parse
+    from orchestrator.scenario.graph import check
 
     return check(parse(scenario, overrides, seed))
 

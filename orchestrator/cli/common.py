@@ -21,8 +21,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, with_seed: bool = Fa
 def load(args: argparse.Namespace) -> tuple:
     """The scenario of ``args`` (with its ``--set`` and ``--seed``) and its checked plan; every
     problem at once as a ProblemsError."""
-    from orchestrator.graph import check
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     scenario = load_scenario(
         args.scenario, getattr(args, "set", None) or [], getattr(args, "seed", None)

@@ -123,7 +123,7 @@ def _add_ros_arguments(parser) -> None:
 
 def cmd_component(args) -> int:
     from components.sdk.runner import load_class, serve
-    from orchestrator.registry import component_types
+    from orchestrator.scenario.registry import component_types
 
     spec = component_types().get(args.name, args.name)
     check_endpoints(args.listen, args.connect)

@@ -12,7 +12,7 @@ def add_parser(subparsers) -> None:
 
 
 def cmd_graph(args) -> int:
-    from orchestrator.graph import describe_graph
+    from orchestrator.scenario.graph import describe_graph
 
     _, plan = load(args)
     print(describe_graph(plan))

@@ -22,7 +22,7 @@ def add_parser(subparsers) -> None:
 
 
 def cmd_schema(args) -> int:
-    from orchestrator.schema import schema_text
+    from orchestrator.scenario.schema import schema_text
 
     text = schema_text()
     if args.out is None:
