@@ -1,7 +1,7 @@
 """The world's reader: a scenario's ``world`` mapping -> a :class:`components.world.World`,
 with every problem found reported at once (:class:`components.sdk.problems.Problem`), read
-through :class:`components.sdk.fields.FieldReader` as the field tables below say (``orchestrator.
-scenario.schema`` writes the same tables into the scenario's JSON Schema).
+through :class:`components.sdk.fields.FieldReader` as the field tables below say
+(``orchestrator.scenario.schema`` writes the same tables into the scenario's JSON Schema).
 
 Scenario YAML (every field optional except where noted)::
 
@@ -25,7 +25,7 @@ Scenario YAML (every field optional except where noted)::
 ``yaw`` values are given in degrees in YAML and stored in radians. Every number must be finite;
 seeds are integers 0 .. 2**63 - 1. Mesh paths are resolved relative to the scenario file, and
 each mesh file must read as a triangle mesh (checked when the world is parsed). A mesh's
-``texture`` (see :class:`MeshTexture`) replaces the world texture on that mesh; the fields it
+``texture`` (see :class:`components.world.MeshTexture`) replaces the world texture on that mesh; the fields it
 leaves out are the world texture's.
 
 ``random_cylinders`` are placed here, once (:func:`place_random_cylinders`): the world read
