@@ -1,6 +1,6 @@
 """Renderer benchmark: frames per second of the 30-cylinder room at 400 x 400 on this machine.
 
-Scene: ``components.world.parse_world`` with a 25 x 25 x 10 m room and 30 random cylinders
+Scene: ``components.world.reader.parse_world`` with a 25 x 25 x 10 m room and 30 random cylinders
 (radius 0.25..1.0 m), the camera 0.4 m above the floor walking a straight line through the room
 at 0.2 m/s, 20 Hz (1 cm per frame) while turning slowly. Reports the per-pass times of profiled
 frames (the GL work is finished after each pass, which removes overlap between passes) and the

@@ -37,10 +37,10 @@ from components.sdk.protocol import set_up  # noqa: E402
 from components.vision.component import Vision  # noqa: E402
 from components.vision.true_nearness import TrueNearness  # noqa: E402
 from components.world import quaternion_matrix  # noqa: E402
-from orchestrator.graph import check  # noqa: E402
 from orchestrator.recording import read_signals  # noqa: E402
 from orchestrator.runs import run_scenario  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
+from orchestrator.scenario.graph import check  # noqa: E402
 
 SINGLE = ROOT / "scenarios" / "single_cylinder.yaml"
 BANDS = ((3.5, 3.0), (3.0, 2.5), (2.5, 2.0), (2.0, 1.5))

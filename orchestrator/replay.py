@@ -27,10 +27,10 @@ from components.sdk import wire
 from components.sdk.problems import Problem, ProblemsError, writable_folder
 from components.sdk.protocol import ComponentDescription
 from components.sdk.runner import ComponentHost, load_class
-from orchestrator.graph import Plan, check
 from orchestrator.history import History, setup_request, start_payloads, world_to_json
 from orchestrator.recording import Recorder, read_messages, read_metadata, topic
 from orchestrator.scenario import Connection, Scenario, apply_overrides, parse_scenario
+from orchestrator.scenario.graph import Plan, check
 
 
 @dataclass

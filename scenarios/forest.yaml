@@ -19,7 +19,7 @@
 # collision), not walked on.
 # Bark: the trunks carry their own texture (meshes[0].texture): the world's Perlin noise at the
 # same 2 cells/m across, with lattice cells 4 times longer vertically (vertical_stretch: 4), a
-# vertical grain; see components/world.py MeshTexture and components/renderer/scene.py.
+# vertical grain; see components/world/model.py MeshTexture and components/renderer/scene.py.
 #
 # Your own forest (e.g. a laser scan as OBJ/PLY/STL/GLB): put the file next to this one and point
 # meshes[0].path at it (relative to this file). Units metres, z up, the ground at z = 0 (use

@@ -23,7 +23,7 @@ def collision_anatomy(run_dir: Path) -> dict:
     import json
 
     from components.sdk.problems import ProblemsError
-    from components.world import parse_world
+    from components.world.reader import parse_world
     from orchestrator.recording import read_metadata
 
     run = hector.load_run(run_dir)

@@ -168,14 +168,14 @@ def check_sweep(
 
     The scenario with ``overrides`` (``--set``), then with each value of each axis on top of
     them (the axis alone), goes through ``hector validate``'s checks
-    (:func:`orchestrator.scenario.load_scenario` and :func:`orchestrator.graph.check`); a
+    (:func:`orchestrator.scenario.load_scenario` and :func:`orchestrator.scenario.graph.check`); a
     problem that every value of an axis has (an unknown key) is one line for the axis, one
     that some values have names them. Also: no key varied twice or also given with ``--set``,
     no two grid points that would write the same folder, at least one run and at most
     :data:`MAX_SWEEP_RUNS` (checked first). Combinations of values of different axes are not
     checked together (a pair that is only wrong together is an ``error`` row)."""
-    from orchestrator.graph import check
     from orchestrator.scenario import load_scenario
+    from orchestrator.scenario.graph import check
 
     def problems_of(items: list[str]) -> list[Problem]:
         try:

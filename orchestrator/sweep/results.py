@@ -213,7 +213,7 @@ def plot_point_trajectories(folder: Path, rows: list[dict], point: dict) -> None
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Rectangle
 
-    from components.world import parse_world
+    from components.world.reader import parse_world
 
     figure, axis = plt.subplots(figsize=(5, 5), dpi=110)
     world, _ = parse_world(scenario_data.get("world"))
