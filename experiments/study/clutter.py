@@ -170,14 +170,28 @@ def cmd_paired(args) -> None:
 
 
 def print_cluttered(rows: list[dict]) -> None:
-    print("| candidate | start | seed | outcome (contact rule) | camera rule (0.5 m) | path [m] |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    """One line per run: the outcome by the run's own stop rule (contact or the camera
+    touching), the 0.5 m camera rule, and where the csv has it, the body's overlap."""
+    print(
+        "| candidate | start | seed | outcome (contact or camera touching) | camera rule (0.5 m) "
+        "| body overlap | path [m] |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for row in rows:
         clearance = float(row["min_camera_clearance_m"] or math.inf)
         camera = "collision" if clearance < 0.5 else row["outcome"]
+        overlap = str(row.get("body_overlap") or "").lower()
+        if overlap == "true":
+            overlap = (
+                f"{float(row['body_overlap_max_m']):.2f} m, {float(row['body_overlap_s']):.2f} s"
+            )
+        elif overlap == "false":
+            overlap = "none"
+        else:
+            overlap = "-"
         print(
             f"| {row['candidate']} | {row['point']} | {row['seed']} | {row['outcome']} | "
-            f"{camera} (min {clearance:.2f} m) | {num(row['path_length_m'])} |"
+            f"{camera} (min {clearance:.2f} m) | {overlap} | {num(row['path_length_m'])} |"
         )
 
 
