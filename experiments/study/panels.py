@@ -179,7 +179,8 @@ def rule_hit(row: dict, rule: str) -> bool | None:
     """Whether ``rule`` (:data:`RULES`) counts the run as a collision; None where its row
     cannot tell. ``contact_or_touch``: the contact or camera_touch column, else (an older csv)
     the run's outcome, which that rule decided; ``camera_margin``: its column, else
-    min_camera_clearance_m < 0.5 m; ``body_overlap``: its column only."""
+    min_camera_clearance_m < 0.5 m; ``body_overlap``: its column, else (an older csv: physical
+    obstacles, runs stopped on contact) whether a contact ended the run."""
     if rule == "contact_or_touch":
         flags = [_flag(row, "contact"), _flag(row, "camera_touch")]
         if any(flag is not None for flag in flags):
@@ -192,7 +193,12 @@ def rule_hit(row: dict, rule: str) -> bool | None:
         clearance = row.get("min_camera_clearance_m")
         return None if clearance in (None, "") else float(clearance) < CAMERA_MARGIN_M
     if rule == "body_overlap":
-        return _flag(row, "body_overlap")
+        flag = _flag(row, "body_overlap")
+        if flag is None and not row.get("obstacles") and row.get("outcome"):
+            # an older csv, from physical obstacles and runs that stop on contact: a link
+            # overlaps an obstacle exactly when it touches one, which ended the run
+            return row.get("collided_with") == "contact"
+        return flag
     raise ValueError(f"unknown collision rule {rule!r} (one of {', '.join(RULES)})")
 
 

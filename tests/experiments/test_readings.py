@@ -35,8 +35,8 @@ def test_pairs_count_goals_per_rule():
         ),
     ]
     physical = [
-        row("S1", 0, "collision", 0.2),
-        row("S2", 0, "collision", 0.4),
+        row("S1", 0, "collision", 0.2, collided_with="contact"),
+        row("S2", 0, "collision", 0.4, collided_with="contact"),
         row("S3", 0, "goal_reached", 0.6),
     ]
     touch = paired_readings(rendered, physical, "contact_or_touch")
@@ -50,8 +50,13 @@ def test_pairs_count_goals_per_rule():
     assert touch["p"] == pytest.approx(1.0)
     margin = paired_readings(rendered, physical, "camera_margin")
     assert (margin["goal_first"], margin["goal_second"], margin["both"]) == (1, 1, 1)
-    # the physical csv has no body_overlap column: no pair can be judged by that rule
-    assert paired_readings(rendered, physical, "body_overlap")["pairs"] == 0
+    # the older physical csv has no body_overlap column: a contact that ended a run is one
+    overlap = paired_readings(rendered, physical, "body_overlap")
+    assert (overlap["pairs"], overlap["goal_first"], overlap["goal_second"]) == (3, 1, 1)
+    assert (overlap["both"], overlap["only_first"], overlap["only_second"]) == (0, 1, 1)
+    # a row that reports the reading but not the rule cannot be judged by it
+    unknown = [{**rendered[0], "obstacles": "rendered", "body_overlap": ""}]
+    assert paired_readings(unknown, physical, "body_overlap")["pairs"] == 0
     assert paired_readings(rendered, rendered, "body_overlap")["goal_first"] == 1
 
 

@@ -345,7 +345,7 @@ def write_study(folder: Path, name: str, rows: list[dict], rule_columns: bool = 
 
 def write_fig3_studies(docs: Path) -> None:
     """Small studies of both readings: physical without forest and with an older cluttered csv
-    (no rule columns); rendered without grid and D, its cluttered and forest rows reporting
+    (no rule columns, S1 ended by a contact); rendered without grid and D, its cluttered and forest rows reporting
     every rule but contact (no physics), one forest row without body_overlap."""
     physical, rendered = panels.FIG3_READINGS["physical"], panels.FIG3_READINGS["rendered"]
     grid = [{"study": physical["grid"], "candidate": panels.FIG3_CANDIDATE, "gain": 1.0,
@@ -361,7 +361,8 @@ def write_fig3_studies(docs: Path) -> None:
     ])  # fmt: skip
     cluttered = physical["cluttered"]
     write_study(docs, cluttered, [
-        fig3_row(cluttered, "S1", 0, "collision", min_camera_clearance_m=0.1),
+        fig3_row(cluttered, "S1", 0, "collision", min_camera_clearance_m=0.1,
+                 collided_with="contact"),
         fig3_row(cluttered, "S2", 0, "goal_reached", min_camera_clearance_m=0.8),
         fig3_row(cluttered, "S3", 0, "goal_reached", min_camera_clearance_m=0.3),
     ], rule_columns=False)  # fmt: skip
@@ -372,18 +373,18 @@ def write_fig3_studies(docs: Path) -> None:
     ])  # fmt: skip
     cluttered = rendered["cluttered"]
     write_study(docs, cluttered, [
-        fig3_row(cluttered, "S1", 0, "goal_reached", contact="", camera_touch=False,
+        fig3_row(cluttered, "S1", 0, "goal_reached", obstacles="rendered", contact="", camera_touch=False,
                  camera_margin=True, body_overlap=True, min_camera_clearance_m=0.2),
-        fig3_row(cluttered, "S2", 0, "goal_reached", contact="", camera_touch=False,
+        fig3_row(cluttered, "S2", 0, "goal_reached", obstacles="rendered", contact="", camera_touch=False,
                  camera_margin=False, body_overlap=False, min_camera_clearance_m=0.7),
-        fig3_row(cluttered, "S3", 0, "collision", contact="", camera_touch=True,
+        fig3_row(cluttered, "S3", 0, "collision", obstacles="rendered", contact="", camera_touch=True,
                  camera_margin=True, body_overlap=False, min_camera_clearance_m=0.0),
     ])  # fmt: skip
     forest = rendered["forest"]
     write_study(docs, forest, [
-        fig3_row(forest, "S", 0, "goal_reached", contact="", camera_touch=False,
+        fig3_row(forest, "S", 0, "goal_reached", obstacles="rendered", contact="", camera_touch=False,
                  camera_margin=False, body_overlap="", min_camera_clearance_m=0.6),
-        fig3_row(forest, "S", 1, "goal_reached", contact="", camera_touch=False,
+        fig3_row(forest, "S", 1, "goal_reached", obstacles="rendered", contact="", camera_touch=False,
                  camera_margin=False, body_overlap=False, min_camera_clearance_m=0.9),
     ])  # fmt: skip
 
@@ -413,7 +414,8 @@ def test_figure3_counts_each_reading_and_panels_e_f_by_the_rule(tmp_path):
     assert by_rule == {
         "contact_or_touch": Count(3, 2, 1),  # the outcome: the csv has no rule columns
         "camera_margin": Count(3, 1, 2),  # S3 reached the goal 0.3 m from a surface
-        "body_overlap": Count(3, 0, 0, unknown=3),
+        # an older physical csv: a link overlaps an obstacle exactly when a contact ends the run
+        "body_overlap": Count(3, 2, 1),
     }
     by_rule = {
         rule: (panels.panel_counts(rendered, rule)["E"], panels.panel_counts(rendered, rule)["F"])
@@ -484,10 +486,8 @@ def test_figure3_title_and_panels_follow_obstacles_and_rule(tmp_path, monkeypatc
     ]
     lines = figure(["--rule", "body_overlap"], main_options=["--obstacles", "physical"])
     assert lines[0].endswith("obstacles physical; E/F collision: a link overlapping an obstacle")
-    assert (
-        lines[6]
-        == "E  cluttered room: 3 runs, none of their rows reports body_overlap (paper: 9/9)"
-    )
+    # the older physical csv: the contact that ended S1 is its overlap
+    assert lines[6] == "E  cluttered room: 2/3 reach the goal (paper: 9/9)"
 
 
 def test_the_study_modules_import_each_other_without_a_cycle():
