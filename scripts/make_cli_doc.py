@@ -21,7 +21,7 @@ WIDTH = "100"  # argparse wraps at $COLUMNS - 2: the same text on every terminal
 HEADER = """# The `hector` command line
 
 Every command and flag, as `hector COMMAND --help` prints them. This page is generated from
-the parser (`orchestrator/cli.py`) by `python scripts/make_cli_doc.py`; do not edit it by hand
+the parser (`orchestrator/cli/`) by `python scripts/make_cli_doc.py`; do not edit it by hand
 (`tests/docs/test_cli_doc.py` fails when it is stale). The README has the commands a newcomer
 needs; the Python API (`import hector`) does the same from a script or a notebook.
 
