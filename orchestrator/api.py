@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from components.sdk.problems import Problem, ProblemsError, writable_folder
-from orchestrator.faults import ComponentFault
+from orchestrator.engine.faults import ComponentFault
 from orchestrator.options import API, RunOptions, run_options, sweep_options
 from orchestrator.scenario import Scenario
 
@@ -231,10 +231,10 @@ class RunResult:
         """One recorded signal as arrays: ``t, values = result.signals("vision.can")``.
 
         ``topic``: ``component.variable`` or ``/component/variable``. The values are the
-        recorded samples decoded (:func:`orchestrator.recording.read_signals`), stacked along
+        recorded samples decoded (:func:`orchestrator.recording.mcap_file.read_signals`), stacked along
         a first axis; a topic that is not recorded is a :class:`ProblemsError` naming those
         that are."""
-        from orchestrator.recording import read_signals
+        from orchestrator.recording.mcap_file import read_signals
 
         self._check_open()
         name = _topic(topic)
@@ -342,7 +342,7 @@ def run(
     ``--force`` without ``--out``).
 
     Invalid input is a :class:`ProblemsError` (the CLI's lines) before anything is written; a
-    component fault is a :class:`~orchestrator.faults.ComponentFault` whose ``result`` holds
+    component fault is a :class:`~orchestrator.engine.faults.ComponentFault` whose ``result`` holds
     the run up to the fault (its summary says ``fault``).
     """
     options = run_options(API, execution, out=out, force=force)  # hector run's rules

@@ -313,7 +313,7 @@ def _batch_problems(
     """Ticks per query out of range, in-process, or where batches cannot be kept."""
     if batch_ticks is None:
         return []  # the default: below
-    from orchestrator.engine import MAX_BATCH_TICKS, batches_refused
+    from orchestrator.engine.bus import MAX_BATCH_TICKS, batches_refused
 
     if not 1 <= batch_ticks <= MAX_BATCH_TICKS:
         return [Problem(door.batch_ticks, f"must be 1 to {MAX_BATCH_TICKS}", "give e.g. 8")]
@@ -332,7 +332,7 @@ def _default_batch_ticks(
     """Ticks per query where none are given: the engine's default on the bus, else 1."""
     if execution != "bus":
         return 1
-    from orchestrator.engine import default_batch_ticks
+    from orchestrator.engine.bus import default_batch_ticks
 
     return default_batch_ticks(speed, list(external), list(remote))
 

@@ -7,9 +7,14 @@ import os
 import shutil
 from pathlib import Path
 
-from orchestrator.engine import Orchestrator
-from orchestrator.faults import ComponentFault, OutputsError, RecordingError, describe_unwritten
-from orchestrator.in_process import InProcessOrchestrator
+from orchestrator.engine.bus import Orchestrator
+from orchestrator.engine.faults import (
+    ComponentFault,
+    OutputsError,
+    RecordingError,
+    describe_unwritten,
+)
+from orchestrator.engine.in_process import InProcessOrchestrator
 from orchestrator.metrics import RunMetrics, plot_trajectory, write_summary, write_trajectory
 from orchestrator.scenario.graph import Plan
 
@@ -109,11 +114,11 @@ def run_scenario(
     clean-up, the summary and the plot (the CLI prints its one-line error there).
 
     ``execution``: ``"bus"`` (a process per component, Zenoh) or ``"in_process"`` (direct
-    calls, :mod:`orchestrator.in_process`); None = the scenario's ``execution``. Both write
+    calls, :mod:`orchestrator.engine.in_process`); None = the scenario's ``execution``. Both write
     the same recording bytes for the same scenario and seed. ``parallel`` (in-process): step
     a wave's components at once, each on its own thread, instead of one after the other on
     this thread (same recording). ``pipeline`` (in-process, not with ``parallel``): defer the
-    steps whose outputs are not needed yet (:mod:`orchestrator.in_process`; same recording);
+    steps whose outputs are not needed yet (:mod:`orchestrator.engine.in_process`; same recording);
     False steps every component at its place in the schedule. ``batch_ticks`` (bus): send
     the components that many ticks of steps per query (:class:`Orchestrator`; same recording).
     """

@@ -18,7 +18,7 @@ import warnings
 
 from components.sdk.problems import ProblemsError, SalvageWarning
 from orchestrator.cli.parser import build_parser
-from orchestrator.faults import ComponentFault, OutputsError, RecordingError
+from orchestrator.engine.faults import ComponentFault, OutputsError, RecordingError
 
 __all__ = ["build_parser", "main"]
 

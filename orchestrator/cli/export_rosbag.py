@@ -15,8 +15,8 @@ def add_parser(subparsers) -> None:
 
 
 def cmd_export_rosbag(args) -> int:
-    from orchestrator.replay import recording_file
-    from orchestrator.rosbag import export_rosbag
+    from orchestrator.recording.replay import recording_file
+    from orchestrator.recording.rosbag import export_rosbag
 
     recording = recording_file(args.recording)
     try:

@@ -23,8 +23,8 @@ def add_parser(subparsers) -> None:
 
 def cmd_recover(args) -> int:
     """Rewrite a recording cut short (a killed run, a full disk) as a complete MCAP."""
-    from orchestrator.recording import is_finished, recover
-    from orchestrator.replay import recording_file
+    from orchestrator.recording.mcap_file import is_finished, recover
+    from orchestrator.recording.replay import recording_file
 
     recording = recording_file(args.recording)
     out = Path(args.out) if args.out else recording.with_suffix(".recovered.mcap")

@@ -26,7 +26,7 @@ def add_parser(subparsers) -> None:
 
 
 def cmd_replay(args) -> int:
-    from orchestrator.replay import replay
+    from orchestrator.recording.replay import replay
 
     report = replay(args.recording, args.component, Path(args.out), args.set or [])
     for line in report.lines():

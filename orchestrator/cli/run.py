@@ -164,7 +164,7 @@ def cmd_run(args) -> int:
 
 
 def _stop_at_the_next_tick(signum, frame):
-    from orchestrator.lockstep import request_stop
+    from orchestrator.engine.lockstep import request_stop
 
     if request_stop():  # the second Ctrl-C: at once
         raise KeyboardInterrupt
@@ -308,7 +308,7 @@ def _progress_bar(quiet: bool, stop_time_ns: int) -> tuple:
 
 def _start_live(args, plan):
     """The live view (``--live``), serving; a port it cannot have is one line."""
-    from orchestrator.live import LiveView
+    from orchestrator.recording.live import LiveView
 
     live = LiveView(plan.descriptions, host=args.live_host, port=args.live_port)
     try:

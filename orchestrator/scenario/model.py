@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from components.world import World
-from orchestrator.recording import ZSTD_LEVEL
+from orchestrator.recording.mcap_file import ZSTD_LEVEL
 from orchestrator.scenario.registry import component_types
 
 #: Component types a scenario names with ``component: NAME``: type name -> class spec
@@ -128,7 +128,7 @@ class RecordSettings:
     images: bool = True
     exclude: tuple[SignalRef, ...] = ()
     every: dict[SignalRef, int] = field(default_factory=dict)
-    zstd_level: int = ZSTD_LEVEL  # of the chunks (orchestrator.recording.ZSTD_LEVELS)
+    zstd_level: int = ZSTD_LEVEL  # of the chunks (orchestrator.recording.mcap_file.ZSTD_LEVELS)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from components.fmu.check import check_fmu
 from components.sdk.fields import FieldReader
 from components.sdk.problems import Field, Problem, ProblemsError
 from components.world.reader import WORLD_FIELDS, parse_world
-from orchestrator.recording import ZSTD_LEVEL, ZSTD_LEVELS, zstd_level_problem
+from orchestrator.recording.mcap_file import ZSTD_LEVEL, ZSTD_LEVELS, zstd_level_problem
 from orchestrator.scenario.model import (
     BUILTIN_COMPONENTS,
     COLLISION_RULES,

@@ -191,7 +191,7 @@ def plot_heatmap(
 def plot_point_trajectories(folder: Path, rows: list[dict], point: dict) -> None:
     """Overlay the body paths of one grid point's trials (as Fig. 3B-D)."""
     from orchestrator.metrics import read_trajectory
-    from orchestrator.recording import read_metadata
+    from orchestrator.recording.mcap_file import read_metadata
 
     paths = []
     scenario_data = None

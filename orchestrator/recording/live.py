@@ -36,7 +36,7 @@ import time
 
 from components.sdk import wire
 from components.sdk.protocol import ComponentDescription
-from orchestrator.recording import topic
+from orchestrator.recording.mcap_file import topic
 
 #: messages the SDK keeps per client before it drops the oldest (about 1 s of a full run)
 CLIENT_BACKLOG = 256

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from components.sdk import ros2, wire
-from orchestrator.recording import descriptions_from_recording, read_messages
+from orchestrator.recording.mcap_file import descriptions_from_recording, read_messages
 
 
 @dataclass
@@ -87,7 +87,7 @@ def _as_rosbag2_writes(bag: Path) -> None:
     import yaml
     from mcap.writer import CompressionType
 
-    from orchestrator.recording import copy_mcap
+    from orchestrator.recording.mcap_file import copy_mcap
 
     metadata_path = bag / "metadata.yaml"
     metadata = yaml.safe_load(metadata_path.read_text())

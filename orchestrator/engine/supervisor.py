@@ -7,7 +7,7 @@ process is stopped (state ``T``: SIGSTOP, a job-control stop) while a query to i
 outstanding is found by the watchdog thread within ``STOPPED_GRACE_S`` + one watchdog period and
 killed, so that the pending query returns. A process stopped by a debugger (state ``t``) is left
 alone: only the step deadline applies to it. :meth:`Supervisor.check` raises
-:class:`~orchestrator.faults.ComponentFault` naming the component and what happened.
+:class:`~orchestrator.engine.faults.ComponentFault` naming the component and what happened.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from pathlib import Path
 import zenoh
 
 from components.sdk import bus
-from orchestrator.faults import ComponentFault
+from orchestrator.engine.faults import ComponentFault
 
 POLL_S = 0.05
 #: a component process stopped (state T) this long while a query to it is outstanding is hung

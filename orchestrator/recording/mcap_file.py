@@ -51,7 +51,7 @@ from components.sdk import wire
 from components.sdk.problems import SalvageWarning
 from components.sdk.protocol import ComponentDescription
 from components.sdk.samples import Sample
-from orchestrator.faults import RecordingError
+from orchestrator.engine.faults import RecordingError
 
 
 def topic(component: str, variable: str) -> str:

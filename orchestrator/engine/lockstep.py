@@ -1,10 +1,10 @@
 """The lockstep loop that the bus and the in-process execution share: the clock (one tick of
 the base step after the other, paced to the wall clock if asked), the schedule (the components
 due at a tick, wave by wave, :class:`orchestrator.scenario.graph.Plan`), the samples each
-consumer is given (:mod:`orchestrator.history`), and what every output sample goes to (the
+consumer is given (:mod:`orchestrator.engine.history`), and what every output sample goes to (the
 recording, tick by tick; the live view; the observers). How a wave's components are stepped is the
-subclass's: :class:`orchestrator.engine.Orchestrator` (processes on the bus) and
-:class:`orchestrator.in_process.InProcessOrchestrator` (direct calls).
+subclass's: :class:`orchestrator.engine.bus.Orchestrator` (processes on the bus) and
+:class:`orchestrator.engine.in_process.InProcessOrchestrator` (direct calls).
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ import numpy as np
 
 from components.sdk import wire
 from components.sdk.samples import Sample
+from orchestrator.engine.faults import ComponentFault, RecordingError, terminated_reason
+from orchestrator.engine.history import History, setup_request, start_samples, world_to_json
 from orchestrator.environment import software_environment
-from orchestrator.faults import ComponentFault, RecordingError, terminated_reason
-from orchestrator.history import History, setup_request, start_samples, world_to_json
-from orchestrator.recording import Recorder
+from orchestrator.recording.mcap_file import Recorder
 from orchestrator.scenario.graph import Plan
 
 #: set by :func:`request_stop` (the CLI's Ctrl-C / SIGTERM handler); the lockstep loop checks
@@ -114,7 +114,7 @@ class LockstepEngine:
         self.worst_lag_s = 0.0  # the largest delay of a tick behind its wall-clock time
         #: components not stepped here (bus runs: free-running processes, robot I/O)
         self.external: list[str] = []
-        #: an :class:`orchestrator.live.LiveView` (or None) offered every output sample
+        #: an :class:`orchestrator.recording.live.LiveView` (or None) offered every output sample
         self.live = live
         self.recorder: Recorder | None = None
         self.steps = {name: 0 for name in plan.descriptions}

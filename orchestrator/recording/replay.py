@@ -5,7 +5,7 @@ recording's metadata holds the resolved scenario and the seed; the named compone
 in the run (same parameters unless ``--set`` changes them, same seed, same world) and stepped at
 its period, in lockstep as recorded: at every step time t each connected input gets the latest
 recorded sample of its producer stamped <= t - delay (exactly the orchestrator's lookup, see
-:mod:`orchestrator.engine`), every other input its start value. Its outputs are encoded as on
+:mod:`orchestrator.engine.bus`), every other input its start value. Its outputs are encoded as on
 the bus, written to ``DIR/replay.mcap`` and compared byte for byte with the recorded ones.
 
 Works for any component whose connected inputs are all in the recording at every sample (a
@@ -27,8 +27,8 @@ from components.sdk import wire
 from components.sdk.problems import Problem, ProblemsError, writable_folder
 from components.sdk.protocol import ComponentDescription
 from components.sdk.runner import ComponentHost, load_class
-from orchestrator.history import History, setup_request, start_payloads, world_to_json
-from orchestrator.recording import Recorder, read_messages, read_metadata, topic
+from orchestrator.engine.history import History, setup_request, start_payloads, world_to_json
+from orchestrator.recording.mcap_file import Recorder, read_messages, read_metadata, topic
 from orchestrator.scenario import Connection, Scenario, apply_overrides, parse_scenario
 from orchestrator.scenario.graph import Plan, check
 

@@ -1,7 +1,7 @@
 """In-process execution: the same component classes and the same schedule, with direct calls.
 
-:class:`InProcessOrchestrator` is the lockstep loop of :mod:`orchestrator.lockstep` (the one
-the bus execution, :mod:`orchestrator.engine`, runs too) with direct calls: every component is a :class:`components.sdk.runner.ComponentHost` in this process (the
+:class:`InProcessOrchestrator` is the lockstep loop of :mod:`orchestrator.engine.lockstep` (the one
+the bus execution, :mod:`orchestrator.engine.bus`, runs too) with direct calls: every component is a :class:`components.sdk.runner.ComponentHost` in this process (the
 very adapter that serves it on the bus), and a life-cycle call is a method call instead of a
 Zenoh query. A port's value goes from producer to consumer as the array it is (a read-only
 :class:`components.sdk.samples.Sample`) and is encoded only where it is recorded or published, in
@@ -39,8 +39,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 from components.sdk.runner import ComponentHost, _one_line, load_class
 from components.sdk.samples import Sample
-from orchestrator.faults import ComponentFault
-from orchestrator.lockstep import LockstepEngine, stop_requested
+from orchestrator.engine.faults import ComponentFault
+from orchestrator.engine.lockstep import LockstepEngine, stop_requested
 
 #: the pipeline finishes a deferred step at the latest when its tick is this many ticks old
 #: (a step whose outputs no consumer takes would otherwise hold every later tick's records)

@@ -16,8 +16,8 @@ from pathlib import Path
 import zenoh
 
 from components.sdk import auth, bus, wire
-from orchestrator.faults import ComponentFault, _Unanswered
-from orchestrator.supervisor import POLL_S
+from orchestrator.engine.faults import ComponentFault, _Unanswered
+from orchestrator.engine.supervisor import POLL_S
 
 
 class ControlPlane:
@@ -116,7 +116,7 @@ class ControlPlane:
         replies come step by step, in order); a fault as for :meth:`call`. Every reply this
         step depends on has been taken before it, so the wait is the step's own: the watchdog
         ends a component process that is not answering after ``step_timeout_s``
-        (:class:`orchestrator.supervisor.Supervisor`); the batch query's own timeout is only
+        (:class:`orchestrator.engine.supervisor.Supervisor`); the batch query's own timeout is only
         a last resort."""
         sequence, replies, sent, batch_timeout_s = stream
         self.outstanding = ("step", t_ns, frozenset((name,)), time.monotonic(), step_timeout_s)

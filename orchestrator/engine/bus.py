@@ -4,12 +4,12 @@ Zenoh, tick by tick or in batches of ticks (``batch_ticks``; ``hector run``'s de
 
 The roles, each in a module of its own:
 
-* the clock, the schedule and where every sample goes (:mod:`orchestrator.lockstep`, shared
+* the clock, the schedule and where every sample goes (:mod:`orchestrator.engine.lockstep`, shared
   with the in-process execution), and the samples each consumer is given
-  (:mod:`orchestrator.history`);
-* the control plane, signed life-cycle queries and verified replies (:mod:`orchestrator.control`);
-* the process supervisor and its watchdog (:mod:`orchestrator.supervisor`);
-* the recorder (:mod:`orchestrator.recording`).
+  (:mod:`orchestrator.engine.history`);
+* the control plane, signed life-cycle queries and verified replies (:mod:`orchestrator.engine.control`);
+* the process supervisor and its watchdog (:mod:`orchestrator.engine.supervisor`);
+* the recorder (:mod:`orchestrator.recording.mcap_file`).
 
 This module adds what only the bus has: the session, the component processes' command lines,
 the data plane (large samples go producer -> consumer on their output keys, the recorder
@@ -41,9 +41,9 @@ import zenoh
 from components.sdk import auth, bus, wire
 from components.sdk.runner import CACHE_SAMPLES, PARENT_PID_ENV
 from components.sdk.samples import Sample, SampleStore
-from orchestrator.control import ControlPlane
-from orchestrator.faults import ComponentFault, _Unanswered  # noqa: F401 - re-exported
-from orchestrator.history import (  # noqa: F401 - re-exported
+from orchestrator.engine.control import ControlPlane
+from orchestrator.engine.faults import ComponentFault, _Unanswered  # noqa: F401 - re-exported
+from orchestrator.engine.history import (  # noqa: F401 - re-exported
     LARGE_BYTES,
     RECORD_WAIT_S,
     History,
@@ -54,15 +54,15 @@ from orchestrator.history import (  # noqa: F401 - re-exported
     start_samples,
     world_to_json,
 )
-from orchestrator.lockstep import LockstepEngine, RunResult, request_stop  # noqa: F401
-from orchestrator.scenario.graph import Plan
-from orchestrator.supervisor import (  # noqa: F401 - re-exported
+from orchestrator.engine.lockstep import LockstepEngine, RunResult, request_stop  # noqa: F401
+from orchestrator.engine.supervisor import (  # noqa: F401 - re-exported
     POLL_S,
     STOPPED_GRACE_S,
     WATCHDOG_PERIOD_S,
     Supervisor,
     process_state,
 )
+from orchestrator.scenario.graph import Plan
 
 #: the most ticks per batch: a producer runs at most two batches ahead of a consumer, and
 #: keeps :data:`components.sdk.runner.CACHE_SAMPLES` samples for one that missed a publication
@@ -236,7 +236,7 @@ class Orchestrator(LockstepEngine):
         )
         env = dict(os.environ) | self.run_key.environment()
         env[PARENT_PID_ENV] = str(os.getpid())  # a component that finds us gone ends at once
-        root = str(Path(__file__).resolve().parent.parent)
+        root = str(Path(__file__).resolve().parents[2])  # the checkout
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         for name in self.external:
             for output in self.plan.descriptions[name].outputs:
