@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT / "tests" / "orchestrator"))
 
 from test_batches import MULTI_RATE  # noqa: E402
 
-from orchestrator.engine import ComponentFault, Orchestrator  # noqa: E402
+from orchestrator.engine.bus import ComponentFault, Orchestrator  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 from orchestrator.scenario.graph import check  # noqa: E402
 

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.cpu import thread_cpu_seconds  # noqa: E402
 from components.sdk import bus  # noqa: E402
-from orchestrator.engine import Orchestrator  # noqa: E402
+from orchestrator.engine.bus import Orchestrator  # noqa: E402
 from orchestrator.scenario import parse_scenario  # noqa: E402
 from orchestrator.scenario.graph import check  # noqa: E402
 

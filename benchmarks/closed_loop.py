@@ -47,11 +47,11 @@ sys.path.insert(0, str(ROOT))
 from benchmarks import dynamics as dynamics_benchmark  # noqa: E402
 from benchmarks.cpu import process_cpu_seconds, thread_cpu_seconds  # noqa: E402
 from components.sdk.runner import ComponentHost, load_class  # noqa: E402
-from orchestrator.engine import DEFAULT_BATCH_TICKS, Orchestrator  # noqa: E402
-from orchestrator.history import setup_request, world_to_json  # noqa: E402
-from orchestrator.in_process import InProcessOrchestrator  # noqa: E402
+from orchestrator.engine.bus import DEFAULT_BATCH_TICKS, Orchestrator  # noqa: E402
+from orchestrator.engine.history import setup_request, world_to_json  # noqa: E402
+from orchestrator.engine.in_process import InProcessOrchestrator  # noqa: E402
 from orchestrator.metrics import RunMetrics  # noqa: E402
-from orchestrator.recording import read_messages  # noqa: E402
+from orchestrator.recording.mcap_file import read_messages  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 from orchestrator.scenario.graph import check  # noqa: E402
 

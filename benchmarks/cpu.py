@@ -18,7 +18,7 @@ def process_cpu_seconds(pid: int) -> float:
 
 #: OS thread names -> what the thread is: Zenoh's runtimes (rx-0, tx-0, net-0, acc-0, app-0),
 #: Mesa's rasteriser (llvmpipe-0, ...), the orchestrator's MCAP writer (its zstd; it names
-#: itself, orchestrator.recording.WRITER_THREAD). Every other thread counts as ``python``:
+#: itself, orchestrator.recording.mcap_file.WRITER_THREAD). Every other thread counts as ``python``:
 #: the interpreter's threads keep the process's name, and so do native threads nobody names
 #: (OpenCV's workers, zenoh-python's own), so that kind is "the process's other threads"
 THREAD_KINDS = (

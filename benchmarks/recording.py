@@ -4,7 +4,7 @@
 Runs the paper's single-cylinder loop for 3 s simulated in one process (``hector run
 --in-process``, images recorded), takes the renderer's fisheye images and float32 distance
 images from its recording (the two outputs that make up about 95 % of a recording's bytes),
-and records them again with :class:`orchestrator.recording.Recorder` at each level, in rounds
+and records them again with :class:`orchestrator.recording.mcap_file.Recorder` at each level, in rounds
 A B B A: the CPU time of the process while it does (the writer thread's compression, almost
 all of it) and the file's size. The last line is
 ``RESULT recording_level1_over_level3_cpu=<ratio>`` (lower is better; the file size ratio is
@@ -24,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from components.renderer.component import Renderer  # noqa: E402
-from orchestrator.recording import Recorder, read_messages  # noqa: E402
+from orchestrator.recording.mcap_file import Recorder, read_messages  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SIMULATED_S = 3.0

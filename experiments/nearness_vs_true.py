@@ -76,7 +76,7 @@ from components.vision.true_nearness import (  # noqa: E402
     pearson,
 )
 from components.world import yaw_from_pose  # noqa: E402
-from orchestrator.recording import (  # noqa: E402
+from orchestrator.recording.mcap_file import (  # noqa: E402
     descriptions_from_recording,
     read_messages,
     read_metadata,

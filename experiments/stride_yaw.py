@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from components.world import yaw_from_pose  # noqa: E402
-from orchestrator.recording import read_signals  # noqa: E402
+from orchestrator.recording.mcap_file import read_signals  # noqa: E402
 from orchestrator.runs import run_scenario  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 from orchestrator.scenario.graph import check  # noqa: E402

@@ -37,7 +37,7 @@ from components.sdk.protocol import set_up  # noqa: E402
 from components.vision.component import Vision  # noqa: E402
 from components.vision.true_nearness import TrueNearness  # noqa: E402
 from components.world import quaternion_matrix  # noqa: E402
-from orchestrator.recording import read_signals  # noqa: E402
+from orchestrator.recording.mcap_file import read_signals  # noqa: E402
 from orchestrator.runs import run_scenario  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 from orchestrator.scenario.graph import check  # noqa: E402

@@ -34,7 +34,7 @@ from orchestrator.api import (
     sweep,
     validate,
 )
-from orchestrator.faults import ComponentFault
+from orchestrator.engine.faults import ComponentFault
 
 __all__ = [
     "Causality",

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from mcap.stream_reader import StreamReader
 
-from orchestrator.engine import Orchestrator
-from orchestrator.recording import read_signals
+from orchestrator.engine.bus import Orchestrator
+from orchestrator.recording.mcap_file import read_signals
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
 

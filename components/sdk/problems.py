@@ -182,7 +182,7 @@ class Field:
 
 class SalvageWarning(UserWarning):
     """A recording without its end (a killed run, a full disk) was read up to its last
-    complete chunk; the message says how much that is (``orchestrator.recording``)."""
+    complete chunk; the message says how much that is (``orchestrator.recording.mcap_file``)."""
 
 
 def writable_folder(folder, field: str = "--out"):

@@ -302,7 +302,7 @@ class Component(abc.ABC):
         and returns its outputs. A component whose step waits for work done elsewhere (the
         renderer: OpenGL draws on the driver's own threads) starts that work here and waits
         for it in the returned function, so that the caller can do other work in between (the
-        in-process pipeline, :mod:`orchestrator.in_process`). The caller makes no other call
+        in-process pipeline, :mod:`orchestrator.engine.in_process`). The caller makes no other call
         on this component until it has called the returned function, exactly once, on the same
         thread. The default does the whole step here."""
         outputs = self.step(t_ns, dt_ns, inputs)

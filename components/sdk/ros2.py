@@ -2,7 +2,7 @@
 
 Two uses: the free-running vision block on a ROS 2 robot (``hector component vision
 --free-running --encoding ros2``, docs/protocol.md "On a ROS 2 robot") and ROS 2 bags of
-recordings (``hector export-rosbag``, :mod:`orchestrator.rosbag`). CDR comes from ``rosbags``
+recordings (``hector export-rosbag``, :mod:`orchestrator.recording.rosbag`). CDR comes from ``rosbags``
 (its typestore ships the ROS 2 Jazzy message definitions and their RIHS01 type hashes).
 
 Port kind -> ROS 2 message (:func:`message_type`):

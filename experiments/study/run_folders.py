@@ -24,7 +24,7 @@ def collision_anatomy(run_dir: Path) -> dict:
 
     from components.sdk.problems import ProblemsError
     from components.world.reader import parse_world
-    from orchestrator.recording import read_metadata
+    from orchestrator.recording.mcap_file import read_metadata
 
     run = hector.load_run(run_dir)
     summary = run.summary

@@ -47,7 +47,7 @@ def test_the_recorders_writer_thread_counts_as_recorder(tmp_path):
 
     from components.sdk.protocol import Causality, ComponentDescription, Variable
     from components.sdk.samples import Sample
-    from orchestrator.recording import Recorder
+    from orchestrator.recording.mcap_file import Recorder
 
     field = Variable("field", Causality.OUTPUT, dtype="float32", shape=(512, 512))
     rng = np.random.default_rng(0)

@@ -12,7 +12,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from orchestrator.recording import read_signals
+from orchestrator.recording.mcap_file import read_signals
 from orchestrator.scenario import BUILTIN_COMPONENTS, registry
 
 ROOT = Path(__file__).resolve().parents[2]

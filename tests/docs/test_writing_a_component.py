@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from orchestrator.recording import read_signals
+from orchestrator.recording.mcap_file import read_signals
 
 ROOT = Path(__file__).resolve().parents[2]
 GUIDE = ROOT / "docs" / "writing-a-component.md"

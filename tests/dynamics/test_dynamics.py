@@ -306,7 +306,7 @@ def test_camera_yaw_smoothing_takes_out_the_stride_coupled_yaw(tmp_path) -> None
     from pathlib import Path
 
     from components.world import yaw_from_pose
-    from orchestrator.recording import read_signals
+    from orchestrator.recording.mcap_file import read_signals
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
     from orchestrator.scenario.graph import check

@@ -305,7 +305,7 @@ import base64, json, os, signal, socket, sys, threading
 sys.path[:0] = [sys.argv[2], sys.argv[3]]
 from blob_component import Blob
 from test_live_view import masked_text_frame
-from orchestrator.live import LiveView
+from orchestrator.recording.live import LiveView
 
 live = LiveView({"b": Blob.describe()}, port=0)
 live.start()

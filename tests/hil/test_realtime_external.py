@@ -10,7 +10,7 @@ import uuid
 import pytest
 
 from components.sdk import bus
-from orchestrator.recording import read_signals
+from orchestrator.recording.mcap_file import read_signals
 
 LOOP = """
 base_step: 0.01

@@ -9,7 +9,7 @@ import pytest
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from components.lens import EquisolidLens
-from orchestrator.recording import read_messages
+from orchestrator.recording.mcap_file import read_messages
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check

@@ -10,7 +10,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from orchestrator.environment import package_version
-from orchestrator.recording import read_metadata
+from orchestrator.recording.mcap_file import read_metadata
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from components.world import yaw_from_pose
-from orchestrator.recording import read_messages, read_metadata
+from orchestrator.recording.mcap_file import read_messages, read_metadata
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
@@ -161,8 +161,8 @@ def test_the_recording_exports_to_a_ros2_bag_message_for_message(first_phase, tm
     """hector export-rosbag: every message of the closed loop's recording in the bag, on its
     topic, with the right ROS 2 type, its time stamps to the nanosecond and its values."""
     from components.sdk import ros2, wire
-    from orchestrator.recording import descriptions_from_recording
-    from orchestrator.rosbag import read_bag
+    from orchestrator.recording.mcap_file import descriptions_from_recording
+    from orchestrator.recording.rosbag import read_bag
 
     out, _ = first_phase
     recording = out / "recording.mcap"

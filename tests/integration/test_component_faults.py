@@ -23,8 +23,8 @@ import pytest
 from mcap.reader import make_reader
 
 from components.sdk import bus
-from orchestrator.engine import DEFAULT_BATCH_TICKS
-from orchestrator.recording import read_messages
+from orchestrator.engine.bus import DEFAULT_BATCH_TICKS
+from orchestrator.recording.mcap_file import read_messages
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE_CYLINDER = ROOT / "scenarios" / "single_cylinder.yaml"

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.recording import read_messages
+from orchestrator.recording.mcap_file import read_messages
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE_CYLINDER = ROOT / "scenarios" / "single_cylinder.yaml"

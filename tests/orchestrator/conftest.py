@@ -12,7 +12,7 @@ import zstandard
 from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
-from orchestrator.engine import ComponentFault, Orchestrator
+from orchestrator.engine.bus import ComponentFault, Orchestrator
 
 SCALER = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real

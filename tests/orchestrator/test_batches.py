@@ -15,15 +15,15 @@ from mcap.reader import make_reader
 
 from components.examples.component import Counter
 from components.sdk import auth, bus, wire
-from orchestrator.engine import (
+from orchestrator.engine.bus import (
     DEFAULT_BATCH_TICKS,
     ComponentFault,
     Orchestrator,
     batches_refused,
     default_batch_ticks,
 )
-from orchestrator.history import setup_request, world_to_json
-from orchestrator.recording import read_messages, read_signals
+from orchestrator.engine.history import setup_request, world_to_json
+from orchestrator.recording.mcap_file import read_messages, read_signals
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
 

@@ -17,9 +17,9 @@ import time
 import pytest
 
 from components.sdk import auth, bus
-from orchestrator.engine import Orchestrator
+from orchestrator.engine.bus import Orchestrator
 from orchestrator.metrics import RunMetrics
-from orchestrator.recording import read_messages
+from orchestrator.recording.mcap_file import read_messages
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
 

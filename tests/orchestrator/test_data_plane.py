@@ -13,9 +13,9 @@ from components.examples.component import ImageSum, Signals
 from components.sdk import bus, wire
 from components.sdk.runner import ComponentHost, DataPlane
 from components.sdk.samples import Sample, SampleEnded, SampleStore, stamp_attachment
-from orchestrator.engine import Orchestrator, Published
-from orchestrator.in_process import InProcessOrchestrator
-from orchestrator.recording import read_messages
+from orchestrator.engine.bus import Orchestrator, Published
+from orchestrator.engine.in_process import InProcessOrchestrator
+from orchestrator.recording.mcap_file import read_messages
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
 

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.faults import OutputsError
+from orchestrator.engine.faults import OutputsError
 from orchestrator.metrics import read_trajectory
-from orchestrator.recording import is_finished, read_messages, salvage
+from orchestrator.recording.mcap_file import is_finished, read_messages, salvage
 
 ROOT = Path(__file__).resolve().parents[2]
 CAMERA = ROOT / "scenarios" / "camera.yaml"

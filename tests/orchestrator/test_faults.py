@@ -9,8 +9,8 @@ import sys
 import pytest
 
 from components.sdk import bus
-from orchestrator.engine import ComponentFault, Orchestrator
-from orchestrator.recording import read_messages
+from orchestrator.engine.bus import ComponentFault, Orchestrator
+from orchestrator.recording.mcap_file import read_messages
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
 
@@ -152,7 +152,7 @@ def test_ctrl_c_stops_every_component_and_keeps_the_recording(write_scenario, tm
     import signal
     import time
 
-    from orchestrator.recording import read_metadata
+    from orchestrator.recording.mcap_file import read_metadata
 
     path = write_scenario(
         SCENARIO.format(parameters="{}", timeout=5.0).replace("5.0\n", "600\n", 1)
@@ -223,7 +223,7 @@ def test_a_component_paused_shorter_than_the_grace_is_left_alone(
 ):
     """SIGSTOP for 0.4 of the watchdog's grace, then SIGCONT (a user pausing a process to look at
     it): the run goes on to its end with the same recording as an undisturbed run."""
-    from orchestrator import engine
+    from orchestrator.engine import bus as engine
 
     text = SCENARIO.format(parameters="{}", timeout=30.0).replace(
         "stop_time: 5.0", "stop_time: 2.0"

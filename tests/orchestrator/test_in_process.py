@@ -7,9 +7,9 @@ import sys
 
 import pytest
 
-from orchestrator.engine import ComponentFault, Orchestrator
-from orchestrator.in_process import MAX_UNWRITTEN_TICKS, InProcessOrchestrator
-from orchestrator.recording import read_messages, read_metadata
+from orchestrator.engine.bus import ComponentFault, Orchestrator
+from orchestrator.engine.in_process import MAX_UNWRITTEN_TICKS, InProcessOrchestrator
+from orchestrator.recording.mcap_file import read_messages, read_metadata
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
 

@@ -5,8 +5,8 @@ import threading
 import time
 
 from components.sdk import bus
-from orchestrator.engine import Orchestrator
-from orchestrator.recording import read_messages
+from orchestrator.engine.bus import Orchestrator
+from orchestrator.recording.mcap_file import read_messages
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check
 

@@ -94,7 +94,7 @@ def test_connection_delay_is_honoured_with_start_values_before(
 def test_every_port_kind_is_recorded_with_its_foxglove_schema(
     write_scenario, run_scenario_file, tmp_path
 ):
-    from orchestrator.recording import read_messages
+    from orchestrator.recording.mcap_file import read_messages
 
     path = write_scenario(
         """

@@ -11,7 +11,7 @@ from mcap.writer import CompressionType, Writer
 
 from components.sdk.protocol import Causality, ComponentDescription, Variable
 from components.sdk.samples import Sample
-from orchestrator.recording import ZSTD_LEVEL, Recorder, read_messages
+from orchestrator.recording.mcap_file import ZSTD_LEVEL, Recorder, read_messages
 
 MS = 1_000_000
 #: a float32 field like the renderer's distance image: compressible, but not trivially

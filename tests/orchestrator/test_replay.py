@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from components.sdk.problems import ProblemsError
-from orchestrator.recording import read_messages
-from orchestrator.replay import replay
+from orchestrator.recording.mcap_file import read_messages
+from orchestrator.recording.replay import replay
 from orchestrator.runs import run_scenario
 from orchestrator.scenario import load_scenario
 from orchestrator.scenario.graph import check

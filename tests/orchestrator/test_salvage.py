@@ -1,7 +1,7 @@
 """A recording cut short (a killed run, a full disk) is read up to its last complete chunk by
 every reader, with one warning line, and ``hector recover`` rewrites it as a complete MCAP.
 
-Chunks close only at tick boundaries (orchestrator.recording), so what the complete chunks hold
+Chunks close only at tick boundaries (orchestrator.recording.mcap_file), so what the complete chunks hold
 is exactly every sample stamped up to some time: checked at many cut points of a real run's
 recording, and on the recording of an ``hector run`` killed with SIGKILL while it writes."""
 
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from components.sdk.problems import SalvageWarning
-from orchestrator.recording import (
+from orchestrator.recording.mcap_file import (
     is_finished,
     read_messages,
     read_metadata,
@@ -188,7 +188,7 @@ def test_small_samples_close_a_chunk_every_10_simulated_seconds(tmp_path):
     simulated time (at a tick), so a killed run keeps all but its last seconds."""
     from components.sdk.protocol import Causality, ComponentDescription, Variable
     from components.sdk.samples import Sample
-    from orchestrator.recording import CHUNK_SPAN_NS, Recorder
+    from orchestrator.recording.mcap_file import CHUNK_SPAN_NS, Recorder
 
     value = Variable("x", Causality.OUTPUT)
     recorder = Recorder(tmp_path / "r.mcap", {"c": ComponentDescription("c", (value,), 10**7)})

@@ -14,7 +14,7 @@ import pytest
 
 from components.sdk import bus
 from components.sdk.problems import ProblemsError
-from orchestrator.recording import read_metadata
+from orchestrator.recording.mcap_file import read_metadata
 from orchestrator.sweep import Axis, grid, mean_path_lengths, run_sweep
 
 COUNTING = """

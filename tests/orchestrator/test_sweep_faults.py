@@ -17,7 +17,7 @@ import psutil
 import pytest
 
 from components.sdk.problems import ProblemsError
-from orchestrator.recording import read_metadata
+from orchestrator.recording.mcap_file import read_metadata
 from orchestrator.sweep import Axis, check_sweep, sweep_task
 
 ROOT = Path(__file__).resolve().parents[2]
