@@ -230,8 +230,8 @@ def test_the_readme_own_block_runs_in_its_scenario(tmp_path):
 
 
 def test_the_documented_figure3_command_draws_fig3_from_the_committed_data(tmp_path):
-    """docs/reproduction.md's figure3 command, as it stands: Fig. 3A-F from the committed csvs
-    and trajectories, in seconds, each panel's count in its title."""
+    """docs/reproduction.md's figure3 commands, as they stand: Fig. 3A-F from the committed
+    csvs and trajectories under each reading, in seconds, each panel's count in its title."""
     text = FIGURE3.text
     if not (ROOT / ".venv" / "bin" / "python").exists():
         text = text.replace(".venv/bin/python", sys.executable)
@@ -246,13 +246,20 @@ def test_the_documented_figure3_command_draws_fig3_from_the_committed_data(tmp_p
     )
     assert done.returncode == 0, done.stderr
     assert (folder / "runs" / "fig3.png").stat().st_size > 50_000
-    printed = done.stdout
-    assert "A  630 runs (210 points x 3 trials)" in printed
-    assert "B  g 10, n0 0: 10/10 reach the goal (paper: 10/10)" in printed
-    assert "C  g 10, n0 20: 10/10 collide (paper: 10/10)" in printed
-    assert "D  g 1, n0 12: 10/10 reach the goal (paper: 10/10)" in printed
-    assert "E  cluttered room: 3/9 reach the goal (paper: 9/9)" in printed
-    assert "F  forest stand-in: 1/5 reach the goal (paper: 5/5)" in printed
+    assert (folder / "runs" / "fig3_physical.png").stat().st_size > 50_000
+    rendered, physical = done.stdout.split("wrote ")[1:]
+    assert "obstacles rendered only; E/F collision: contact or camera touching" in rendered
+    assert "A  210 runs (210 points x 1 trials): 95 points reach" in rendered
+    assert "E  cluttered room: 6/9 reach the goal (paper: 9/9)" in rendered
+    assert "F  forest stand-in: 5/5 reach the goal (paper: 5/5)" in rendered
+    assert "obstacles physical; E/F collision: contact or camera touching" in physical
+    assert "A  630 runs (210 points x 3 trials)" in physical
+    assert "E  cluttered room: 3/9 reach the goal (paper: 9/9)" in physical
+    assert "F  forest stand-in: 1/5 reach the goal (paper: 5/5)" in physical
+    for printed in (rendered, physical):
+        assert "B  g 10, n0 0: 10/10 reach the goal (paper: 10/10)" in printed
+        assert "C  g 10, n0 20: 10/10 collide (paper: 10/10)" in printed
+        assert "D  g 1, n0 12: 10/10 reach the goal (paper: 10/10)" in printed
 
 
 def test_docs_cli_md_is_the_parsers_help():
