@@ -195,6 +195,15 @@ class RunResult:
         return self.summary.get("min_camera_clearance_m")
 
     @property
+    def collision_rules(self) -> dict[str, dict | None]:
+        """Every collision rule of the run (``orchestrator.metrics``): ``contact``,
+        ``camera_touch``, ``camera_margin``, ``body_overlap`` -> None where the run cannot tell
+        (contact without physical obstacles, a scenario without the signal), else ``hit``, the
+        first time ``t_s``, the ``obstacle``, ``stops_run``; body_overlap also ``max_depth_m``
+        and ``duration_s``. Empty for a run recorded before the rules were reported."""
+        return dict(self.summary.get("collision_rules") or {})
+
+    @property
     def final_goal_distance_m(self) -> float | None:
         """The body's distance from the goal at the end [m]."""
         return self.summary.get("final_goal_distance_m")

@@ -69,6 +69,7 @@ def walks(scenario_file, tmp_path_factory):
             with hector.run(
                 scenario_file, set=settings, out=folder, execution=execution, force=True
             ) as result:
+                assert result.collision_rules == result.summary["collision_rules"]
                 out[reading, execution] = (result.summary, np.array(result.trajectory.x_m))
     return out
 
