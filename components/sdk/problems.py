@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import traceback
 from dataclasses import dataclass
 from decimal import Decimal
 from typing import Any
@@ -123,6 +124,14 @@ def one_line(error: BaseException | str, limit: int = 300) -> str:
     text = str(error) or type(error).__name__
     text = "; ".join(part.strip(" -") for part in text.splitlines() if part.strip())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def error_line(error: BaseException) -> str:
+    """A block's exception as the host reports it: its type, message and the file and line it
+    was raised at, on one line (``ValueError: bad input (component.py:42)``)."""
+    frame = traceback.extract_tb(error.__traceback__)[-1] if error.__traceback__ else None
+    where = f" ({os.path.basename(frame.filename)}:{frame.lineno})" if frame else ""
+    return f"{type(error).__name__}: {error}{where}".replace("\n", " ")
 
 
 # --------------------------------------------------------------------------- field tables

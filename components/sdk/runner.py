@@ -33,6 +33,7 @@ import numpy as np
 import zenoh
 
 from components.sdk import auth, bus, wire
+from components.sdk.problems import error_line
 from components.sdk.protocol import Component, ComponentDescription, coerce, host_parameters
 from components.sdk.samples import (
     Sample,
@@ -431,7 +432,7 @@ def serve(
                         try:
                             reply = _step(host, data, request)
                         except Exception as error:  # reported for this step; no more steps
-                            reply = wire.Reply(ok=False, error=_one_line(error))
+                            reply = wire.Reply(ok=False, error=error_line(error))
                             failed = f"its step at t = {request.t_ns / 1e9:.3f} s failed"
                             if isinstance(error, SampleEnded):  # a producer's fault, not ours
                                 print(f"{name}: {error}", file=sys.stderr, flush=True)
@@ -464,7 +465,7 @@ def serve(
                 else:
                     raise ValueError(f"unknown control operation {op!r}")
             except Exception as error:  # reported to the orchestrator, which names us
-                reply = wire.Reply(ok=False, error=_one_line(error))
+                reply = wire.Reply(ok=False, error=error_line(error))
                 traceback.print_exc(file=sys.stderr)
             _answer(query, reply, op, *signed)
             query.drop()
@@ -505,12 +506,6 @@ def _step(host: ComponentHost, data: DataPlane, request: wire.StepRequest) -> wi
     samples = host.step_samples(request.t_ns, request.dt_ns, inputs)
     data.publish(samples)
     return wire.Reply(ok=True, outputs=data.reply_ports(samples))
-
-
-def _one_line(error: BaseException) -> str:
-    frame = traceback.extract_tb(error.__traceback__)[-1] if error.__traceback__ else None
-    where = f" ({os.path.basename(frame.filename)}:{frame.lineno})" if frame else ""
-    return f"{type(error).__name__}: {error}{where}".replace("\n", " ")
 
 
 def parse_args(argv: list[str] | None = None, extra=None) -> argparse.Namespace:

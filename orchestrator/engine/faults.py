@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 #: how a step that ended the simulation is worded in a fault, on the bus and in-process alike
-#: (the exception's name in ``runner._one_line``: components.fmu.component.SimulationTerminated)
+#: (the exception's name in ``components.sdk.problems.error_line``: components.fmu.component.SimulationTerminated)
 TERMINATED = "SimulationTerminated: "
 
 

@@ -37,7 +37,8 @@ import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
-from components.sdk.runner import ComponentHost, _one_line, load_class
+from components.sdk.problems import error_line
+from components.sdk.runner import ComponentHost, load_class
 from components.sdk.samples import Sample
 from orchestrator.engine.faults import ComponentFault
 from orchestrator.engine.lockstep import LockstepEngine, stop_requested
@@ -104,7 +105,7 @@ class InProcessOrchestrator(LockstepEngine):
             try:
                 component_class = load_class(spec.class_spec)
             except Exception as error:
-                raise ComponentFault(name, f"component {name!r}: {_one_line(error)}") from error
+                raise ComponentFault(name, f"component {name!r}: {error_line(error)}") from error
             self.hosts[name] = ComponentHost(component_class, name)
             if self.parallel:
                 self._threads[name] = ThreadPoolExecutor(1, thread_name_prefix=f"hector-{name}")
@@ -155,7 +156,8 @@ class InProcessOrchestrator(LockstepEngine):
         """The fault of a failed call, in the bus path's words."""
         self._fault_t_ns = t_ns
         return ComponentFault(
-            name, f"component {name!r} failed in {op} at t = {t_ns / 1e9:.3f} s: {_one_line(error)}"
+            name,
+            f"component {name!r} failed in {op} at t = {t_ns / 1e9:.3f} s: {error_line(error)}",
         )
 
     def _call(self, name: str, t_ns: int, function, *arguments):
@@ -332,7 +334,7 @@ class InProcessOrchestrator(LockstepEngine):
                     else:
                         host.terminate()
                 except Exception as error:  # one failing terminate must not leak the others
-                    print(f"warning: {name}.terminate failed: {_one_line(error)}")
+                    print(f"warning: {name}.terminate failed: {error_line(error)}")
         finally:
             self.model_seconds = {name: host.model_seconds for name, host in self.hosts.items()}
             for thread in self._threads.values():
