@@ -249,7 +249,7 @@ def test_the_documented_figure3_command_draws_fig3_from_the_committed_data(tmp_p
     assert (folder / "runs" / "fig3_physical.png").stat().st_size > 50_000
     rendered, physical = done.stdout.split("wrote ")[1:]
     assert "obstacles rendered only; E/F collision: contact or camera touching" in rendered
-    assert "A  210 runs (210 points x 1 trials): 95 points reach" in rendered
+    assert "A  420 runs (210 points x 2 trials): 90 points reach" in rendered
     assert "E  cluttered room: 6/9 reach the goal (paper: 9/9)" in rendered
     assert "F  forest stand-in: 5/5 reach the goal (paper: 5/5)" in rendered
     assert "obstacles physical; E/F collision: contact or camera touching" in physical
