@@ -414,7 +414,7 @@ class Dynamics(Component):
     def _build_rendered_obstacles(self) -> None:
         """``world.obstacles: rendered``: the obstacle shapes on a body outside the simulated
         world (nothing collides with them), and two collision groups, robot and obstacles,
-        that :meth:`_rendered_overlap` checks against each other after a step."""
+        that :meth:`_rendered_overlaps` checks against each other after a step."""
         skeleton = dart.dynamics.Skeleton("rendered_obstacles")
         _, body = skeleton.createWeldJointAndBodyNodePair()
         body.setName("rendered_obstacles")
@@ -426,14 +426,26 @@ class Dynamics(Component):
         obstacle_group = detector.createCollisionGroup()
         obstacle_group.addShapeFramesOf(body)
         option = dart.collision.CollisionOption(True, 1000)
-        self._overlap_check = (robot_group, obstacle_group, option)
+        self._overlap_check = (
+            robot_group,
+            obstacle_group,
+            option,
+            dart.collision.CollisionResult(),
+        )
 
-    def _rendered_overlap(self) -> list:
-        """The contacts of the robot's shapes with the rendered-only obstacles now."""
-        robot_group, obstacle_group, option = self._overlap_check
-        result = dart.collision.CollisionResult()
+    def _rendered_overlaps(self) -> list[tuple[float, int]]:
+        """(depth [m], obstacle index) of every contact of a robot shape with a rendered-only
+        obstacle now."""
+        robot_group, obstacle_group, option, result = self._overlap_check
+        result.clear()
         robot_group.collide(obstacle_group, option, result)
-        return list(result.getContacts())
+        overlaps = []
+        for contact in result.getContacts():
+            role1 = self._role(contact.collisionObject1)
+            other = self._role(contact.collisionObject2) if role1[0] in ("foot", "robot") else role1
+            if other[0] == "obstacle":
+                overlaps.append((_overlap_depth(contact), other[1]))
+        return overlaps
 
     def _build_obstacles(self, body: dart.dynamics.BodyNode) -> None:
         """Static collision shapes on ``body``, named ``obstacle:<index into
@@ -564,7 +576,7 @@ class Dynamics(Component):
         foot_contacts = np.zeros(N_LEGS, dtype=bool)
         foot_forces = np.zeros(N_LEGS)
         obstacle = -1
-        overlap, overlapped = 0.0, -1
+        overlaps: list[tuple[float, int]] = []  # (depth [m], obstacle index) per contact
         for contact in self.world.getLastCollisionResult().getContacts():
             role1 = self._role(contact.collisionObject1)
             role2 = self._role(contact.collisionObject2)
@@ -575,17 +587,11 @@ class Dynamics(Component):
                 elif own[0] in ("foot", "robot") and other[0] == "obstacle":
                     if obstacle < 0:
                         obstacle = other[1]
-                    depth = max(float(contact.penetrationDepth), 1e-9)  # a touch counts
-                    if depth > overlap:
-                        overlap, overlapped = depth, other[1]
+                    overlaps.append((_overlap_depth(contact), other[1]))
         if self._overlap_check is not None:
-            for contact in self._rendered_overlap():
-                role1 = self._role(contact.collisionObject1)
-                role2 = self._role(contact.collisionObject2)
-                other = role2 if role1[0] in ("foot", "robot") else role1
-                depth = max(float(contact.penetrationDepth), 1e-9)  # a touch counts
-                if other[0] == "obstacle" and depth > overlap:
-                    overlap, overlapped = depth, other[1]
+            overlaps += self._rendered_overlaps()
+        # the deepest; of equal depths the first reported
+        overlap, overlapped = max(overlaps, key=lambda pair: pair[0], default=(0.0, -1))
         return {
             "body_pose": np.concatenate([position, quaternion_from_matrix(rotation)]),
             "body_velocity": body_velocity,
@@ -599,6 +605,12 @@ class Dynamics(Component):
             "obstacle_overlap": np.float64(overlap),
             "overlap_obstacle": np.int32(overlapped),
         }
+
+
+def _overlap_depth(contact: dart.collision.Contact) -> float:
+    """How deep [m] a contact's shapes overlap, as the detector reports it; a touch (depth 0)
+    counts as 1e-9 m, so that any contact shows as an overlap."""
+    return max(float(contact.penetrationDepth), 1e-9)
 
 
 def _load_mesh_shape(path: str, scale: float) -> dart.dynamics.MeshShape:
