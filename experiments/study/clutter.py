@@ -18,7 +18,6 @@ from experiments.study.plumbing import (
     FOREST,
     STARTS,
     Study,
-    exact_mcnemar,
     num,
     overrides_of,
     read_rows,
@@ -26,6 +25,7 @@ from experiments.study.plumbing import (
     study_overrides,
     wilson_interval,
 )
+from experiments.study.readings import paired_readings
 from experiments.study.single_cylinder import print_table
 
 
@@ -131,28 +131,11 @@ def print_worlds(rows: list[dict]) -> None:
 def paired_worlds(rows_a: list[dict], rows_b: list[dict], camera_rule: bool = False) -> dict:
     """Goal outcomes of two random-world studies on their common layouts (``point``):
     counts of layouts where both, only the first, only the second or neither reached the goal
-    (contact rule, or also keeping the 0.5 m camera margin), and the exact McNemar p."""
-
-    def goals(rows):
-        return {
-            r["point"]: r["outcome"] == "goal_reached"
-            and (not camera_rule or float(r["min_camera_clearance_m"]) >= 0.5)
-            for r in rows
-        }
-
-    a, b = goals(rows_a), goals(rows_b)
-    common = sorted(set(a) & set(b))
-    both = sum(a[p] and b[p] for p in common)
-    only_a = sum(a[p] and not b[p] for p in common)
-    only_b = sum(b[p] and not a[p] for p in common)
-    return {
-        "layouts": len(common),
-        "both": both,
-        "only_first": only_a,
-        "only_second": only_b,
-        "neither": len(common) - both - only_a - only_b,
-        "p": exact_mcnemar(only_a, only_b),
-    }
+    (contact rule, or also keeping the 0.5 m camera margin), and the exact McNemar p
+    (:func:`~experiments.study.readings.paired_readings` by that rule)."""
+    r = paired_readings(rows_a, rows_b, "camera_margin" if camera_rule else "contact_or_touch")
+    keys = ("both", "only_first", "only_second", "neither", "p")
+    return {"layouts": r["pairs"], **{key: r[key] for key in keys}}
 
 
 def cmd_paired(args) -> None:
