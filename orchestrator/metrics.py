@@ -19,6 +19,7 @@ reached: the body centre comes within ``world.goal.radius`` of the goal.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -94,7 +95,7 @@ class RunMetrics:
         """The stopping rule that held first (ties: :attr:`NAMING_ORDER`) and its hit."""
         held = [
             (self.hits[rule].t_ns, self.NAMING_ORDER.index(rule), rule)
-            for rule in self.stopping_rules()
+            for rule in self.stopping_rules
             if rule in self.hits
         ]
         if not held:
@@ -112,8 +113,10 @@ class RunMetrics:
         rule, hit = first
         return hit.obstacle or rule
 
+    @functools.cached_property
     def stopping_rules(self) -> tuple[str, ...]:
-        """The rules that end this run (``robot.collision_rules``), in COLLISION_RULES order."""
+        """The rules that end this run (``robot.collision_rules``), in COLLISION_RULES order;
+        made once, since :meth:`verdict` asks at every tick."""
         chosen = self.scenario.robot.collision_rules
         return tuple(rule for rule in COLLISION_RULES if rule in chosen)
 
@@ -172,7 +175,7 @@ class RunMetrics:
                 "hit": hit is not None,
                 "t_s": hit.t_ns / 1e9 if hit else None,
                 "obstacle": (hit.obstacle or None) if hit else None,
-                "stops_run": rule in self.stopping_rules(),
+                "stops_run": rule in self.stopping_rules,
             }
             if rule == "camera_margin":
                 entry["margin_m"] = self.scenario.world.collision_margin
