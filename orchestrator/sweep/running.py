@@ -205,38 +205,25 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress, g
 
 
 class _Dask:
-    """The sweep's Dask client: on a ``LocalCluster`` of its own (``scheduler`` None), on an
+    """The sweep's Dask client: on a local cluster of its own (``scheduler`` None: hosted in a
+    child process, :mod:`orchestrator.sweep.cluster`), on an
     existing scheduler (its address) or a given ``distributed.Client``; :meth:`close` closes
     what the sweep opened and gives distributed's loggers back their levels."""
 
     def __init__(self, scheduler, workers: int):
         self.scheduler = scheduler
         self.workers = workers
-        self.cluster = self.client = None
+        self.host = self.client = None  # the local cluster's host process, where one is ours
         self.quiet: dict[str, int] = {}  # distributed's loggers silenced once the scheduler is lost
 
     def connect(self):
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         if self.scheduler is None:
-            import signal
+            from orchestrator.sweep.cluster import ClusterHost
 
-            # the worker processes inherit an ignored SIGINT: a terminal's Ctrl-C (sent to the
-            # whole process group) is answered here, by stopping them, not by each of them
-            # with a traceback
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-            try:
-                self.cluster = LocalCluster(
-                    n_workers=max(1, self.workers),
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                    silence_logs=logging.ERROR,
-                )
-            finally:
-                signal.signal(signal.SIGINT, previous)
-            self.client = Client(self.cluster)
+            self.host = ClusterHost(max(1, self.workers))
+            self.client = Client(self.host.start(), timeout=30)
         elif isinstance(self.scheduler, str):
             self.client = Client(self.scheduler, timeout=30)
         else:
@@ -253,8 +240,8 @@ class _Dask:
     def close(self) -> None:
         if self.client is not None and self.client is not self.scheduler:
             self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        if self.host is not None:
+            self.host.close()
         for name, level in self.quiet.items():
             logging.getLogger(name).setLevel(level)
 
