@@ -22,6 +22,7 @@ from components.sdk.problems import (
     Problem,
     check_duration,
     check_seed,
+    did_you_mean,
     number_fix,
     yaml_float_text,
 )
@@ -91,7 +92,9 @@ class FieldReader:
         for key in data:
             if key not in fields:
                 self.problem(
-                    f"{path}{key}", message, fix or f"use one of {', '.join(sorted(fields))}"
+                    f"{path}{key}",
+                    message + did_you_mean(key, fields),
+                    fix or f"use one of {', '.join(sorted(fields))}",
                 )
 
     # ----------------------------------------------------------------- a field by its table
@@ -265,7 +268,9 @@ class FieldReader:
             value = default
         unknown = [v for v in value if v not in choices]
         if unknown:
-            self.problem(where, f"unknown {noun} {unknown[0]!r}", fix)
+            self.problem(
+                where, f"unknown {noun} {unknown[0]!r}" + did_you_mean(unknown[0], choices), fix
+            )
             value = [v for v in value if v in choices]
         if len(set(value)) != len(value):
             self.problem(where, f"names a {noun} twice: {list(value)}", fix)
@@ -302,7 +307,7 @@ class FieldReader:
         if component not in components:
             self.problem(
                 where,
-                f"unknown component {component!r}",
+                f"unknown component {component!r}" + did_you_mean(component, components),
                 f"use one of {', '.join(map(str, components))}",
             )
             return None

@@ -47,6 +47,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from components.sdk.problems import did_you_mean
+
 #: dtypes a port may carry; parameters may additionally be ``int64`` and ``str``.
 PORT_DTYPES = ("float64", "float32", "int32", "uint8", "uint16", "bool")
 PARAMETER_DTYPES = PORT_DTYPES + ("int64", "str")
@@ -323,7 +325,11 @@ def resolve_parameters(
     """
     given = dict(given or {})
     declared = description.parameters
-    problems = [f"unknown parameter {name!r}" for name in given if name not in declared]
+    problems = [
+        f"unknown parameter {name!r}" + did_you_mean(name, declared)
+        for name in given
+        if name not in declared
+    ]
     values: dict[str, Any] = {}
     for name, variable in declared.items():
         raw = given.get(name, variable.start)

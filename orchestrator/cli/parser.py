@@ -8,6 +8,7 @@ import argparse
 from orchestrator.cli import (
     check_component,
     component,
+    describe,
     export_fmu,
     export_rosbag,
     graph,
@@ -23,6 +24,7 @@ from orchestrator.cli import (
 COMMANDS = (
     validate,
     schema,
+    describe,
     graph,
     run,
     sweep,

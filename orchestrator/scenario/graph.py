@@ -22,10 +22,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import reduce
 
-from components.sdk.problems import INT64_MAX, Problem, ProblemsError, one_line
+from components.sdk.problems import INT64_MAX, Problem, ProblemsError, did_you_mean, one_line
 from components.sdk.protocol import ComponentDescription, Variable, parameter_report
 from components.sdk.runner import load_class
 from orchestrator.scenario.model import Connection, Scenario
+from orchestrator.scenario.registry import import_fix
 
 
 @dataclass(frozen=True)
@@ -108,9 +109,7 @@ def _check_components(
             component_class = load_class(spec.class_spec)
             description = component_class.describe(spec.effective_parameters())
         except ModuleNotFoundError as error:
-            report(
-                where, f"cannot import the component ({error})", "check the class/component name"
-            )
+            report(where, f"cannot import the component ({error})", import_fix(spec.class_spec))
             continue
         except Exception as error:  # a user class or a model file may raise anything
             report(
@@ -134,17 +133,19 @@ def _check_parameters(
     (checked here, before anything starts); the values, None where they do not resolve."""
     found = parameter_report(component_class, description, spec.effective_parameters())
     for message in found.unresolved:
-        report(
-            f"{where}.parameters",
-            message,
-            "see the component's README, or its parameters in `hector schema`",
-        )
+        report(f"{where}.parameters", message, describe_hint(spec))
     rejected = found.rejected
     if found.failure is not None:
         rejected = [f"check_parameters failed: {one_line(found.failure)}"]
     for message in rejected:
-        report(f"{where}.parameters", message, "see the component README")
+        report(f"{where}.parameters", message, describe_hint(spec))
     return found.values
+
+
+def describe_hint(spec) -> str:
+    """Where a component's parameters are listed: ``hector describe`` of its registered type,
+    its ``module:Class`` or its FMU file (:mod:`orchestrator.cli.describe`)."""
+    return f"its parameters, units and ranges: hector describe {spec.target}"
 
 
 def _check_period(scenario: Scenario, name: str, period, report: Report) -> int | None:
@@ -192,14 +193,16 @@ def _check_connections(
         if source.variable not in outputs:
             report(
                 f"{where}.from",
-                f"{source.component} has no output {source.variable!r}",
+                f"{source.component} has no output {source.variable!r}"
+                + did_you_mean(source.variable, outputs),
                 f"outputs: {', '.join(outputs) or '(none)'}",
             )
             ok = False
         if target.variable not in inputs:
             report(
                 f"{where}.to",
-                f"{target.component} has no input {target.variable!r}",
+                f"{target.component} has no input {target.variable!r}"
+                + did_you_mean(target.variable, inputs),
                 f"inputs: {', '.join(inputs) or '(none)'}",
             )
             ok = False
@@ -270,7 +273,8 @@ def _check_references(
         if ref.variable not in outputs:
             report(
                 ref_field,
-                f"{ref.component} has no output {ref.variable!r}",
+                f"{ref.component} has no output {ref.variable!r}"
+                + did_you_mean(ref.variable, outputs),
                 f"outputs: {', '.join(outputs)}",
             )
         elif ref_field.endswith("pose") and outputs[ref.variable].kind != "pose":

@@ -9,20 +9,22 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from components.sdk.problems import Problem, ProblemsError, check_seed
+from components.sdk.problems import Problem, ProblemsError, check_seed, did_you_mean
 from orchestrator.scenario.model import Scenario
 from orchestrator.scenario.reader import TOP_LEVEL, parse_scenario
 
 
 class _ScenarioLoader(yaml.SafeLoader):
     """PyYAML's safe loader that rejects a key given twice in one mapping (PyYAML keeps the last
-    one silently) and reads timestamps as plain strings (a scenario has no dates; a ``date``
-    would not survive the JSON the run sends to components)."""
+    one silently), reads timestamps as plain strings (a scenario has no dates; a ``date``
+    would not survive the JSON the run sends to components) and floats as YAML 1.2 does
+    (``1e9`` and ``1E-3`` too, which YAML 1.1 reads as strings)."""
 
     def construct_document(self, node):
         self.duplicates = []
@@ -61,6 +63,12 @@ class _ScenarioLoader(yaml.SafeLoader):
 
 
 _ScenarioLoader.add_constructor("tag:yaml.org,2002:timestamp", yaml.SafeLoader.construct_yaml_str)
+#: YAML 1.2's floats with an exponent (core schema): ``1e9``, ``1.5e3``, ``-2E-3`` (YAML 1.1
+#: wants a dot and a signed exponent; the other floats read the same in both)
+_YAML12_FLOAT = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$")
+_ScenarioLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+.0123456789")
+)
 
 
 class _DuplicateKeys(yaml.YAMLError):
@@ -84,6 +92,12 @@ def _duplicate_problems(error: _DuplicateKeys, file: str, prefix: str = "") -> l
         )
         for where, one, two in error.duplicates
     ]
+
+
+def yaml_value(text: str) -> Any:
+    """One YAML value (a ``--vary`` item) read as a scenario's are (:class:`_ScenarioLoader`:
+    ``1e9`` is a float); a ``yaml.YAMLError`` where it is not YAML."""
+    return yaml.load(text, Loader=_ScenarioLoader)  # a SafeLoader subclass: safe
 
 
 def read_yaml(text: str, file: str = "") -> Any:
@@ -196,7 +210,8 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], file: str) -> li
             problems.append(
                 Problem(
                     f"--set {key}",
-                    f"{parts[0]!r} is neither a top-level field nor a component",
+                    f"{parts[0]!r} is neither a top-level field nor a component"
+                    + did_you_mean(parts[0], [*TOP_LEVEL, *components]),
                     f"use one of {', '.join(sorted(TOP_LEVEL))} or a component name",
                     file,
                 )

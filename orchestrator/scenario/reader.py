@@ -18,7 +18,7 @@ from typing import Any
 
 from components.fmu.check import check_fmu
 from components.sdk.fields import FieldReader
-from components.sdk.problems import Field, Problem, ProblemsError
+from components.sdk.problems import Field, Problem, ProblemsError, did_you_mean
 from components.world.reader import WORLD_FIELDS, parse_world
 from orchestrator.recording.mcap_file import ZSTD_LEVEL, ZSTD_LEVELS, zstd_level_problem
 from orchestrator.scenario.model import (
@@ -332,7 +332,7 @@ def _read_target(
         if target not in BUILTIN_COMPONENTS:
             reader.problem(
                 f"{where}.component",
-                f"unknown component {target!r}",
+                f"unknown component {target!r}" + did_you_mean(target, BUILTIN_COMPONENTS),
                 f"use one of the registered types ({GROUP} entry points: {listing()}) "
                 "or class: module:Class",
             )

@@ -94,3 +94,12 @@ def listing() -> str:
     """The registered types as one line, each with its distribution: ``dynamics
     (hector-cosim), ..., my_block (my-package)``."""
     return ", ".join(str(r) for r in registrations())
+
+
+def import_fix(spec: str) -> str:
+    """The fix for a ``module:Class`` whose module does not import: ``PYTHONPATH=.`` where the
+    module is a file or package of this folder (Python does not look there for a command)."""
+    top = spec.partition(":")[0].split(".")[0]
+    if Path(f"{top}.py").is_file() or Path(top, "__init__.py").is_file():
+        return f"{top} is in this folder: run with PYTHONPATH=. (e.g. PYTHONPATH=. hector ...)"
+    return "check the module name, or install the package that holds it"

@@ -29,15 +29,19 @@ class Axis:
     values: tuple
 
     @classmethod
-    def parse(cls, text: str) -> Axis:
-        """``vision.gain=1,2,5`` (a list of YAML values), ``vision.threshold=0:20:4``
-        (start:stop:step, stop included; integers if all three are) or, for values that
-        contain commas, a ``;``-separated list: ``world.start.position=[0,0];[-1,0.5]``.
-        Commas inside brackets never split, so ``[0,0],[-1,0.5]`` works as well."""
+    def parse(cls, text: str, field: str = "--vary") -> Axis:
+        """``vision.gain=1,2,5`` (a list of YAML values, read as a scenario's: ``1e9`` is a
+        float), ``vision.threshold=0:20:4`` (start:stop:step, stop included; integers if all
+        three are) or, for values that contain commas, a ``;``-separated list:
+        ``world.start.position=[0,0];[-1,0.5]``. Commas inside brackets never split, so
+        ``[0,0],[-1,0.5]`` works as well. ``field``: how the caller names the option in a
+        problem (the API: ``vary``)."""
+        from orchestrator.scenario.load import yaml_value
+
         key, sep, spec = text.partition("=")
         if not sep or not key or not spec:
             raise ProblemsError(
-                [Problem("--vary", f"{text!r} is not KEY=V1,V2,... or KEY=START:STOP:STEP")]
+                [Problem(field, f"{text!r} is not KEY=V1,V2,... or KEY=START:STOP:STEP")]
             )
         if ";" not in spec and spec.count(":") == 2 and "[" not in spec and "{" not in spec:
             parts = spec.split(":")
@@ -45,22 +49,22 @@ class Axis:
                 start, stop, step = (float(v) for v in parts)
             except ValueError:
                 raise ProblemsError(
-                    [Problem(f"--vary {key}", f"{spec!r} is not START:STOP:STEP numbers")]
+                    [Problem(f"{field} {key}", f"{spec!r} is not START:STOP:STEP numbers")]
                 ) from None
             if not all(math.isfinite(v) for v in (start, stop, step)):
                 raise ProblemsError(
-                    [Problem(f"--vary {key}", f"{spec!r} is not finite numbers", "e.g. 0:20:1")]
+                    [Problem(f"{field} {key}", f"{spec!r} is not finite numbers", "e.g. 0:20:1")]
                 )
             if step <= 0 or stop < start:
                 raise ProblemsError(
-                    [Problem(f"--vary {key}", "needs step > 0 and stop >= start", "e.g. 0:20:1")]
+                    [Problem(f"{field} {key}", "needs step > 0 and stop >= start", "e.g. 0:20:1")]
                 )
             count = int(math.floor((stop - start) / step + 1e-9)) + 1
             if count > MAX_SWEEP_RUNS:  # before building them: 10^9 values would fill memory
                 raise ProblemsError(
                     [
                         Problem(
-                            f"--vary {key}",
+                            f"{field} {key}",
                             f"{spec} is {count:,} values; a sweep takes at most "
                             f"{MAX_SWEEP_RUNS:,} runs",
                             "use a larger step or a shorter range",
@@ -74,17 +78,17 @@ class Axis:
         else:
             items = spec.split(";") if ";" in spec else _split_commas(spec)
             try:
-                values = tuple(yaml.safe_load(v) for v in items if v.strip())
+                values = tuple(yaml_value(v) for v in items if v.strip())
             except yaml.YAMLError as error:
                 raise ProblemsError(
                     [
                         Problem(
-                            f"--vary {key}", f"not a list of YAML values: {error}".splitlines()[0]
+                            f"{field} {key}", f"not a list of YAML values: {error}".splitlines()[0]
                         )
                     ]
                 ) from None
             if not values:
-                raise ProblemsError([Problem(f"--vary {key}", f"{spec!r} has no values")])
+                raise ProblemsError([Problem(f"{field} {key}", f"{spec!r} has no values")])
         return cls(key.strip(), values)
 
 
