@@ -10,7 +10,8 @@ A block of one's own is written against the same contract the built-in blocks us
 
     from hector import Causality, Component, ComponentDescription, Variable
 
-The API's implementation is :mod:`orchestrator.api` (documented there), the block contract's
+The API's implementation is :mod:`orchestrator.api` and :mod:`orchestrator.api_sweep`
+(documented there), the block contract's
 :mod:`components.sdk.protocol`; this package is their name. Importing it starts nothing: no
 Zenoh session, no GL context, no physics.
 """
@@ -26,14 +27,13 @@ from components.sdk.protocol import (
 from orchestrator.api import (
     RunResult,
     Signal,
-    SweepResult,
     Trajectory,
     load_run,
     load_scenario,
     run,
-    sweep,
     validate,
 )
+from orchestrator.api_sweep import SweepResult, load_sweep, sweep
 from orchestrator.engine.faults import ComponentFault
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "Variable",
     "load_run",
     "load_scenario",
+    "load_sweep",
     "run",
     "set_up",
     "sweep",

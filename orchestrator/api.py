@@ -24,30 +24,33 @@ import math
 import shutil
 import tempfile
 import weakref
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
 from components.sdk.problems import Problem, ProblemsError, writable_folder
 from orchestrator.engine.faults import ComponentFault
-from orchestrator.options import API, RunOptions, run_options, sweep_options
+from orchestrator.options import API, RunOptions, run_options
+from orchestrator.progress import RunProgress, run_bar
 from orchestrator.scenario import Scenario
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 __all__ = [
+    "Overrides",
     "RunResult",
     "Signal",
-    "SweepResult",
     "Trajectory",
     "load_run",
     "load_scenario",
     "run",
-    "sweep",
     "validate",
 ]
 
@@ -84,7 +87,7 @@ def load_scenario(path: str | Path, *, set: Overrides = None, seed: int | None =
     from orchestrator.scenario import load_scenario as parse
     from orchestrator.scenario.graph import check
 
-    scenario = parse(path, overrides_list(set), seed)
+    scenario = parse(path, overrides_list(set), seed, API)
     check(scenario)
     return scenario
 
@@ -120,6 +123,20 @@ class Trajectory:
         """(n, 2) positions [m]."""
         return np.column_stack([self.x_m, self.y_m])
 
+    def to_pandas(self) -> pd.DataFrame:
+        """The path as a DataFrame: columns ``t_s``, ``x_m``, ``y_m``, ``yaw_rad``."""
+        import pandas as pd
+
+        return pd.DataFrame({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+
+    def __repr__(self) -> str:
+        if not len(self):
+            return "Trajectory(0 samples)"
+        return (
+            f"Trajectory({len(self)} samples, t {self.t_s[0]:g}..{self.t_s[-1]:g} s, "
+            f"end ({self.x_m[-1]:.2f}, {self.y_m[-1]:.2f}) m)"
+        )
+
 
 @dataclass(frozen=True)
 class Signal:
@@ -141,6 +158,29 @@ class Signal:
 
     def __len__(self) -> int:
         return len(self.t_ns)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The samples as a DataFrame indexed by ``t_s`` [s]: one column ``value`` for a scalar
+        signal, ``value[0]``, ``value[1]``, ... for a vector (a pose: its 7 numbers); an image
+        or other array of two or more dimensions has no natural table (a ``ValueError``: use
+        :attr:`values`)."""
+        import pandas as pd
+
+        index = pd.Index(self.t_s, name="t_s")
+        if self.values.ndim == 1:
+            return pd.DataFrame({"value": self.values}, index=index)
+        if self.values.ndim == 2:
+            columns = [f"value[{k}]" for k in range(self.values.shape[1])]
+            return pd.DataFrame(self.values, index=index, columns=columns)
+        raise ValueError(
+            f"{self.topic}: samples of shape {self.values.shape[1:]} make no table; "
+            "use .values (an array of shape (n, *shape))"
+        )
+
+    def __repr__(self) -> str:
+        shape = "x".join(map(str, self.values.shape[1:])) or "scalar"
+        span = f", t {self.t_s[0]:g}..{self.t_s[-1]:g} s" if len(self) else ""
+        return f"Signal({self.topic!r}, {len(self)} samples of {shape} {self.values.dtype}{span})"
 
 
 def _topic(name: str) -> str:
@@ -182,6 +222,7 @@ class RunResult:
 
     @property
     def reason(self) -> str:
+        """Why the run ended, in words (``reached the goal at t = 68.23 s``)."""
         return self.summary["reason"]
 
     @property
@@ -225,7 +266,17 @@ class RunResult:
 
     @property
     def closed(self) -> bool:
+        """True once an owned folder was removed (:meth:`close`): the signals are gone."""
         return self.owned and not self.folder.exists()
+
+    def __repr__(self) -> str:
+        path = self.summary.get("path_length_m")
+        path_text = f", path {path:.2f} m" if isinstance(path, int | float) else ""
+        state = " (closed)" if self.closed else ""
+        return (
+            f"RunResult({self.outcome} at t = {self.simulated_time_s:g} s{path_text}, "
+            f"folder {str(self.folder)!r}{state})"
+        )
 
     def topics(self) -> list[str]:
         """Every recorded signal's topic, ``/<component>/<variable>``, sorted."""
@@ -330,9 +381,10 @@ def run(
     set: Overrides = None,
     execution: str = "in_process",
     out: str | Path | None = None,
-    record_images: bool = True,
+    record_images: bool = False,
     isolate: bool = False,
-    progress=None,
+    progress: RunProgress | None = None,
+    quiet: bool = False,
     force: bool = False,
 ) -> RunResult:
     """Run a scenario file, as ``hector run``; return its :class:`RunResult`.
@@ -342,10 +394,13 @@ def run(
     components called directly in this process, ``hector run --in-process``) or ``"bus"`` (a
     process per component over Zenoh, in batches of ticks as ``hector run``); both write the
     same recording bytes. ``out``: the run's folder (created), or None for a temporary folder
-    the result owns. ``record_images=False`` leaves camera frames, distance images and nearness
-    maps out of the recording (``record.images=false``, as studies run). ``isolate``: run in a
-    fresh child process (its models, GL context and memory go with it; what a study of many
-    runs uses); the result is the same. ``progress(t_ns, stop_ns)`` is called as the run goes.
+    the result owns. ``record_images``: keep camera frames, distance images and nearness maps
+    in the recording (about 10 MB per simulated second; off by default, as in sweeps: the
+    API's run records ``record.images=false``, every other signal the same as ``hector run``).
+    ``isolate``: run in a fresh child process (its models, GL context and memory go with it;
+    what a study of many runs uses); the result is the same. ``progress(t_ns, stop_ns)`` is
+    called as the run goes [ns]; without it a progress bar in simulated seconds is drawn on
+    stderr where a person watches (a terminal or a notebook), none with ``quiet=True``.
     An ``out`` that holds another run is refused unless ``force`` (its run's files removed
     first), as ``hector run --out DIR --force`` (``force`` without ``out`` is refused, as
     ``--force`` without ``--out``).
@@ -359,10 +414,17 @@ def run(
     plan = _plan(scenario, overrides, seed)  # every problem before a folder is made
     folder, owned = _run_folder(options)
     try:
-        if isolate:
-            _run_in_child(str(scenario), overrides, seed, options, folder)
-        else:
-            _run_plan(plan, options, folder, progress)
+        bar = None
+        if progress is None and not isolate:  # (the child's progress does not come back)
+            bar, progress = run_bar(plan.scenario.stop_time_ns, quiet)
+        try:
+            if isolate:
+                _run_in_child(str(scenario), overrides, seed, options, folder)
+            else:
+                _run_plan(plan, options, folder, progress)
+        finally:
+            if bar is not None:
+                bar.close()
     except ComponentFault as fault:
         if (folder / "summary.json").is_file():
             fault.result = RunResult(
@@ -386,7 +448,7 @@ def _plan(scenario: str | Path, overrides: list[str], seed: int | None):
     from orchestrator.scenario import load_scenario as parse
     from orchestrator.scenario.graph import check
 
-    return check(parse(scenario, overrides, seed))
+    return check(parse(scenario, overrides, seed, API))
 
 
 def _run_plan(plan, options: RunOptions, folder: Path, progress) -> None:
@@ -421,137 +483,3 @@ def _child(scenario: str, overrides: list[str], seed, options: RunOptions, folde
     except ComponentFault as fault:
         return "fault", (fault.component, str(fault))
     return "ok", None
-
-
-# --------------------------------------------------------------------------- sweeps
-
-
-@dataclass(eq=False)
-class SweepResult:
-    """A finished sweep: one row per run (its grid values, ``trial``, ``seed`` and the summary
-    fields: ``outcome``, ``path_length_m``, ``simulated_time_s``, ``min_camera_clearance_m``,
-    ..., ``run_dir``), as ``results.csv`` holds them. Closing it removes the folder if it owns
-    it (``out=None``), as :class:`RunResult`."""
-
-    folder: Path  #: the sweep's folder: results.csv, heatmap.png, <point>/trial<k>/
-    keys: tuple[str, ...]  #: the varied keys, in grid order (first axis slowest)
-    rows: list[dict]  #: one dict per run, in grid order
-    owned: bool = False
-    _finalizer: weakref.finalize | None = field(default=None, repr=False)
-
-    def __post_init__(self) -> None:
-        if self.owned and self._finalizer is None:
-            self._finalizer = weakref.finalize(self, _remove, str(self.folder))
-
-    def __len__(self) -> int:
-        return len(self.rows)
-
-    def column(self, name: str) -> np.ndarray:
-        """One column over all runs, e.g. ``column("path_length_m")`` (floats: NaN where a run
-        has none) or ``column("outcome")`` (strings)."""
-        values = [row.get(name) for row in self.rows]
-        if all(v is None or isinstance(v, int | float) for v in values):
-            return np.array([np.nan if v is None else v for v in values], dtype=float)
-        return np.array(values, dtype=object)
-
-    def counts(self) -> dict[str, int]:
-        """How many runs ended with each outcome."""
-        out: dict[str, int] = {}
-        for row in self.rows:
-            out[row["outcome"]] = out.get(row["outcome"], 0) + 1
-        return out
-
-    @property
-    def results_csv(self) -> Path:
-        return self.folder / "results.csv"
-
-    def run(self, index: int) -> RunResult:
-        """Row ``index``'s run (its folder stays the sweep's)."""
-        return load_run(self.rows[index]["run_dir"])
-
-    def close(self) -> None:
-        if self._finalizer is not None:
-            self._finalizer()
-
-    def __enter__(self) -> SweepResult:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def _axes(vary: Mapping[str, Any] | Iterable[str]) -> list:
-    from orchestrator.sweep import Axis
-
-    if isinstance(vary, str):
-        vary = [vary]
-    if isinstance(vary, Mapping):
-        axes = []
-        for key, values in vary.items():
-            if isinstance(values, str):  # "1:10:1" or "1,5" as on the command line
-                axes.append(Axis.parse(f"{key}={values}"))
-            else:
-                axes.append(Axis(str(key), tuple(values)))
-        return axes
-    return [Axis.parse(text) for text in vary]
-
-
-def sweep(
-    scenario: str | Path,
-    vary: Mapping[str, Any] | Iterable[str],
-    *,
-    trials: int = 3,
-    seed: int | None = None,
-    set: Overrides = None,
-    out: str | Path | None = None,
-    workers: int = 1,
-    scheduler=None,
-    bus: bool = False,
-    record_images: bool = False,
-    timeout: float | None = None,
-    retry_failed: bool = False,
-    log=None,
-) -> SweepResult:
-    """A grid of overrides x trials, as ``hector sweep``; return its :class:`SweepResult`.
-
-    ``vary``: ``{"vision.gain": [1, 5, 10], "vision.threshold": "0:20:4"}`` (values, or the
-    CLI's ``--vary`` text) or ``["vision.gain=1,5,10"]``. Trial k runs with seed ``seed + k``
-    (default: the scenario's seed) at every point. The runs go to a Dask cluster: a local one
-    of ``workers`` processes, or ``scheduler`` (an address or a ``distributed.Client``); each
-    run is its own process. ``out``: the sweep's folder (a rerun resumes it), None for a
-    temporary one the result owns. ``log(line)`` gets the sweep's progress lines (default:
-    none). Invalid input is a :class:`ProblemsError` before anything runs.
-    """
-    from orchestrator.sweep import check_sweep, run_sweep
-
-    overrides = overrides_list(set)
-    axes = _axes(vary)
-    checked = _plan(scenario, overrides, seed).scenario  # the scenario, as hector sweep does
-    options = sweep_options(
-        API,
-        trials=trials,
-        seed=checked.seed,
-        workers=workers if scheduler is None else None,  # a cluster's own workers are its own
-        scheduler=scheduler,
-        timeout=timeout,
-        record_images=record_images,
-        bus=bus,
-        retry_failed=retry_failed,
-    )
-    check_sweep(Path(scenario), axes, overrides, options.seed, options.trials)
-    folder, owned = _out_folder(out, "hector-sweep-")
-    try:
-        rows = run_sweep(
-            Path(scenario),
-            axes,
-            folder,
-            overrides=overrides,
-            log=log or (lambda line: None),
-            check=False,  # done above
-            **options.sweep_arguments(),
-        )
-    except BaseException:
-        if owned:
-            _remove(str(folder))
-        raise
-    return SweepResult(folder, tuple(a.key for a in axes), rows, owned)

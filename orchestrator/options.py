@@ -56,6 +56,13 @@ class Door:
     workers_of: str
     scheduler: str
     timeout: str
+    set: str  #: the overrides
+    set_of: str  #: one override, formatted with its key
+    set_example: str  #: an override written out
+    vary: str  #: the swept values
+    vary_of: str  #: one swept key, formatted with it
+    record_images: str  #: recording the images
+    bus_runs: str  #: a sweep's runs on the bus
 
 
 #: the command line's words: its flags
@@ -81,6 +88,13 @@ CLI = Door(
     workers_of="{}",
     scheduler="--scheduler",
     timeout="--run-timeout",
+    set="--set",
+    set_of="--set {}",
+    set_example="--set stop_time=5",
+    vary="--vary",
+    vary_of="--vary {}",
+    record_images="--record-images",
+    bus_runs="--bus",
 )
 
 #: the Python API's words: its keyword arguments
@@ -106,6 +120,13 @@ API = Door(
     workers_of="workers={}",
     scheduler="scheduler",
     timeout="timeout",
+    set="set",
+    set_of="set[{!r}]",
+    set_example="set={'stop_time': 5}",
+    vary="vary",
+    vary_of="vary[{!r}]",
+    record_images="record_images",
+    bus_runs="bus",
 )
 
 

@@ -255,9 +255,10 @@ def _announce(options: RunOptions, plan) -> None:
 def _execute(args, plan, options: RunOptions, out: Path) -> dict:
     """Run the plan into ``out`` with a progress bar (on a terminal) and the live view (with
     ``--live``); its summary."""
+    from orchestrator.progress import run_bar
     from orchestrator.runs import run_scenario
 
-    bar, progress = _progress_bar(args.quiet, plan.scenario.stop_time_ns)
+    bar, progress = run_bar(plan.scenario.stop_time_ns, args.quiet, sys.stdout)
 
     def report_fault(fault) -> None:  # at once, before the clean-up, summary and plot
         if bar is not None:
@@ -284,26 +285,6 @@ def _execute(args, plan, options: RunOptions, out: Path) -> dict:
         if live is not None:
             live.close()
     return summary
-
-
-def _progress_bar(quiet: bool, stop_time_ns: int) -> tuple:
-    """A progress bar in simulated seconds and the run's progress callback to move it; both
-    None where stdout is no terminal or with ``--quiet``."""
-    if quiet or not sys.stdout.isatty():
-        return None, None
-    from tqdm import tqdm
-
-    bar = tqdm(
-        total=stop_time_ns / 1e9,
-        unit="sim s",
-        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}]",
-    )
-
-    def progress(t_ns: int, stop_ns: int) -> None:
-        bar.n = t_ns / 1e9
-        bar.refresh()
-
-    return bar, progress
 
 
 def _start_live(args, plan):

@@ -16,6 +16,7 @@ from typing import Any
 import yaml
 
 from components.sdk.problems import Problem, ProblemsError, check_seed, did_you_mean
+from orchestrator.options import CLI, Door
 from orchestrator.scenario.model import Scenario
 from orchestrator.scenario.reader import TOP_LEVEL, parse_scenario
 
@@ -161,22 +162,25 @@ def read_scenario_text(path: Path) -> str:
         ) from None
 
 
-def apply_overrides(data: dict[str, Any], overrides: list[str], file: str) -> list[Problem]:
+def apply_overrides(
+    data: dict[str, Any], overrides: list[str], file: str, door: Door = CLI
+) -> list[Problem]:
     """Apply ``--set KEY=VALUE`` overrides in place. ``a.b=v`` with ``a`` a component instance
-    sets its parameter ``b``; otherwise the dotted key is a path into the top level."""
+    sets its parameter ``b``; otherwise the dotted key is a path into the top level. A
+    problem names the override in ``door``'s words (``--set KEY``, the API's ``set['KEY']``)."""
     problems = []
     for item in overrides:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
             problems.append(
-                Problem("--set", f"{item!r} is not KEY=VALUE", "e.g. --set stop_time=5", file)
+                Problem(door.set, f"{item!r} is not KEY=VALUE", f"e.g. {door.set_example}", file)
             )
             continue
         try:
             value = yaml.load(text, Loader=_ScenarioLoader)  # a SafeLoader subclass: safe
         except _DuplicateKeys as error:
-            problems.extend(_duplicate_problems(error, file, f"--set {key}"))
+            problems.extend(_duplicate_problems(error, file, door.set_of.format(key)))
             continue
         except (yaml.YAMLError, RecursionError):
             value = text  # not YAML: the text as a string (validation says what is wrong)
@@ -196,7 +200,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], file: str) -> li
                 if not isinstance(target, dict):
                     problems.append(
                         Problem(
-                            f"--set {key}",
+                            door.set_of.format(key),
                             f"{'.'.join(parts[: i + 1])} is {target!r}, not a mapping",
                             f"set {'.'.join(parts[: i + 1])} itself",
                             file,
@@ -209,7 +213,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], file: str) -> li
         if parts[0] not in TOP_LEVEL:
             problems.append(
                 Problem(
-                    f"--set {key}",
+                    door.set_of.format(key),
                     f"{parts[0]!r} is neither a top-level field nor a component"
                     + did_you_mean(parts[0], [*TOP_LEVEL, *components]),
                     f"use one of {', '.join(sorted(TOP_LEVEL))} or a component name",
@@ -227,14 +231,18 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], file: str) -> li
 
 
 def load_scenario(
-    path: str | Path, overrides: list[str] | None = None, seed: int | None = None
+    path: str | Path,
+    overrides: list[str] | None = None,
+    seed: int | None = None,
+    door: Door = CLI,
 ) -> Scenario:
     """Read and validate a scenario file (wiring is checked separately, see
-    :func:`orchestrator.scenario.graph.check`)."""
+    :func:`orchestrator.scenario.graph.check`); the overrides' and seed's problems in
+    ``door``'s words."""
     path = Path(path)
     file = str(path)
     if not path.is_file():
-        raise ProblemsError([Problem("(file)", "scenario file not found", "check the path", file)])
+        raise ProblemsError([_missing_file(path)])
     text = read_scenario_text(path)
     data = read_yaml(text, file)
     if data is None:
@@ -244,16 +252,26 @@ def load_scenario(
             [Problem("(top level)", "must be a mapping", "write key: value pairs", file)]
         )
     data = copy.deepcopy(data)
-    problems = apply_overrides(data, overrides or [], file)
+    problems = apply_overrides(data, overrides or [], file, door)
     seed_override = None
     if seed is not None:
         seed_override, message, fix = check_seed(_integer_text(seed))
         if seed_override is None:
-            problems.append(Problem("--seed", message, fix, file))
+            problems.append(Problem(door.seed, message, fix, file))
     scenario = parse_scenario(data, file=file, base_dir=path.parent, problems=problems, text=text)
     if seed_override is not None:
         scenario = dataclasses.replace(scenario, seed=seed_override)
     return scenario
+
+
+def _missing_file(path: Path) -> Problem:
+    """A scenario path that is no file: a folder (named so, with the scenarios in it), or
+    nothing there."""
+    if path.is_dir():
+        inside = sorted(p.name for p in path.glob("*.yaml"))[:5]
+        fix = f"give one of its files, e.g. {path / inside[0]}" if inside else "give a .yaml file"
+        return Problem("(file)", "is a folder, not a scenario file", fix, str(path))
+    return Problem("(file)", "scenario file not found", "check the path", str(path))
 
 
 def _integer_text(value: Any) -> Any:

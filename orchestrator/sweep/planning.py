@@ -14,6 +14,7 @@ from pathlib import Path
 import yaml
 
 from components.sdk.problems import Problem, ProblemsError
+from orchestrator.options import CLI, Door
 
 #: the most runs (grid points x trials) one sweep takes: 16 times the paper's 630-run grid; at a
 #: minute or more per run it is a week of a core, and checking an axis of that many values
@@ -29,19 +30,18 @@ class Axis:
     values: tuple
 
     @classmethod
-    def parse(cls, text: str, field: str = "--vary") -> Axis:
+    def parse(cls, text: str, door: Door = CLI) -> Axis:
         """``vision.gain=1,2,5`` (a list of YAML values, read as a scenario's: ``1e9`` is a
         float), ``vision.threshold=0:20:4`` (start:stop:step, stop included; integers if all
         three are) or, for values that contain commas, a ``;``-separated list:
         ``world.start.position=[0,0];[-1,0.5]``. Commas inside brackets never split, so
-        ``[0,0],[-1,0.5]`` works as well. ``field``: how the caller names the option in a
-        problem (the API: ``vary``)."""
+        ``[0,0],[-1,0.5]`` works as well. A problem names the option in ``door``'s words."""
         from orchestrator.scenario.load import yaml_value
 
         key, sep, spec = text.partition("=")
         if not sep or not key or not spec:
             raise ProblemsError(
-                [Problem(field, f"{text!r} is not KEY=V1,V2,... or KEY=START:STOP:STEP")]
+                [Problem(door.vary, f"{text!r} is not KEY=V1,V2,... or KEY=START:STOP:STEP")]
             )
         if ";" not in spec and spec.count(":") == 2 and "[" not in spec and "{" not in spec:
             parts = spec.split(":")
@@ -49,22 +49,34 @@ class Axis:
                 start, stop, step = (float(v) for v in parts)
             except ValueError:
                 raise ProblemsError(
-                    [Problem(f"{field} {key}", f"{spec!r} is not START:STOP:STEP numbers")]
+                    [Problem(door.vary_of.format(key), f"{spec!r} is not START:STOP:STEP numbers")]
                 ) from None
             if not all(math.isfinite(v) for v in (start, stop, step)):
                 raise ProblemsError(
-                    [Problem(f"{field} {key}", f"{spec!r} is not finite numbers", "e.g. 0:20:1")]
+                    [
+                        Problem(
+                            door.vary_of.format(key),
+                            f"{spec!r} is not finite numbers",
+                            "e.g. 0:20:1",
+                        )
+                    ]
                 )
             if step <= 0 or stop < start:
                 raise ProblemsError(
-                    [Problem(f"{field} {key}", "needs step > 0 and stop >= start", "e.g. 0:20:1")]
+                    [
+                        Problem(
+                            door.vary_of.format(key),
+                            "needs step > 0 and stop >= start",
+                            "e.g. 0:20:1",
+                        )
+                    ]
                 )
             count = int(math.floor((stop - start) / step + 1e-9)) + 1
             if count > MAX_SWEEP_RUNS:  # before building them: 10^9 values would fill memory
                 raise ProblemsError(
                     [
                         Problem(
-                            f"{field} {key}",
+                            door.vary_of.format(key),
                             f"{spec} is {count:,} values; a sweep takes at most "
                             f"{MAX_SWEEP_RUNS:,} runs",
                             "use a larger step or a shorter range",
@@ -83,12 +95,13 @@ class Axis:
                 raise ProblemsError(
                     [
                         Problem(
-                            f"{field} {key}", f"not a list of YAML values: {error}".splitlines()[0]
+                            door.vary_of.format(key),
+                            f"not a list of YAML values: {error}".splitlines()[0],
                         )
                     ]
                 ) from None
             if not values:
-                raise ProblemsError([Problem(f"{field} {key}", f"{spec!r} has no values")])
+                raise ProblemsError([Problem(door.vary_of.format(key), f"{spec!r} has no values")])
         return cls(key.strip(), values)
 
 
@@ -121,7 +134,7 @@ def point_name(point: dict) -> str:
     return text.replace("/", "-").replace(" ", "")
 
 
-def sweep_size_problem(axes: list[Axis], trials: int) -> Problem | None:
+def sweep_size_problem(axes: list[Axis], trials: int, door: Door = CLI) -> Problem | None:
     """The problem of a sweep of more than :data:`MAX_SWEEP_RUNS` runs (grid points x
     trials), worked out from the axes' lengths before any point is built; None if it fits."""
     points = math.prod(len(a.values) for a in axes)
@@ -130,7 +143,7 @@ def sweep_size_problem(axes: list[Axis], trials: int) -> Problem | None:
         return None
     shape = " x ".join(str(len(a.values)) for a in axes)
     return Problem(
-        "--vary/--trials",
+        f"{door.vary}/{door.trials}",
         f"{shape} grid points x {trials:,} trials is {runs:,} runs; a sweep takes at most "
         f"{MAX_SWEEP_RUNS:,}",
         "use fewer values or trials, or split it into sweeps",
@@ -166,6 +179,7 @@ def check_sweep(
     overrides: list[str] | None = None,
     seed: int | None = None,
     trials: int = 1,
+    door: Door = CLI,
 ) -> None:
     """Validate a sweep before anything runs; raise :class:`ProblemsError` (exit 2 in the
     CLI, one line per problem) where it is wrong.
@@ -177,53 +191,54 @@ def check_sweep(
     that some values have names them. Also: no key varied twice or also given with ``--set``,
     no two grid points that would write the same folder, at least one run and at most
     :data:`MAX_SWEEP_RUNS` (checked first). Combinations of values of different axes are not
-    checked together (a pair that is only wrong together is an ``error`` row)."""
+    checked together (a pair that is only wrong together is an ``error`` row). Problems name
+    the options in ``door``'s words (``--vary KEY``, the API's ``vary['KEY']``)."""
     from orchestrator.scenario import load_scenario
     from orchestrator.scenario.graph import check
 
     def problems_of(items: list[str]) -> list[Problem]:
         try:
-            check(load_scenario(scenario, items, seed))
+            check(load_scenario(scenario, items, seed, door))
         except ProblemsError as error:
             return error.problems
         return []
 
-    size = sweep_size_problem(axes, trials)
+    size = sweep_size_problem(axes, trials, door)
     if size is not None:  # before checking each value (8-9 ms each) or building a point
         raise ProblemsError([size])
     base = list(overrides or [])
     problems = problems_of(base)
     if problems:  # every run has them: report them as `hector validate` does
         raise ProblemsError(problems)
-    problems = _key_problems(axes, base)
+    problems = _key_problems(axes, base, door)
     first: dict[str, Axis] = {}  # a key varied twice: its first axis
     for axis in axes:
         first.setdefault(axis.key, axis)
     for axis in first.values():
-        problems += _value_problems(
-            axis, [problems_of(point_overrides({axis.key: v}, base)) for v in axis.values]
-        )
-    problems += _grid_problems(axes, trials)
+        found = [problems_of(point_overrides({axis.key: v}, base)) for v in axis.values]
+        problems += _value_problems(axis, found, door)
+    problems += _grid_problems(axes, trials, door)
     if problems:
         raise ProblemsError(problems)
 
 
-def _key_problems(axes: list[Axis], overrides: list[str]) -> list[Problem]:
+def _key_problems(axes: list[Axis], overrides: list[str], door: Door) -> list[Problem]:
     """A key varied twice, or varied and also given in ``overrides``."""
     problems, seen = [], set()
     set_keys = {item.partition("=")[0].strip() for item in overrides}
     for axis in axes:
+        field = door.vary_of.format(axis.key)
         if axis.key in seen:
-            fix = "give all its values in one --vary"
-            problems.append(Problem(f"--vary {axis.key}", "is given twice", fix))
+            fix = f"give all its values in one {door.vary}"
+            problems.append(Problem(field, "is given twice", fix))
         elif axis.key in set_keys:
-            message = "is also given with --set (the swept values would replace it)"
-            problems.append(Problem(f"--vary {axis.key}", message, "drop one of them"))
+            message = f"is also given with {door.set} (the swept values would replace it)"
+            problems.append(Problem(field, message, "drop one of them"))
         seen.add(axis.key)
     return problems
 
 
-def _value_problems(axis: Axis, found: list[list[Problem]]) -> list[Problem]:
+def _value_problems(axis: Axis, found: list[list[Problem]], door: Door) -> list[Problem]:
     """One line per distinct problem of ``axis``'s values (``found[i]``: those of value
     ``i``), naming the axis where every value has it (an unknown key), else those values."""
     values_of: dict[str, tuple[Problem, list]] = {}  # line -> (the problem, values with it)
@@ -236,13 +251,13 @@ def _value_problems(axis: Axis, found: list[list[Problem]]) -> list[Problem]:
         if len(values) < len(axis.values):
             label += "=" + ",".join(_yaml(v) for v in values)
         message = problem.message
-        if problem.field not in (axis.key, f"--set {axis.key}"):
+        if problem.field not in (axis.key, door.set_of.format(axis.key)):
             message = f"{problem.field}: {message}"
-        lines.append(Problem(f"--vary {label}", message, problem.fix, problem.file))
+        lines.append(Problem(door.vary_of.format(label), message, problem.fix, problem.file))
     return lines
 
 
-def _grid_problems(axes: list[Axis], trials: int) -> list[Problem]:
+def _grid_problems(axes: list[Axis], trials: int, door: Door) -> list[Problem]:
     """One value written two ways (``1,1.0``); grid points that would share a folder (a value
     given twice); a sweep without runs (its size is checked first, by :func:`check_sweep`)."""
     problems = []
@@ -252,7 +267,8 @@ def _grid_problems(axes: list[Axis], trials: int) -> list[Problem]:
             earlier = seen.setdefault(_value_key(value), value)
             if earlier is not value and _yaml(earlier) != _yaml(value):  # (same text: below)
                 message = f"{_yaml(earlier)} and {_yaml(value)} are the same value"
-                problems.append(Problem(f"--vary {axis.key}", message, "give each value once"))
+                field = door.vary_of.format(axis.key)
+                problems.append(Problem(field, message, "give each value once"))
     points = grid(axes)
     if len({a.key for a in axes}) == len(axes):  # (a key varied twice collapses the points)
         names: dict[str, int] = {}
@@ -264,10 +280,10 @@ def _grid_problems(axes: list[Axis], trials: int) -> list[Problem]:
                     f"{count} grid points would write the same folder {name}/ (a value "
                     "given twice, or values that differ only in '/' or spaces)"
                 )
-                problems.append(Problem("--vary", message, "give each value once"))
+                problems.append(Problem(door.vary, message, "give each value once"))
     if not points or trials < 1:
-        fix = "give values and --trials >= 1"
-        problems.append(Problem("--vary/--trials", "the sweep has no runs", fix))
+        fix = f"give values and {door.trials} >= 1"
+        problems.append(Problem(f"{door.vary}/{door.trials}", "the sweep has no runs", fix))
     return problems
 
 
@@ -284,3 +300,52 @@ def run_key(scenario: Path, overrides: list[str], seed: int, record_images: bool
 
 def _yaml(value) -> str:
     return json.dumps(value) if not isinstance(value, str) else value
+
+
+#: the file in a sweep's folder that holds the settings it was made with
+SETTINGS = "sweep.json"
+
+
+def sweep_settings(
+    scenario: Path,
+    axes: list[Axis],
+    overrides: list[str] | None,
+    trials: int,
+    seed: int,
+    record_images: bool,
+    bus: bool,
+) -> dict:
+    """What a sweep's folder holds the runs of (its ``sweep.json``): the scenario file, the
+    axes, the overrides, trials, seed and how the runs record and execute. A resumed sweep
+    must give the same (:func:`settings_problem`); the workers, timeout and cluster may differ."""
+    return {
+        "scenario": str(Path(scenario).resolve()),
+        "vary": {a.key: list(a.values) for a in axes},
+        "set": list(overrides or []),
+        "trials": trials,
+        "seed": seed,
+        "record_images": record_images,
+        "bus": bus,
+    }
+
+
+def settings_problem(stored: dict, settings: dict, door: Door = CLI) -> Problem | None:
+    """The first difference between a folder's stored settings and a resumed sweep's, as one
+    line in ``door``'s words; None where they agree."""
+    names = {"scenario": "the scenario", "vary": door.vary, "set": door.set, "trials":
+             door.trials, "seed": door.seed, "record_images": door.record_images, "bus": door.bus_runs}  # fmt: skip
+    for key, name in names.items():
+        before, now = stored.get(key), settings[key]
+        if json.dumps(before, sort_keys=True) != json.dumps(now, sort_keys=True):
+            return Problem(
+                door.out,
+                f"holds a sweep made with other settings: {name} was {_shown(before)} there, "
+                f"{_shown(now)} now",
+                f"give the same settings to resume it, or another {door.out}",
+            )
+    return None
+
+
+def _shown(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 80 else text[:77] + "..."

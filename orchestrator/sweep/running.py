@@ -15,6 +15,8 @@ from pathlib import Path
 
 from components.sdk.problems import ProblemsError
 from components.sdk.runner import PARENT_PID_ENV
+from orchestrator.options import CLI, Door
+from orchestrator.progress import sweep_bar
 from orchestrator.sweep.landing import (
     FAILED,
     MARKER,
@@ -26,12 +28,15 @@ from orchestrator.sweep.landing import (
     remove_dead_attempts,
 )
 from orchestrator.sweep.planning import (
+    SETTINGS,
     Axis,
     check_sweep,
     grid,
     point_name,
     point_overrides,
     run_key,
+    settings_problem,
+    sweep_settings,
     sweep_size_problem,
 )
 from orchestrator.sweep.results import FIELDS, ResultsFile, write_figures
@@ -53,6 +58,7 @@ def run_sweep(
     retry_failed: bool = False,
     timeout: float | None = None,
     check: bool = True,
+    door: Door = CLI,
 ) -> list[dict]:
     """Run the grid on Dask; return one row per run (axis values, trial, seed, key and the
     summary fields), in grid order.
@@ -70,16 +76,21 @@ def run_sweep(
     Before anything runs (no folder is written) the sweep is validated (:func:`check_sweep`,
     a :class:`ProblemsError`) unless ``check`` is False (the caller did it).
 
+    The settings go into ``<out>/sweep.json``; a folder that holds a sweep made with other
+    settings is refused (:func:`settings_problem`, a :class:`ProblemsError` in ``door``'s
+    words) before anything runs.
+
     On KeyboardInterrupt the queued tasks are cancelled, the finished rows stay in
     ``results.csv`` and the interrupt propagates.
     """
     scenario = Path(scenario).resolve()
     if check:
-        check_sweep(scenario, axes, overrides, seed, trials)
-    elif (size := sweep_size_problem(axes, trials)) is not None:  # never build a runaway grid
+        check_sweep(scenario, axes, overrides, seed, trials, door)
+    elif (size := sweep_size_problem(axes, trials, door)) is not None:  # no runaway grid
         raise ProblemsError([size])
     out_dir = Path(out_dir).resolve()
-    out_dir.mkdir(parents=True, exist_ok=True)
+    settings = sweep_settings(scenario, axes, overrides, trials, seed, record_images, bus)
+    _claim(out_dir, settings, door)
     jobs = _jobs(scenario, axes, out_dir, trials, seed, overrides, record_images, bus, timeout)
     rows, todo = _stored_rows(jobs, retry_failed)
     log(f"{len(jobs)} runs: {len(rows)} already complete, {len(todo)} to run")
@@ -94,6 +105,22 @@ def run_sweep(
         ordered = _close(gate, jobs, todo, rows, results, log)
     write_figures(out_dir, axes, ordered, scenario)
     return ordered
+
+
+def _claim(out_dir: Path, settings: dict, door: Door) -> None:
+    """Create ``out_dir`` with its ``sweep.json``, or check the one there: a folder of a
+    sweep made with other settings is a one-line problem."""
+    stored_path = out_dir / SETTINGS
+    if stored_path.is_file():
+        try:
+            stored = json.loads(stored_path.read_text())
+        except ValueError:
+            stored = None
+        problem = settings_problem(stored, settings, door) if isinstance(stored, dict) else None
+        if problem is not None:
+            raise ProblemsError([problem])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stored_path.write_text(json.dumps(settings, indent=1, default=str) + "\n")
 
 
 def _jobs(
@@ -190,7 +217,7 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress, g
                 pure=False,
             )
             futures[future] = index
-        bar = _progress_bar(len(jobs), len(jobs) - len(todo), progress)
+        bar = sweep_bar(len(jobs), len(jobs) - len(todo), quiet=not progress)
         try:
             _collect(futures, jobs, rows, results, bar, log, dask, address)
         except KeyboardInterrupt:
@@ -295,14 +322,6 @@ def _error_row(error: Exception, job: dict, dask: _Dask, address: str, log) -> d
                 "the runs not finished are recorded as error"
             )
     return row
-
-
-def _progress_bar(total: int, initial: int, progress: bool):
-    if not progress or not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="run", desc="sweep", dynamic_ncols=True)
 
 
 def gated_sweep_task(job: dict) -> dict:

@@ -155,10 +155,14 @@ def test_local_cluster_grid_resumes_by_run_key(write_scenario, tmp_path):
     ]
     assert changed == [rows[1]["run_dir"]]
 
+    with pytest.raises(ProblemsError) as refused:  # other settings: refused, nothing runs
+        run_sweep(path, GRID[:1], out, trials=1, workers=1, log=lines.append)
+    assert len(refused.value.problems) == 1
+    assert str(refused.value).startswith("--out: holds a sweep made with other settings: --vary")
     (path).write_text(COUNTING.replace("stop_time: 1.0", "stop_time: 2.0"))  # new content: new keys
     lines.clear()
-    run_sweep(path, GRID[:1], out, trials=1, workers=1, log=lines.append)
-    assert lines[0] == "2 runs: 0 already complete, 2 to run"
+    run_sweep(path, GRID, out, trials=1, workers=1, log=lines.append)
+    assert lines[0] == "4 runs: 0 already complete, 4 to run"
 
 
 def test_a_failing_run_is_a_row_and_the_others_finish(write_scenario, tmp_path):
