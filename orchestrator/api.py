@@ -422,6 +422,9 @@ def run(
                 _run_in_child(str(scenario), overrides, seed, options, folder)
             else:
                 _run_plan(plan, options, folder, progress)
+            if bar is not None:  # where the run ended (goal, collision, time limit)
+                bar.n = json.loads((folder / "summary.json").read_text())["simulated_time_s"]
+                bar.refresh()
         finally:
             if bar is not None:
                 bar.close()

@@ -7,6 +7,7 @@ never when the caller asks for quiet. Every bar is :mod:`tqdm`'s text bar on tha
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 from typing import IO, Any
@@ -47,6 +48,7 @@ def run_bar(stop_time_ns: int, quiet: bool = False, stream: IO[str] | None = Non
         total=stop_time_ns / 1e9,
         unit="sim s",
         file=stream,
+        **_size(stream),
         bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}]",
     )
 
@@ -65,4 +67,17 @@ def sweep_bar(total: int, initial: int, quiet: bool = False, stream: IO[str] | N
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, unit="run", desc="sweep", file=stream)
+    return tqdm(
+        total=total, initial=initial, unit="run", desc="sweep", file=stream, **_size(stream)
+    )
+
+
+def _size(stream: IO[str]) -> dict:
+    """Nothing (tqdm measures the terminal) where the terminal has a size, else 80 x 24: on a
+    terminal of unknown size (0 x 0, as a fresh pseudo-terminal or a notebook) tqdm would draw
+    no bar at all."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+    except (AttributeError, OSError, ValueError):
+        size = os.terminal_size((0, 0))
+    return {} if size.columns > 0 and size.lines > 0 else {"ncols": 80, "nrows": 24}

@@ -114,7 +114,8 @@ def test_signals_are_the_recorded_values_bit_for_bit(api_run):
         first.position.x, first.position.y, first.position.z,
         first.orientation.x, first.orientation.y, first.orientation.z, first.orientation.w,
     ]  # fmt: skip
-    assert "/vision/can" in api_run.topics() and "/renderer/image" in api_run.topics()
+    # no camera frames unless asked (record_images=True): every other signal is there
+    assert "/vision/can" in api_run.topics() and "/renderer/image" not in api_run.topics()
 
 
 def test_a_topic_not_recorded_is_a_problem_naming_those_that_are(api_run):
@@ -162,8 +163,9 @@ def test_out_none_leaves_nothing_behind(write_scenario, tmp_path, monkeypatch):
     gc.collect()
     assert list(temporary.iterdir()) == []
     # a run that fails to start (a bad seed) makes no folder at all
-    with pytest.raises(ProblemsError, match="--seed"):
-        hector.run(path, seed=-1)
+    with pytest.raises(ProblemsError, match=r"yaml: seed: must be an integer") as raised:
+        hector.run(path, seed=-1)  # the API's keyword, not the CLI's --seed
+    assert "--" not in str(raised.value)
     assert list(temporary.iterdir()) == []
     # a folder given is the caller's: closing keeps it
     with hector.run(path, out=tmp_path / "kept") as result:
@@ -197,7 +199,7 @@ def test_a_sweep_returns_its_results_table(write_scenario, tmp_path):
         assert result.run(2).summary["seed"] == 4
         folder = result.folder
     assert not folder.exists()
-    with pytest.raises(ProblemsError, match=r"--vary c\.speed"):
+    with pytest.raises(ProblemsError, match=r"vary\['c\.speed'\]: .*unknown parameter 'speed'"):
         hector.sweep(path, ["c.speed=1,2"], trials=1)
     with pytest.raises(ProblemsError, match="trials: must be >= 1"):
         hector.sweep(path, {"c.initial": [0.0]}, trials=0)
