@@ -233,7 +233,7 @@ class InputChannels:
     a stamp, and waits in the channel itself (the GIL released) for one that has not come.
     A Python callback per sample would wake a thread of its own for every sample and then the
     waiting one: the single-cylinder loop in batches runs about 1.1 x faster without (the
-    median of 12 alternating pairs on two cores; README, "Inputs read on the stepping
+    median of 12 alternating pairs on two cores; docs/performance.md, "Inputs read on the stepping
     thread").
 
     A watchdog thread, every :data:`WAKE_PERIOD_S`, empties the channels no take is using

@@ -16,7 +16,7 @@ def add_zenoh_config_argument(parser: argparse.ArgumentParser) -> None:
         "--zenoh-config",
         metavar="FILE",
         help="Zenoh config (JSON5) for this process and every component: TLS, user/password "
-        "authentication (README: Bus layout and isolation)",
+        "authentication (docs/architecture.md: Bus layout and isolation)",
     )
 
 

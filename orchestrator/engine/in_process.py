@@ -61,7 +61,7 @@ class InProcessOrchestrator(LockstepEngine):
     context stays on the thread that made it); the wave's outputs are stored in the wave's
     fixed order once all have returned, so the recording is the serial run's, byte for byte.
     Threads gain only where the models release the GIL for long stretches; on the 2-core VM
-    without a GPU they lose (README, "Where the closed loop's time goes": a wave's steps are
+    without a GPU they lose (docs/performance.md, "Where the closed loop's time goes": a wave's steps are
     short Python calls that convoy on the GIL), hence one thread by default."""
 
     execution = "in_process"

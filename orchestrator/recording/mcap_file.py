@@ -21,7 +21,7 @@ Writing (encoding a sample that came as an array, and zstd compression) happens 
 thread fed in call order, so the file is the same as if written inline while the lockstep loop
 does not wait for the compressor. The chunks are compressed at zstd level :data:`ZSTD_LEVEL`
 (``record.zstd_level`` in a scenario), not at zstd's default 3: the same messages, a file
-about 9 % larger, and a third of the compressor's time (README, "Where the closed loop's time
+about 9 % larger, and a third of the compressor's time (docs/performance.md, "Where the closed loop's time
 goes").
 """
 

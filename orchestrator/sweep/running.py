@@ -336,7 +336,7 @@ def sweep_task(job: dict) -> dict:
     """One Dask task: run one job (:func:`run_one`) in a fresh attempt folder, store its
     marker there, move the attempt into place as ``run_dir``; return its row.
 
-    Dask runs a task again when its worker dies (see the README, "Failures"); each attempt
+    Dask runs a task again when its worker dies (docs/architecture.md, "Failures."); each attempt
     writes its own folder (:class:`Attempt`), so two attempts never share one, and only a
     finished attempt becomes ``run_dir``; the folders of attempts whose worker died are
     removed then. The paths the run wrote into its summary and row name ``run_dir``, where

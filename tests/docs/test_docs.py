@@ -46,7 +46,7 @@ RUN_ELSEWHERE = {
     },
 }
 #: the CLI commands cheap enough to run here (a second or two each)
-CHEAP = re.compile(r"^(\.venv/bin/)?hector (validate|graph|schema)\b")
+CHEAP = re.compile(r"^(\.venv/bin/)?hector (validate|graph|schema|describe)\b")
 
 
 @dataclass(frozen=True)
@@ -189,7 +189,9 @@ def test_the_cheap_commands_run(block, tmp_path):
 
 
 def test_the_readme_api_snippet_runs_as_it_stands(tmp_path):
-    """From the checkout's root, as a newcomer pastes it (a 2 s run: seconds, under a minute)."""
+    """From the checkout's root, as a newcomer pastes it (a 2 s run and a sweep of two short
+    runs: seconds); the sweep's table is the one the README shows after it (its progress bar
+    goes to a terminal only: none here)."""
     done = subprocess.run(
         [sys.executable, "-c", API.text],
         cwd=ROOT,
@@ -199,9 +201,12 @@ def test_the_readme_api_snippet_runs_as_it_stands(tmp_path):
         env=shell_env(),
     )
     assert done.returncode == 0, done.stderr
-    first, second = done.stdout.strip().split("\n")
-    assert first.startswith("time_limit ") and first.endswith(" m")
-    assert "unknown parameter 'gian'" in second
+    assert done.stderr == ""
+    first, second, *table = done.stdout.strip().split("\n")
+    assert first.startswith("RunResult(time_limit at t = 2 s, path ") and "folder '" in first
+    assert "unknown parameter 'gian' (did you mean 'gain'?)" in second
+    shown = readme("text", "sweep: 100%").text.strip().split("\n")
+    assert table == shown[1:]
 
 
 def test_the_readme_own_block_runs_in_its_scenario(tmp_path):
