@@ -151,7 +151,7 @@ def grid_hint(obstacles: str) -> str:
     draw_flag = "" if obstacles == DEFAULT_READING else f" --obstacles {obstacles}"
     return (
         f"{COMMAND}{run_flag} grid\n--candidate {FIG3_CANDIDATE} --trials 3 "
-        f"--study {FIG3_READINGS[obstacles]['grid']}\n(1.6 h at 2 workers), then "
+        f"--study {FIG3_READINGS[obstacles]['grid']}\n(about 2.3 h at 2 workers), then "
         f"figure3{draw_flag} --from-runs"
     )
 
