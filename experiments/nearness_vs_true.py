@@ -37,12 +37,13 @@ fisheye intensity frames are left out), and then, **from the recording alone**:
    * the ratio CAN_EMD / CAN_1/d (|COMANV| of each, eq. 4; units (10-bit counts)^2 m): how the
      scale of the EMD's nearness depends on the texture.
 
-    .venv/bin/python experiments/nearness_vs_true.py                  # runs + analysis, ~1.5 min
+    .venv/bin/python experiments/nearness_vs_true.py --doc docs/nearness-vs-true.md  # ~1.5 min
     .venv/bin/python experiments/nearness_vs_true.py --analyse-only   # re-read the recordings
-    .venv/bin/python experiments/nearness_vs_true.py --frequencies 2 --stop-time 2 --no-doc
+    .venv/bin/python experiments/nearness_vs_true.py --frequencies 2 --stop-time 2
 
-The markdown table is printed as the last lines; ``--doc`` (default docs/nearness-vs-true.md)
-gets the same table and the command (an existing "## Interpretation" section is kept).
+The markdown table is printed as the last lines; ``--doc docs/nearness-vs-true.md`` (only
+when given) writes the same table and the command there (an existing "## Interpretation"
+section is kept).
 """
 
 from __future__ import annotations
@@ -444,8 +445,10 @@ def write_doc(path: Path, lines: list[str], command: str, results: list[dict], a
         "`scenarios/single_cylinder.yaml` (head-on approach, g = 1, n0 = 12, untextured floor), "
         f"the first {args.stop_time:g} s of simulated time, seed of the scenario.",
         "",
-        "Measured with (`experiments/nearness_vs_true.py`, its docstring has the details):",
+        "Measured with (`experiments/nearness_vs_true.py`, its docstring has the details; "
+        "`--doc` rewrites this page, about 1.5 min):",
         "",
+        "<!-- not run -->",
         "```bash",
         command,
         "```",
@@ -472,8 +475,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", type=Path, default=SCENARIO)
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "nearness_vs_true")
     parser.add_argument("--analyse-only", action="store_true", help="reuse the recordings")
-    parser.add_argument("--doc", type=Path, default=DOC)
-    parser.add_argument("--no-doc", action="store_true")
+    parser.add_argument(
+        "--doc", type=Path, help=f"rewrite this page with the table (e.g. {DOC.relative_to(ROOT)})"
+    )
+    parser.add_argument("--no-doc", action="store_true", help="(the default: no page written)")
     args = parser.parse_args(argv)
     frequencies = [float(f) for f in args.frequencies.split(",") if f.strip()]
     given = sys.argv[1:] if argv is None else argv
@@ -498,7 +503,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(results, indent=2))
     lines = table(results)
-    if not args.no_doc:
+    if args.doc is not None and not args.no_doc:  # a committed page only when asked
         write_doc(args.doc, lines, command, results, args)
     print()
     print("\n".join(lines))

@@ -18,6 +18,7 @@ from experiments.study.panels import (
     DEFAULT_RULE,
     FIG3_CANDIDATE,
     FIG3_READINGS,
+    FIG3_STUDIES,
     RULES,
     TRAJECTORIES,
     PanelData,
@@ -238,12 +239,25 @@ def cmd_figure3(args) -> None:
         run_fresh(args, obstacles)
     source = args.out if args.fresh or args.from_runs else None
     save_to = TRAJECTORIES if args.save_trajectories else None
-    data = figure3_data(source, save_to, obstacles=obstacles)
+    data = figure3_data(source, save_to, obstacles=obstacles, studies=study_names(args.study))
     titles = draw_figure3(args.figure, data, obstacles, args.rule)
     print(f"wrote {args.figure}")
     print(titles["suptitle"].splitlines()[0])
     for letter in "ABCDEF":
         print(titles[letter])
+
+
+def study_names(items: list[str] | None) -> dict[str, str]:
+    """``--study KIND=NAME`` items as {kind: name}; a kind that is none of the panels' or an
+    item without ``=`` ends the command with one line."""
+    names = {}
+    for item in items or []:
+        kind, sep, name = item.partition("=")
+        if not sep or kind not in FIG3_STUDIES or not name:
+            kinds = ", ".join(FIG3_STUDIES)
+            raise SystemExit(f"error: --study {item!r}: give KIND=NAME, KIND one of {kinds}")
+        names[kind] = name
+    return names
 
 
 def add_figure3(sub) -> None:
@@ -277,6 +291,14 @@ def add_figure3(sub) -> None:
         "--from-runs",
         action="store_true",
         help="draw from the studies' run folders under the main --out instead of the csvs",
+    )
+    p.add_argument(
+        "--study",
+        action="append",
+        metavar="KIND=NAME",
+        help="with --from-runs: the study under the main --out that a panel draws, by kind ("
+        + ", ".join(FIG3_STUDIES)
+        + "; repeatable), e.g. claims=my_claims; default: the reading's own study names",
     )
     p.add_argument(
         "--save-trajectories",

@@ -10,6 +10,7 @@ row has them.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import NamedTuple
 
@@ -100,14 +101,34 @@ def write_trajectories(path: Path, runs: dict[tuple[str, int], np.ndarray]) -> N
                 stream.write(f"{point},{seed},{t:.2f},{x:.4f},{y:.4f}\n")
 
 
+#: how far a re-run's path length and clearance may lie from the committed row's, relative:
+#: on another CPU (same pinned versions) the last one or two of 16 digits differ (about 1e-15;
+#: a run that went another way differs by 1e-6 or more); on the same CPU they are equal
+ACROSS_CPUS_RTOL = 1e-12
+
+
 def _same_run(a: dict, b: dict) -> bool:
-    """Two rows of one run agree on what the study measured (outcome, path, time)."""
-    if a["outcome"] != b["outcome"]:
+    """Two rows of one run agree by the rule that holds across CPUs (docs/reproduction.md,
+    "Exact where"): the same outcome and simulated time, exactly; path length and camera
+    clearance within :data:`ACROSS_CPUS_RTOL` (on one CPU they are bit for bit)."""
+    if a["outcome"] != b["outcome"] or _number(a, "simulated_time_s") != _number(
+        b, "simulated_time_s"
+    ):
         return False
-    return all(
-        float(a[key] or "nan") == float(b[key] or "nan")
-        for key in ("path_length_m", "simulated_time_s")
-    )
+    for key in ("path_length_m", "min_camera_clearance_m"):
+        x, y = _number(a, key), _number(b, key)
+        if math.isnan(x) != math.isnan(y):
+            return False
+        if not math.isnan(x) and not math.isclose(x, y, rel_tol=ACROSS_CPUS_RTOL, abs_tol=0.0):
+            return False
+    return True
+
+
+def _number(row: dict, key: str) -> float:
+    try:
+        return float(row.get(key) or "nan")
+    except ValueError:
+        return float("nan")
 
 
 def figure3_data(
@@ -115,35 +136,50 @@ def figure3_data(
     save_to: Path | None = None,
     committed_dir: Path | None = None,
     obstacles: str = "physical",
+    studies: dict[str, str] | None = None,
 ) -> dict[str, PanelData | list[dict]]:
     """Each panel's rows and paths for one reading (:data:`FIG3_READINGS`): from the committed
     csvs and trajectories (``source`` None; ``committed_dir``, default :data:`DOCS`), or from
-    the studies' run folders under ``source`` (a fresh study). ``save_to``: a folder
+    the studies' run folders under ``source`` (a fresh study), named by ``studies`` (kind ->
+    study name; default the reading's own names); a panel whose study is not under ``source``
+    is drawn from the committed csv, and a line says so. ``save_to``: a folder
     (:data:`TRAJECTORIES`) for the fresh paths of the runs that agree with the committed rows
-    (outcome, path length and time to the last digit), so that the figure draws from the
-    repository next time. A study with no csv gives a panel without rows."""
+    (by :func:`_same_run`'s rule), so that the figure draws from the repository next time. A
+    study with no csv gives a panel without rows."""
     committed_dir = DOCS if committed_dir is None else committed_dir
     data: dict[str, PanelData | list[dict]] = {}
     for kind, name in FIG3_READINGS[obstacles].items():
         committed = [
             r for r in read_rows(committed_dir / f"{name}.csv") if r["candidate"] == FIG3_CANDIDATE
         ]
-        fresh_csv = source / name / "results.csv" if source is not None else None
+        fresh = (studies or {}).get(kind, name)
+        fresh_csv = source / fresh / "results.csv" if source is not None else None
         rows = committed
         paths: dict[tuple[str, int], np.ndarray] = {}
         if fresh_csv is not None and fresh_csv.is_file():
-            rows, paths = _fresh_panel(source, name, kind == "grid", committed, save_to)
-        elif (committed_dir / "trajectories" / f"{name}.csv").is_file():
-            paths = read_trajectories(committed_dir / "trajectories" / f"{name}.csv")
+            rows, paths = _fresh_panel(source, fresh, kind == "grid", committed, save_to, name)
+        else:
+            if fresh_csv is not None:
+                print(
+                    f"{kind}: no study {fresh} under {source}: drawn from the committed {name}.csv"
+                )
+            if (committed_dir / "trajectories" / f"{name}.csv").is_file():
+                paths = read_trajectories(committed_dir / "trajectories" / f"{name}.csv")
         data[kind] = rows if kind == "grid" else PanelData(rows, paths)
     return data
 
 
 def _fresh_panel(
-    source: Path, name: str, grid: bool, committed: list[dict], save_to: Path | None
+    source: Path,
+    name: str,
+    grid: bool,
+    committed: list[dict],
+    save_to: Path | None,
+    committed_name: str,
 ) -> tuple[list[dict], dict[tuple[str, int], np.ndarray]]:
-    """A fresh study's rows and paths (none for the grid), and, into ``save_to``, the
-    downsampled paths of the runs that are the committed rows' runs."""
+    """A fresh study ``name``'s rows and paths (none for the grid), and, into ``save_to``
+    under the committed study's name, the downsampled paths of the runs that are the committed
+    rows' runs."""
     study = Study(source, name)
     rows = [r for r in read_rows(study.results) if r["candidate"] == FIG3_CANDIDATE]
     paths: dict[tuple[str, int], np.ndarray] = {}
@@ -159,10 +195,13 @@ def _fresh_panel(
         if match and _same_run(match[0], row):
             keep[key] = downsample(trajectory.t_s, trajectory.xy)
         else:
-            print(f"{name} {key}: not the committed run (its row differs): not saved")
+            print(
+                f"{name} {key}: not the committed run (its outcome or time differs, or its path "
+                f"or clearance by more than {ACROSS_CPUS_RTOL:g}): not saved"
+            )
     if save_to is not None and keep:
-        write_trajectories(save_to / f"{name}.csv", keep)
-        print(f"wrote {save_to / f'{name}.csv'} ({len(keep)} runs)")
+        write_trajectories(save_to / f"{committed_name}.csv", keep)
+        print(f"wrote {save_to / f'{committed_name}.csv'} ({len(keep)} runs)")
     return rows, paths
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import json
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -137,7 +138,39 @@ class Study:
         last = len(parts) - 1 - parts[::-1].index(self.folder.name)
         return parts[last + 1 :]
 
+    @property
+    def settings_file(self) -> Path:
+        """``overrides.json``: each run's overrides (by its key), as it was made."""
+        return self.folder / "overrides.json"
+
+    def _made_with(self) -> dict[str, list[str]]:
+        try:
+            made = json.loads(self.settings_file.read_text())
+        except (OSError, ValueError):
+            return {}
+        return made if isinstance(made, dict) else {}
+
+    def check_resume(self, jobs: list[dict]) -> None:
+        """End with one line if a run already done was made with other overrides than its job
+        now gives (a study resumed without its original ``--set`` or ``--obstacles``): the
+        items only there and only here. Runs of a study from before ``overrides.json`` are
+        taken as they are."""
+        made = self._made_with()
+        for job in jobs:
+            key = "/".join(self.run_key(job["run_dir"]))
+            if key in made and self.run_key(job["run_dir"]) in self.done:
+                before, now = made[key], list(job["overrides"]) + self.extra_overrides
+                if before != now:
+                    there = [o for o in before if o not in now] or "nothing more"
+                    here = [o for o in now if o not in before] or "nothing more"
+                    raise SystemExit(
+                        f"error: {self.folder}: its runs were made with other settings: "
+                        f"{there} there, {here} now (give the same --set and --obstacles to "
+                        "resume it, or another --study)"
+                    )
+
     def run(self, jobs: list[dict], workers: int) -> None:
+        self.check_resume(jobs)
         todo = [j for j in jobs if self.run_key(j["run_dir"]) not in self.done]
         print(f"{self.folder.name}: {len(jobs)} runs, {len(jobs) - len(todo)} already done")
         with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -158,6 +191,9 @@ class Study:
         row = {**{k: job.get(k, "") for k in COLUMNS}, **row}
         row["scenario"] = Path(job["scenario"]).stem
         with self.lock:
+            made = self._made_with()
+            made["/".join(self.run_key(job["run_dir"]))] = overrides
+            self.settings_file.write_text(json.dumps(made, indent=1) + "\n")
             new = not self.results.is_file()
             with open(self.results, "a", newline="") as stream:
                 writer = csv.DictWriter(stream, fieldnames=self.keys, extrasaction="ignore")

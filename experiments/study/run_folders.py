@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 import hector
-from experiments.study.plumbing import ROOT, Study, read_rows
+from experiments.study.plumbing import Study, read_rows
 
 
 def collision_anatomy(run_dir: Path) -> dict:
@@ -93,23 +93,39 @@ def cmd_anatomy(args) -> None:
 
 def cmd_trajectories(args) -> None:
     """One figure per (candidate, point) of a study: its trials' body paths (as Fig. 3B-F),
-    ``<figures>/<point>_<candidate>.png``."""
+    ``<figures>/<point>_<candidate>.png`` (default: the study's folder's ``figures/``, so the
+    committed ones in docs/reproduction/ change only when ``--figures`` names that folder). A
+    study without results, or whose run folders are not here, is one line."""
     import shutil
     import tempfile
 
     from orchestrator.sweep import plot_point_trajectories
 
+    folder = args.out / args.study
+    if not (folder / "results.csv").is_file():
+        raise SystemExit(f"error: no study {args.study} under {args.out} (no results.csv there)")
     study = Study(args.out, args.study)
     groups: dict[tuple[str, str], list[dict]] = {}
+    missing = 0
     for row in read_rows(study.results):
         row = {**row, "run_dir": str(study.folder.joinpath(*study.run_key(row["run_dir"])))}
+        if not all(
+            (Path(row["run_dir"]) / f).is_file() for f in ("trajectory.csv", "recording.mcap")
+        ):
+            missing += 1
+            continue
         groups.setdefault((row["candidate"], row["point"]), []).append(row)
-    args.figures.mkdir(parents=True, exist_ok=True)
+    if missing:
+        print(f"left out {missing} runs whose run folder is not under {study.folder}")
+    if not groups:
+        raise SystemExit(f"error: none of {args.study}'s run folders is under {study.folder}")
+    figures = args.figures if args.figures is not None else study.folder / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
     for (candidate, point), rows in sorted(groups.items()):
         rows.sort(key=lambda r: int(r["seed"]))
         with tempfile.TemporaryDirectory() as tmp:
             plot_point_trajectories(Path(tmp), rows, {"candidate": candidate, "point": point})
-            target = args.figures / f"{point}_{candidate}.png"
+            target = figures / f"{point}_{candidate}.png"
             shutil.copyfile(Path(tmp) / "trajectories.png", target)
         print(f"wrote {target} ({len(rows)} runs)")
 
@@ -117,7 +133,12 @@ def cmd_trajectories(args) -> None:
 def add_trajectories(sub) -> None:
     p = sub.add_parser("trajectories")
     p.add_argument("--study", required=True)
-    p.add_argument("--figures", type=Path, default=ROOT / "docs" / "reproduction")
+    p.add_argument(
+        "--figures",
+        type=Path,
+        help="the folder of the figures (default: the study's figures/; the committed ones: "
+        "docs/reproduction)",
+    )
     p.set_defaults(func=cmd_trajectories)
 
 
