@@ -208,6 +208,8 @@ def _run_on_dask(jobs, todo, rows, results, scheduler, workers, log, progress, g
     try:
         client = dask.connect()
         address = getattr(client.scheduler, "address", "")
+        if dask.host is not None:  # named once: the local cluster's dashboard, on loopback
+            log(f"Dask dashboard: {dask.host.dashboard}")
         futures = {}
         for index in todo:
             future = client.submit(

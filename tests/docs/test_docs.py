@@ -117,7 +117,13 @@ OWN_BLOCK = readme("python", "class Doubler")
 OWN_SCENARIO = readme("yaml", "my_blocks:Doubler")
 OWN_RUN = readme("bash", "my_study.yaml")
 (FIGURE3,) = [b for b in SNIPPETS if b.doc == "docs/reproduction.md" and "figure3 --out" in b.text]
-RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3} | {b for b in SNIPPETS if is_cheap_cli(b)}
+(READINGS,) = [b for b in SNIPPETS if b.doc == "docs/reproduction.md" and "$P readings" in b.text]
+(PARTS,) = [
+    b for b in SNIPPETS if b.doc == "docs/architecture.md" and "--out runs/sc_one" in b.text
+]
+RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3, READINGS, PARTS} | {
+    b for b in SNIPPETS if is_cheap_cli(b)
+}
 
 
 def elsewhere(block: Block) -> tuple[str, str] | None:
@@ -152,7 +158,11 @@ def test_the_list_of_blocks_is_what_the_documents_hold():
     for block in SNIPPETS:
         by_doc.setdefault(block.doc, []).append(block)
     assert len(by_doc["README.md"]) >= 5 and all(b.marked for b in by_doc["README.md"][:1])
-    assert {b.doc for b in RUN_HERE} == {"README.md", "docs/reproduction.md"}
+    assert {b.doc for b in RUN_HERE} == {
+        "README.md",
+        "docs/reproduction.md",
+        "docs/architecture.md",
+    }
     assert any(is_cheap_cli(b) for b in by_doc["README.md"])
 
 
@@ -265,6 +275,48 @@ def test_the_documented_figure3_command_draws_fig3_from_the_committed_data(tmp_p
         assert "B  g 10, n0 0: 10/10 reach the goal (paper: 10/10)" in printed
         assert "C  g 10, n0 20: 10/10 collide (paper: 10/10)" in printed
         assert "D  g 1, n0 12: 10/10 reach the goal (paper: 10/10)" in printed
+
+
+def _bash(text: str, cwd: Path, timeout: int = 300) -> subprocess.CompletedProcess:
+    if not (ROOT / ".venv" / "bin" / "hector").exists():  # a venv elsewhere: the same tools
+        text = text.replace(".venv/bin/hector", f"{sys.executable} -m orchestrator.cli")
+        text = text.replace(".venv/bin/python", sys.executable)
+    return subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", text],
+        cwd=cwd, capture_output=True, text=True, timeout=timeout, env=shell_env(),
+    )  # fmt: skip
+
+
+def test_the_readings_commands_print_the_documents_numbers(tmp_path):
+    """docs/reproduction.md's pairing of the two readings, from the committed csvs (seconds):
+    the 100 worlds' row and the overlap sentence the document quotes."""
+    done = _bash(READINGS.text, in_checkout_copy(tmp_path))
+    assert done.returncode == 0, done.stderr
+    assert "| contact or camera touching | 100 | 91 | 64 | 64 | 27 | 0 | 9 |" in done.stdout
+    doc = (ROOT / "docs" / "reproduction.md").read_text()
+    assert "| 100 worlds | contact or camera touching | 91 | 64 | 64 / 27 / 0 / 9 |" in doc
+    sentence = done.stdout.strip().splitlines()[-1]
+    assert sentence.startswith("27 of 91 goal runs had a link inside an obstacle")
+    assert " ".join(sentence.split()) in " ".join(doc.split())
+
+
+def test_the_architecture_commands_run_in_order(tmp_path):
+    """docs/architecture.md's "Using the parts", each run 1 s of simulated time (``--set
+    stop_time=1`` added): the five runs in their own folders, the FMU, the replay identical.
+    Its docs/ is a folder of the copy's own (the schema lands there, not in the repository)."""
+    folder = in_checkout_copy(tmp_path)
+    (folder / "docs").unlink()
+    (folder / "docs").mkdir()
+    text = re.sub(r"^(\.venv/bin/hector run .*?)(\s+#.*)?$", r"\1 --set stop_time=1 --quiet",
+                  PARTS.text, flags=re.M)  # fmt: skip
+    done = _bash(text, folder)
+    assert done.returncode == 0, done.stderr
+    for run in ("sc", "walk", "sc_one", "sc_serial", "sc_ticks"):
+        assert (folder / "runs" / run / "summary.json").is_file(), run
+    assert (folder / "docs" / "scenario.schema.json").is_file() and (
+        folder / "walknet.fmu"
+    ).is_file()
+    assert "identical: 20 steps of vision replayed" in done.stdout
 
 
 def test_docs_cli_md_is_the_parsers_help():

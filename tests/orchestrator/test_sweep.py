@@ -148,7 +148,8 @@ def test_local_cluster_grid_resumes_by_run_key(write_scenario, tmp_path):
     lines.clear()
     third = run_sweep(path, GRID, out, trials=1, workers=2, log=lines.append)
     assert lines[0] == "4 runs: 3 already complete, 1 to run"
-    assert len(lines) == 2 and "c.noise=0.5 trial 0" in lines[1]
+    assert len(lines) == 3 and lines[1].startswith("Dask dashboard: http://127.0.0.1:")
+    assert "c.noise=0.5 trial 0" in lines[2]
     assert [r["outcome"] for r in third] == ["stop_condition"] * 4
     changed = [
         d for d, t in markers.items() if (Path(d) / "sweep_run.json").stat().st_mtime_ns != t
