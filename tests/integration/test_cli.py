@@ -32,7 +32,7 @@ def test_help_everywhere(hector):
 
 def test_help_lists_every_command_in_order(hector):
     done = hector("--help")
-    commands = "validate,schema,graph,run,sweep,replay,component,recover,export-rosbag,"
+    commands = "validate,schema,describe,graph,run,sweep,replay,component,recover,export-rosbag,"
     assert "{" + commands + "export-fmu,check-component}" in done.stdout.replace("\n", "")
 
 
