@@ -6,6 +6,12 @@
         print(result.outcome, result.path_length_m)
         t, can = result.signals("vision.can")
 
+    table = hector.sweep("scenarios/walk.yaml", {"stop_time": [1, 2]}, trials=2, workers=2)
+    frame = table.to_pandas()  # one row per run; hector.load_sweep(folder) reads one back
+
+A sweep needs no ``if __name__ == "__main__":`` guard: its workers never import the caller's
+script (a plain script, stdin, ``python -c`` and a notebook all work).
+
 A block of one's own is written against the same contract the built-in blocks use::
 
     from hector import Causality, Component, ComponentDescription, Variable

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from components.sdk.problems import Problem, ProblemsError, writable_folder
+from components.sdk.problems import Problem, ProblemsError, did_you_mean, writable_folder
 from orchestrator.engine.faults import ComponentFault
 from orchestrator.options import API, RunOptions, run_options
 from orchestrator.progress import RunProgress, run_bar
@@ -306,7 +306,8 @@ class RunResult:
                     [
                         Problem(
                             "topic",
-                            f"{topic!r} is not recorded in {self.recording}",
+                            f"{topic!r} is not recorded in {self.recording}"
+                            + did_you_mean(name, recorded),
                             "one of " + ", ".join(recorded),
                         )
                     ]

@@ -1,8 +1,9 @@
 """Parameter sweeps: a grid of ``--set`` overrides x trials, one Dask task per run.
 
 Every grid point x trial is one task on a ``dask.distributed`` cluster (by default a
-``LocalCluster`` of worker processes on this machine, one thread each; or an existing
-scheduler's cluster). A task is one ordinary ``hector run`` in its own process
+``LocalCluster`` of worker processes on this machine, one thread each, hosted in a child
+process so that the workers never import the caller's ``__main__``:
+:mod:`~orchestrator.sweep.cluster`; or an existing scheduler's cluster). A task is one ordinary ``hector run`` in its own process
 (:func:`run_one`: ``--in-process`` unless the sweep asks for the bus; on the bus each run has
 its own run id and loopback port, so runs never see each other) writing
 ``<out>/<point>/trial<k>/``; trial ``k`` uses seed ``seed + k`` for every grid point, so points
@@ -15,7 +16,8 @@ returns its row to the client, which writes ``<out>/results.csv`` as rows arrive
 cut short keeps what finished) and, at the end, ``<out>/heatmap.png`` for a two-parameter grid
 (the layout of Meyer et al. 2016, Fig. 3A) and ``<out>/<point>/trajectories.png`` per point.
 
-Resuming: every run has a key, the sha256 of the scenario file's content, the overrides, the
+Resuming: the sweep's settings are in ``<out>/sweep.json``, and a sweep with other settings
+is refused there (:func:`~orchestrator.sweep.planning.settings_problem`); every run has a key, the sha256 of the scenario file's content, the overrides, the
 seed and the recording setting; a finished task writes ``sweep_run.json`` (key and row) into
 its folder, and a rerun of the same sweep skips the runs whose folder holds their key.
 Recordings of sweep runs leave out image outputs unless asked (``record_images``).
@@ -26,7 +28,8 @@ died included, writes its own folder and only a finished one is moved into place
 (:class:`Attempt`).
 
 The package by role, each module importing the others directly (never this ``__init__``):
-:mod:`~orchestrator.sweep.planning` (axes, grid, run keys, the checks before anything runs),
+:mod:`~orchestrator.sweep.planning` (axes, grid, run keys, settings, the checks before anything
+runs), :mod:`~orchestrator.sweep.cluster` (the local cluster's host process),
 :mod:`~orchestrator.sweep.landing` (attempt folders, markers, the gate on ``--out``),
 :mod:`~orchestrator.sweep.results` (results.csv, the heatmap and trajectory figures) and
 :mod:`~orchestrator.sweep.running` (the Dask client and the tasks its workers run). This

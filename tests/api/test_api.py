@@ -121,6 +121,8 @@ def test_signals_are_the_recorded_values_bit_for_bit(api_run):
 def test_a_topic_not_recorded_is_a_problem_naming_those_that_are(api_run):
     with pytest.raises(ProblemsError, match=r"topic: 'vision\.cann' is not recorded .*/vision/can"):
         api_run.signals("vision.cann")
+    with pytest.raises(ProblemsError, match=r"recording.mcap \(did you mean '/vision/can'\?\)"):
+        api_run.signals("vision.cann")
 
 
 def test_a_bad_override_is_the_clis_one_line_problem(tmp_path):

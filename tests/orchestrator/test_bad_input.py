@@ -201,7 +201,7 @@ BAD_DURATIONS = [
     ("-1", "must be >"),
     ("1.0e-12", "below 1 ns (it would round to 0)"),  # an error, not 0
     ("1.5e-9", "is not a whole number of nanoseconds"),
-    ("1e300", "write 1.0e+300"),
+    ("1e300", "does not fit in int64 nanoseconds"),  # a float, as YAML 1.2 reads it
     ("true", "must be a number of seconds"),
     ("[1]", "must be a number of seconds"),
 ]
@@ -370,22 +370,21 @@ def test_values_json_cannot_carry_are_rejected_and_dates_read_as_text(write_scen
 
 
 # --------------------------------------------------------------------------- messages
-def test_a_float_without_a_dot_is_explained_and_fields_are_named_as_written(hector, tmp_path):
+def test_a_float_without_a_dot_is_a_float_and_fields_are_named_as_written(hector, tmp_path):
+    """``1e300``, ``1E-3``, ``2e3`` are floats, as YAML 1.2 reads them (YAML 1.1 would read
+    strings): the problems are those of the values, not of their spelling."""
     path = tmp_path / "messages.yaml"
     path.write_text(
         "stop_time: 1e300\nbase_step: 1E-3\nseed: 1e3\n"
         "stop_when:\n  - {signal: a.count, op: '>', value: 2e3}\n" + COUNTER
     )
     expected = [
-        (
-            "stop_time",
-            "got '1e300' (fix: a float needs a dot and a signed exponent in YAML: write 1.0e+300)",
-        ),
-        ("base_step", "write 1.0e-3"),
-        ("seed", "write it as a whole number: 1000"),
-        ("stop_when[0].value", "write 2.0e+3"),
+        ("stop_time", "does not fit in int64 nanoseconds"),
+        ("seed", "write it without a dot: 1000"),
     ]
     assert_problems(hector("validate", path), expected, file=path)
+    path.write_text("stop_time: 1e0\nbase_step: 1E-3\n" + COUNTER)
+    assert hector("validate", path).returncode == 0
     world = tmp_path / "world.yaml"
     world.write_text("world: 5\n" + COUNTER)
     assert_problems(
@@ -393,19 +392,13 @@ def test_a_float_without_a_dot_is_explained_and_fields_are_named_as_written(hect
     )
 
 
-def test_world_numbers_get_the_same_hint(write_scenario):
+def test_world_numbers_read_as_yaml_1_2_floats(write_scenario):
     path = write_scenario(
         "world:\n  cylinders: [{center: [1e1, 0], radius: 2e-1}]\n  goal: {position: [.nan, 0]}\n"
         + COUNTER
     )
     found = {p.field: p for p in problems(path)}
-    assert set(found) == {
-        "world.cylinders[0].center",
-        "world.cylinders[0].radius",
-        "world.goal.position",
-    }
-    assert "write 1.0e+1" in found["world.cylinders[0].center"].fix
-    assert "write 2.0e-1" in found["world.cylinders[0].radius"].fix
+    assert set(found) == {"world.goal.position"}  # 1e1 and 2e-1 are numbers
     assert "finite numbers" in found["world.goal.position"].message
 
 

@@ -216,8 +216,10 @@ def test_the_check_loads_each_class_once_and_reports_what_setup_would_reject(
     with pytest.raises(ProblemsError) as caught:
         check(load_scenario(write_scenario(GOOD)))
     assert [p.line().split(": ", 1)[1] for p in caught.value.problems] == [
-        "components.g.parameters: gain is too large (fix: see the component README)",
-        "components.g.parameters: gain is odd (fix: see the component README)",
+        "components.g.parameters: gain is too large (fix: its parameters, units and ranges: "
+        "hector describe gain)",
+        "components.g.parameters: gain is odd (fix: its parameters, units and ranges: hector "
+        "describe gain)",
     ]
 
     def failing(cls, parameters):
