@@ -121,7 +121,8 @@ OWN_RUN = readme("bash", "my_study.yaml")
 (PARTS,) = [
     b for b in SNIPPETS if b.doc == "docs/architecture.md" and "--out runs/sc_one" in b.text
 ]
-RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3, READINGS, PARTS} | {
+RUNS = readme("bash", "--out runs/first_sweep")
+RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3, READINGS, PARTS, RUNS} | {
     b for b in SNIPPETS if is_cheap_cli(b)
 }
 
@@ -300,6 +301,35 @@ def test_the_readings_commands_print_the_documents_numbers(tmp_path):
     assert " ".join(sentence.split()) in " ".join(doc.split())
 
 
+def _shortened(text: str) -> str:
+    """A block's commands with ``--set stop_time=1`` added to each ``hector run`` and ``hector
+    sweep`` (1 s of simulated time per run), continuation lines joined, comments dropped."""
+    joined = text.replace("\\\n", " ")
+    return re.sub(r"^(\S*hector (?:run|sweep) .*?)(\s+#.*)?$", r"\1 --set stop_time=1",
+                  joined, flags=re.M)  # fmt: skip
+
+
+def test_the_readme_runs_work_in_order(tmp_path):
+    """The README's runs, sweep, replay, exports, check and recovery, in its order (1 s runs):
+    each writes what its comment says; ``my_blocks.py`` is the README's own block."""
+    folder = in_checkout_copy(tmp_path)
+    (folder / "my_blocks.py").write_text(OWN_BLOCK.text)
+    done = _bash(_shortened(RUNS.text), folder)
+    assert done.returncode == 0, done.stderr
+    assert (folder / "runs" / "sc" / "recording.mcap").is_file()
+    assert len(_csv_rows(folder / "runs" / "first_sweep" / "results.csv")) == 4
+    assert "identical:" in done.stdout and (folder / "runs" / "sc" / "bag").is_dir()
+    assert (folder / "walknet.fmu").is_file()
+    assert "is complete: nothing to recover" in done.stdout
+
+
+def _csv_rows(path: Path) -> list[dict]:
+    import csv
+
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
 def test_the_architecture_commands_run_in_order(tmp_path):
     """docs/architecture.md's "Using the parts", each run 1 s of simulated time (``--set
     stop_time=1`` added): the five runs in their own folders, the FMU, the replay identical.
@@ -307,9 +337,7 @@ def test_the_architecture_commands_run_in_order(tmp_path):
     folder = in_checkout_copy(tmp_path)
     (folder / "docs").unlink()
     (folder / "docs").mkdir()
-    text = re.sub(r"^(\.venv/bin/hector run .*?)(\s+#.*)?$", r"\1 --set stop_time=1 --quiet",
-                  PARTS.text, flags=re.M)  # fmt: skip
-    done = _bash(text, folder)
+    done = _bash(_shortened(PARTS.text), folder)
     assert done.returncode == 0, done.stderr
     for run in ("sc", "walk", "sc_one", "sc_serial", "sc_ticks"):
         assert (folder / "runs" / run / "summary.json").is_file(), run
