@@ -82,8 +82,9 @@ def _yaml_text(value: Any) -> str:
 
 
 def load_scenario(path: str | Path, *, set: Overrides = None, seed: int | None = None) -> Scenario:
-    """Read and validate a scenario file with its overrides, wiring included (what ``hector
-    validate`` checks); every problem at once as a :class:`ProblemsError`."""
+    """Read and validate the scenario file at ``path`` with the overrides ``set`` and the
+    ``seed`` (as :func:`run` takes them), wiring included (what ``hector validate`` checks);
+    every problem at once as a :class:`ProblemsError`."""
     from orchestrator.scenario import load_scenario as parse
     from orchestrator.scenario.graph import check
 
@@ -93,9 +94,10 @@ def load_scenario(path: str | Path, *, set: Overrides = None, seed: int | None =
 
 
 def validate(path: str | Path, *, set: Overrides = None, seed: int | None = None) -> list[Problem]:
-    """The problems ``hector validate`` would print, as data (``[]``: the scenario is fine).
-    Each :class:`~components.sdk.problems.Problem` has ``file``, ``field``, ``message``, ``fix``
-    and ``line()``, the CLI's text."""
+    """The problems ``hector validate`` would print, as data (``[]``: the scenario is fine), for
+    the scenario file at ``path`` with the overrides ``set`` and the ``seed`` (as :func:`run`
+    takes them). Each :class:`~components.sdk.problems.Problem` has ``file``, ``field``,
+    ``message``, ``fix`` and ``line()``, its one line in the API's words."""
     try:
         load_scenario(path, set=set, seed=seed)
     except ProblemsError as error:

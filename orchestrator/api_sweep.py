@@ -206,8 +206,9 @@ def sweep(
     """A grid of overrides x trials, as ``hector sweep``; return its :class:`SweepResult`.
 
     ``vary``: ``{"vision.gain": [1, 5, 10], "vision.threshold": "0:20:4"}`` (values, or the
-    CLI's ``--vary`` text) or ``["vision.gain=1,5,10"]``. Trial k runs with seed ``seed + k``
-    (default: the scenario's seed) at every point. The runs go to a Dask cluster: a local one
+    CLI's ``--vary`` text) or ``["vision.gain=1,5,10"]``. ``trials`` runs per grid point; trial
+    k runs with seed ``seed + k`` (default: the scenario's seed) at every point. ``set``: the
+    overrides of every run, as :func:`~orchestrator.api.run`'s. The runs go to a Dask cluster: a local one
     of ``workers`` processes (hosted in a child process: no ``__main__`` guard needed), or
     ``scheduler`` (an address ``tcp://host:8786`` or a ``distributed.Client``); each run is its
     own process. ``bus``: each run over Zenoh, a process per block (default: in-process, the
