@@ -182,4 +182,4 @@ def test_a_progress_bar_on_a_terminal_none_when_quiet(tmp_path):
 
 def test_a_dataframe_is_shown_in_the_readme():
     readme = (ROOT / "README.md").read_text()
-    assert "to_pandas()" in readme and "sim s" in readme and len(readme.splitlines()) <= 200
+    assert "to_pandas()" in readme and "sweep: 100%|" in readme and len(readme.splitlines()) <= 200
