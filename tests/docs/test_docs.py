@@ -122,7 +122,10 @@ OWN_RUN = readme("bash", "my_study.yaml")
     b for b in SNIPPETS if b.doc == "docs/architecture.md" and "--out runs/sc_one" in b.text
 ]
 RUNS = readme("bash", "--out runs/first_sweep")
-RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3, READINGS, PARTS, RUNS} | {
+(READ_SIGNALS,) = [
+    b for b in SNIPPETS if b.doc == "docs/architecture.md" and "read_signals(" in b.text
+]
+RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3, READINGS, PARTS, RUNS, READ_SIGNALS} | {
     b for b in SNIPPETS if is_cheap_cli(b)
 }
 
@@ -321,6 +324,21 @@ def test_the_readme_runs_work_in_order(tmp_path):
     assert "identical:" in done.stdout and (folder / "runs" / "sc" / "bag").is_dir()
     assert (folder / "walknet.fmu").is_file()
     assert "is complete: nothing to recover" in done.stdout
+
+
+def test_reading_a_recording_in_python_works_on_the_demos_folder(tmp_path):
+    """docs/architecture.md's read_signals snippet on a run where the demo writes its (1 s)."""
+    folder = in_checkout_copy(tmp_path)
+    run = f"{sys.executable} -m orchestrator.cli run scenarios/single_cylinder.yaml --in-process "
+    made = _bash(run + "--out runs/single_cylinder --set stop_time=1 --quiet", folder)
+    assert made.returncode == 0, made.stderr
+    code = READ_SIGNALS.text + "print(len(can), len(signals['/dynamics/body_pose']))\n"
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=folder, capture_output=True, text=True, timeout=60,
+        env=shell_env(),
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["20", "101"]  # 20 camera frames, body poses every 10 ms
 
 
 def _csv_rows(path: Path) -> list[dict]:
