@@ -211,8 +211,9 @@ def draw_figure3(
 
 
 def run_fresh(args, obstacles: str) -> None:
-    """Run one reading's B-F studies under ``args.out`` (about 25 min at 2 workers)."""
-    studies = FIG3_READINGS[obstacles]
+    """Run one reading's B-F studies under ``args.out`` (about 25 min at 2 workers), named as
+    ``--study KIND=NAME`` names them (default: the reading's own names)."""
+    studies = {**FIG3_READINGS[obstacles], **study_names(args.study)}
     # physical is the scenarios' own reading: no override unless the main --obstacles names it
     runs_obstacles = obstacles if (args.obstacles or obstacles != "physical") else None
     base = {
@@ -296,7 +297,8 @@ def add_figure3(sub) -> None:
         "--study",
         action="append",
         metavar="KIND=NAME",
-        help="with --from-runs: the study under the main --out that a panel draws, by kind ("
+        help="with --fresh or --from-runs: the study under the main --out that a panel runs "
+        "or draws, by kind ("
         + ", ".join(FIG3_STUDIES)
         + "; repeatable), e.g. claims=my_claims; default: the reading's own study names",
     )
