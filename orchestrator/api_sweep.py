@@ -38,29 +38,6 @@ if TYPE_CHECKING:
 
 __all__ = ["SweepResult", "load_sweep", "sweep"]
 
-#: the columns of a sweep's table after the varied keys, in results.csv's order
-COLUMNS = (
-    "trial",
-    "seed",
-    "outcome",
-    "path_length_m",
-    "simulated_time_s",
-    "wall_time_s",
-    "min_camera_clearance_m",
-    "final_goal_distance_m",
-    "collided_with",
-    "obstacles",
-    "contact",
-    "camera_touch",
-    "camera_margin",
-    "body_overlap",
-    "body_overlap_max_m",
-    "body_overlap_s",
-    "error",
-    "run_dir",
-    "key",
-    "host",
-)
 #: the columns an HTML table and a repr show (the rest are in :meth:`SweepResult.to_pandas`)
 SHOWN = ("trial", "seed", "outcome", "path_length_m", "simulated_time_s", "min_camera_clearance_m")
 
@@ -105,11 +82,14 @@ class SweepResult:
         """The table as a pandas DataFrame, one row per run in grid order: the varied keys
         (a list value, e.g. a start position, as a tuple so that it groups), then ``trial``,
         ``seed``, ``outcome``, the figures (``path_length_m`` [m], times [s], clearance [m],
-        ...) and the run's folder ``run_dir``. ``df.groupby("vision.gain").path_length_m.mean()``
+        ...), the run's folder ``run_dir``, ``error``, its ``key`` and ``host`` (the columns of
+        results.csv). ``df.groupby("vision.gain").path_length_m.mean()``
         averages over the trials."""
         import pandas as pd
 
-        columns = [*self.keys, *COLUMNS]
+        from orchestrator.sweep.results import ROW_COLUMNS
+
+        columns = [*self.keys, *ROW_COLUMNS]
         table = [
             {c: _hashable(row.get(c)) for c in columns} | _extra(row, columns) for row in self.rows
         ]

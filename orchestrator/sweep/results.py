@@ -30,6 +30,8 @@ FIELDS = (
     "body_overlap_max_m",
     "body_overlap_s",
 )
+#: a row's columns after the varied keys, in results.csv's order
+ROW_COLUMNS = ("trial", "seed", *FIELDS, "run_dir", "error", "key", "host")
 
 
 class ResultsFile:
@@ -38,9 +40,7 @@ class ResultsFile:
 
     def __init__(self, path: Path, axes: list[Axis]):
         self.path = Path(path)
-        self.keys = [a.key for a in axes] + [
-            "trial", "seed", *FIELDS, "run_dir", "error", "key", "host"
-        ]  # fmt: skip
+        self.keys = [a.key for a in axes] + list(ROW_COLUMNS)
 
     def _write(self, rows: list[dict], path: Path) -> None:
         with open(path, "w", newline="") as stream:
