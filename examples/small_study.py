@@ -3,7 +3,7 @@
 The question: how does the gain g of the weighting function W (eq. 6) change what the robot
 does in the first seconds in front of the single cylinder? Two gains x two seeds, each run's
 outcome, path, clearance and mean CAN (read from the recording), the same grid as a sweep on
-Dask, and one figure of the paths.
+Dask, and one figure of the paths. examples/study.ipynb is the same kind of study in a notebook.
 
     .venv/bin/python examples/small_study.py                    # 20 s per run, about 2 min
     .venv/bin/python examples/small_study.py --stop-time 2      # a quick look, seconds
@@ -43,7 +43,7 @@ def main() -> None:
     paths = {}
     for gain in GAINS:
         for seed in SEEDS:
-            settings = {"vision.gain": gain, "stop_time": args.stop_time, "record.images": False}
+            settings = {"vision.gain": gain, "stop_time": args.stop_time}  # no frames recorded
             with hector.run(SCENARIO, seed=seed, set=settings) as result:
                 t, can = result.signals("vision.can")  # [s], one value per camera frame
                 paths[gain, seed] = result.trajectory.xy
@@ -93,5 +93,5 @@ def main() -> None:
     print(f"wrote {args.out / 'paths.png'}")
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # for importing main() elsewhere; a sweep itself needs no guard
     main()
