@@ -263,7 +263,13 @@ def study_names(items: list[str] | None) -> dict[str, str]:
 
 def add_figure3(sub) -> None:
     p = sub.add_parser("figure3", help="Fig. 3A-F in one figure (committed data: seconds)")
-    p.add_argument("--out", dest="figure", type=Path, default=ROOT / "docs" / "fig3.png")
+    p.add_argument(
+        "--out",
+        dest="figure",
+        type=Path,
+        default=ROOT / "runs" / "fig3.png",
+        help="the figure (default runs/fig3.png; the committed one: docs/fig3.png)",
+    )
     p.add_argument(
         "--obstacles",
         dest="figure_obstacles",
