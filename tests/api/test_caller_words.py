@@ -136,3 +136,17 @@ def test_describe_lists_a_blocks_parameters_units_defaults_and_ranges(tmp_path):
         unknown.returncode == 2
         and "unknown block 'visoin' (did you mean 'vision'?)" in unknown.stderr
     )
+
+
+def test_a_sweeps_problems_name_its_keywords(tmp_path):
+    walk = ROOT / "scenarios" / "walk.yaml"
+    with pytest.raises(hector.ProblemsError) as scalar:
+        hector.sweep(walk, {"stop_time": 5})
+    assert str(scalar.value) == (
+        "vary['stop_time']: must be a list of values, got 5 (fix: e.g. vary={'stop_time': [5]})"
+    )
+    with pytest.raises(hector.ProblemsError) as typo:
+        hector.sweep(walk, {"stop_tme": [1, 2]}, trials=1, out=tmp_path / "s")
+    assert "vary['stop_tme']: 'stop_tme' is neither" in str(typo.value)
+    assert "(did you mean 'stop_time'?)" in str(typo.value) and "--" not in str(typo.value)
+    assert not (tmp_path / "s").exists()  # nothing made before the problem
