@@ -37,7 +37,12 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--seed", default="0", help="seed of trial 0 (default 0)")
     _add_cluster_arguments(parser)
     _add_run_arguments(parser)
-    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument(
+        "--out",
+        required=True,
+        help="output directory; the same command again resumes it (a sweep of other settings "
+        "there is refused)",
+    )
     parser.set_defaults(func=cmd_sweep)
 
 
