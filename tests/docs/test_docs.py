@@ -122,12 +122,23 @@ OWN_RUN = readme("bash", "my_study.yaml")
     b for b in SNIPPETS if b.doc == "docs/architecture.md" and "--out runs/sc_one" in b.text
 ]
 RUNS = readme("bash", "--out runs/first_sweep")
+(CLUTTERED_RUN,) = [
+    b for b in SNIPPETS if b.doc == "docs/reproduction.md" and "E's S2, seed 0" in b.text
+]
 (READ_SIGNALS,) = [
     b for b in SNIPPETS if b.doc == "docs/architecture.md" and "read_signals(" in b.text
 ]
-RUN_HERE = {API, OWN_BLOCK, OWN_RUN, FIGURE3, READINGS, PARTS, RUNS, READ_SIGNALS} | {
-    b for b in SNIPPETS if is_cheap_cli(b)
-}
+RUN_HERE = {
+    API,
+    OWN_BLOCK,
+    OWN_RUN,
+    FIGURE3,
+    READINGS,
+    PARTS,
+    RUNS,
+    READ_SIGNALS,
+    CLUTTERED_RUN,
+} | {b for b in SNIPPETS if is_cheap_cli(b)}
 
 
 def elsewhere(block: Block) -> tuple[str, str] | None:
@@ -339,6 +350,18 @@ def test_reading_a_recording_in_python_works_on_the_demos_folder(tmp_path):
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["20", "101"]  # 20 camera frames, body poses every 10 ms
+
+
+def test_the_papers_reading_of_a_cluttered_run_starts_as_written(tmp_path):
+    """docs/reproduction.md's one run of the paper's reading (1 s of it): it runs as written,
+    with the reading it names recorded in its summary."""
+    folder = in_checkout_copy(tmp_path)
+    done = _bash(_shortened(CLUTTERED_RUN.text), folder)
+    assert done.returncode == 0, done.stderr
+    (summary,) = (folder / "runs" / "cluttered").glob("*/summary.json")
+    import json
+
+    assert json.loads(summary.read_text())["obstacles"] == "rendered"
 
 
 def _csv_rows(path: Path) -> list[dict]:
