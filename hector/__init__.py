@@ -6,6 +6,10 @@
         print(result.outcome, result.path_length_m)
         t, can = result.signals("vision.can")
 
+The co-simulation as a Gymnasium environment, the agent in the steering law's place::
+
+    env = gymnasium.make("hector/SingleCylinder-v0")   # or hector.env.make_env(scenario_file)
+
 A block of one's own is written against the same contract the built-in blocks use::
 
     from hector import Causality, Component, ComponentDescription, Variable
@@ -35,6 +39,9 @@ from orchestrator.api import (
     validate,
 )
 from orchestrator.engine.faults import ComponentFault
+from orchestrator.learning.registry import register_environments
+
+register_environments()  # gymnasium.make("hector/SingleCylinder-v0"): hector.env
 
 __all__ = [
     "Causality",

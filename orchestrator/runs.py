@@ -168,7 +168,7 @@ def run_scenario(
             summary["execution"] = execution
             if execution == "bus":
                 summary["batch_ticks"] = orchestrator.batch_ticks
-            unwritten = _write_outputs(out_dir, plan, metrics, summary, result.outcome)
+            unwritten = write_run_outputs(out_dir, plan, metrics, summary, result.outcome)
     if failure is not None:  # what else is missing goes with it (the CLI's one line)
         failure.unwritten = describe_unwritten(out_dir, unwritten) if unwritten else ""
         raise failure
@@ -177,7 +177,7 @@ def run_scenario(
     return summary
 
 
-def _write_outputs(
+def write_run_outputs(
     out_dir: Path, plan: Plan, metrics: RunMetrics, summary: dict, outcome: str
 ) -> dict[str, str]:
     """Write summary.json, trajectory.csv (where the scenario has a body pose) and

@@ -71,7 +71,7 @@ def test_a_run_onto_a_full_disk_ends_in_one_line_with_its_summary(tmp_path, exec
 
 def test_outputs_that_do_not_fit_are_named_and_none_is_half_written(tmp_path):
     from orchestrator.metrics import RunMetrics
-    from orchestrator.runs import _write_outputs
+    from orchestrator.runs import write_run_outputs
     from orchestrator.scenario import load_scenario
     from orchestrator.scenario.graph import check
 
@@ -82,7 +82,7 @@ def test_outputs_that_do_not_fit_are_named_and_none_is_half_written(tmp_path):
     summary = {"outcome": "time_limit", "reason": "reached stop_time 4 s"}
     with tmpfs(tmp_path / "disk", "64k") as disk:
         (disk / "filler").write_bytes(b"\0" * (64 * 1024 - 8 * 1024))  # two 4 KB pages left
-        unwritten = _write_outputs(disk, plan, metrics, summary, "time_limit")
+        unwritten = write_run_outputs(disk, plan, metrics, summary, "time_limit")
         assert set(unwritten) == {"trajectory.csv", "trajectory.png"}, unwritten
         assert set(unwritten.values()) == {"No space left on device"}
         assert json.loads((disk / "summary.json").read_text()) == summary  # whole
@@ -92,7 +92,7 @@ def test_outputs_that_do_not_fit_are_named_and_none_is_half_written(tmp_path):
             f"could not write trajectory.csv, trajectory.png in {disk} (No space left on device)"
         )
     # with room, the same call writes all three, whole
-    unwritten = _write_outputs(tmp_path, plan, metrics, summary, "time_limit")
+    unwritten = write_run_outputs(tmp_path, plan, metrics, summary, "time_limit")
     assert unwritten == {}
     written = read_trajectory(tmp_path / "trajectory.csv")
     xs = [x for _, x, _, _ in metrics.trajectory]
