@@ -179,14 +179,19 @@ class InProcessOrchestrator(LockstepEngine):
                 self._finish_steps_of(self._unwritten[0][1])
                 self._write_finished_ticks()
         except ComponentFault as fault:
-            # the serial run would have finished and recorded every tick before the failing
-            # call's: finish those (a deferred step among them that fails came first); the
-            # failing tick and what came after it are never written
-            failed_at = self._fault_t_ns if self._fault_t_ns is not None else t_ns
-            earlier = self._settle(before_ns=failed_at)
-            self._unwritten.clear()
-            self.completed_ns = self._written_until
-            raise (earlier or fault) from None
+            raise self._recorded_fault(fault, t_ns) from None
+
+    def _recorded_fault(self, fault: ComponentFault, t_ns: int) -> ComponentFault:
+        """The fault to raise for ``fault`` of a call in tick ``t_ns``, the recording ended
+        as the serial run's: that run would have finished and recorded every tick before the
+        failing call's, so those are finished (a deferred step among them that fails came
+        first and is the one returned); the failing tick and what came after it are never
+        written."""
+        failed_at = self._fault_t_ns if self._fault_t_ns is not None else t_ns
+        earlier = self._settle(before_ns=failed_at)
+        self._unwritten.clear()
+        self.completed_ns = self._written_until
+        return earlier or fault
 
     def _pipeline_tick(self, t_ns: int) -> None:
         """Step the components due at ``t_ns`` in schedule order: a deferrable one is started
@@ -300,17 +305,36 @@ class InProcessOrchestrator(LockstepEngine):
     def _recorded_until(self, t_ns: int) -> int:
         return self._written_until if self.pipeline else t_ns
 
-    def run_loop(self, stop_check):
+    def ticking(self, stop_check, before_tick=None):
         if not self.pipeline:
-            return super().run_loop(stop_check)
+            return (yield from super().ticking(stop_check, before_tick))
         try:
-            verdict = super().run_loop(stop_check)
+            verdict = yield from super().ticking(stop_check, before_tick)
         except KeyboardInterrupt:
             if stop_requested():  # stopped at a tick boundary: the ticks stepped count
                 self._drain()
             raise
         self._drain()
         return verdict
+
+    def settle_inputs(self, name: str) -> tuple[int, dict] | None:
+        """Between ticks: the unfinished (deferred) step of ``name`` given every input, its
+        producers' unfinished steps finished first (they record in their ticks' places, as
+        when its consumer asks); (its time [ns], its inputs as arrays by name), or None when
+        ``name`` has no unfinished step. Its own step is still made when its outputs are
+        asked for (an agent's action is chosen in between: ``hector.env``)."""
+        job = self._jobs.get(name)
+        if job is None:
+            return None
+        self._fault_t_ns = None
+        try:
+            for input_name, value in job.inputs.items():
+                if isinstance(value, _Pending):
+                    self._finish(value.job)
+                    job.inputs[input_name] = value.job.samples[value.variable].array()
+        except ComponentFault as fault:
+            raise self._recorded_fault(fault, job.t_ns) from None
+        return job.t_ns, dict(job.inputs)
 
     def _timed(self, name: str, function, arguments) -> tuple[object, BaseException | None]:
         """(result, None) or (None, the exception) of one call; its wall time is counted."""

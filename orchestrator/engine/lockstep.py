@@ -13,9 +13,10 @@ import json
 import threading
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -331,12 +332,29 @@ class LockstepEngine:
                 self.steps[name] += 1
 
     def run_loop(self, stop_check: Callable[[int], tuple[str, str] | None]) -> tuple[str, str, int]:
+        """Step tick after tick until ``stop_check(t_ns)`` (asked after every tick) gives a
+        verdict (outcome, reason) or ``stop_time`` is reached; (outcome, reason, end time)."""
+        return _finish(self.ticking(stop_check))
+
+    def ticking(
+        self,
+        stop_check: Callable[[int], tuple[str, str] | None],
+        before_tick: Callable[[int], Any] | None = None,
+    ) -> Generator[Any, tuple[str, str] | None, tuple[str, str, int]]:
+        """:meth:`run_loop` as a generator that can pause between ticks: before each tick
+        ``before_tick(t_ns)`` is asked, and what it returns (unless None) is yielded; the
+        driver resumes the loop with ``send(None)`` (``next``), or ends it there with
+        ``send((outcome, reason))``. Returns (outcome, reason, end time)."""
         tick = self.plan.tick_ns
         stop = self.scenario.stop_time_ns
         t_ns = 0
         last_progress = 0.0
         wall_start = time.monotonic()
         while t_ns < stop:
+            if before_tick is not None and (paused := before_tick(t_ns)) is not None:
+                ended = yield paused
+                if ended is not None:
+                    return ended[0], ended[1], t_ns
             if _STOP_REQUESTED.is_set():
                 raise KeyboardInterrupt
             if self.realtime_speed:  # tick t starts at its wall-clock time, without drift
@@ -360,12 +378,26 @@ class LockstepEngine:
         return "time_limit", f"reached stop_time {stop / 1e9:g} s", t_ns
 
     def run(self, stop_check: Callable[[int], tuple[str, str] | None] | None = None) -> RunResult:
+        """Start, step until a verdict (``stop_check``, ``stop_time``), shut down; the
+        :class:`RunResult` (also kept as :attr:`result`). A component fault is raised after
+        the shutdown (the result holds the run up to it)."""
+        return _finish(self.running(stop_check))
+
+    def running(
+        self,
+        stop_check: Callable[[int], tuple[str, str] | None] | None = None,
+        before_tick: Callable[[int], Any] | None = None,
+    ) -> Generator[Any, tuple[str, str] | None, RunResult]:
+        """:meth:`run` as a generator that pauses between ticks where ``before_tick`` says
+        (:meth:`ticking`): what the driver of an environment steps (``hector.env``)."""
         started = time.monotonic()
         outcome, reason, end, component = "fault", "", 0, None
         unfinished: RecordingError | None = None
         try:
             self.start()
-            outcome, reason, end = self.run_loop(stop_check or (lambda t: None))
+            outcome, reason, end = yield from self.ticking(
+                stop_check or (lambda t: None), before_tick
+            )
         except ComponentFault as fault:
             ended = terminated_reason(fault)  # a component (an FMU) ended the simulation
             outcome, reason, end, component = (
@@ -410,3 +442,12 @@ class LockstepEngine:
         if unfinished is not None:  # the run itself ended well, its recording did not
             raise unfinished
         return self.result
+
+
+def _finish(generator: Generator):
+    """Drive a generator that does not pause (nothing to yield) to its return value."""
+    try:
+        while True:
+            next(generator)
+    except StopIteration as done:
+        return done.value

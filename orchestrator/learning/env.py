@@ -93,7 +93,7 @@ class HectorEnv(gymnasium.Env):
     observation. ``action_target``: the input the action drives (the connection into it is
     the one replaced); ``action_low`` / ``action_high``: the action's bounds. ``record_dir``:
     write every episode as a run folder there (``001``, ``002``, ...: recording.mcap,
-    summary.json, trajectory). ``pipeline``: the in-process pipeline (as ``hector run``)."""
+    summary.json, trajectory)."""
 
     metadata = {"render_modes": []}
 
@@ -111,7 +111,6 @@ class HectorEnv(gymnasium.Env):
         reward: Reward = Reward(),
         random_layout: bool = False,
         record_dir: str | Path | None = None,
-        pipeline: bool = True,
     ):
         from orchestrator.api import load_scenario, overrides_list
 
@@ -124,10 +123,12 @@ class HectorEnv(gymnasium.Env):
         self.reward_weights = reward
         self.random_layout = bool(random_layout)
         self.record_dir = None if record_dir is None else Path(record_dir)
-        self.pipeline = bool(pipeline)
         self._load = load_scenario
         base = load_scenario(self.scenario_file, set=self.overrides)
-        if self.random_layout and (base.world is None or base.world.random_cylinders is None):
+        world_data = base.data.get("world")
+        if self.random_layout and not (
+            isinstance(world_data, dict) and "random_cylinders" in world_data
+        ):
             raise ProblemsError(
                 [
                     Problem(
@@ -176,12 +177,12 @@ class HectorEnv(gymnasium.Env):
             scenario, self.observation_names, self.signal_names, self.action_target, link.token
         )
         folder = new_run_folder(self.record_dir) if self.record_dir is not None else None
-        self._episode = Episode(wiring, link, folder, self.pipeline)
-        handed = self._episode.start()
-        if handed.inputs is None:
-            self._raise_or_end(handed)
-            raise RuntimeError(f"the episode ended before its first frame: {self.last_summary}")
+        self._episode = Episode(wiring, link, folder)
         self._ended = False
+        handed = self._episode.start()
+        if isinstance(handed, EpisodeEnd):
+            self._ended = True
+            raise RuntimeError(f"the episode ended before its first frame: {handed.result.reason}")
         observation = self._observe(handed)
         self._last_distance = float(observation["goal"][1])
         return observation, self._info(handed, observation)
@@ -195,12 +196,16 @@ class HectorEnv(gymnasium.Env):
                 f"action must have shape {self.action_space.shape}, got {command.shape}"
             )
         command = np.clip(command, self.action_space.low, self.action_space.high)
-        self._episode.link.answer(command)
-        handed = self._episode.receive()
-        end = None
-        if handed.inputs is None:
-            end = self._raise_or_end(handed)
-            handed = self._episode.link.last or handed
+        try:
+            handed = self._episode.step(command)
+        except BaseException:  # a component's fault: the episode is over, its parts shut down
+            self._ended = True
+            raise
+        end = handed if isinstance(handed, EpisodeEnd) else None
+        if end is not None:
+            self._ended = True
+            self.last_summary = end.summary
+            handed = end.last
         observation = self._observe(handed)
         distance = float(observation["goal"][1])
         weights = self.reward_weights
@@ -234,6 +239,12 @@ class HectorEnv(gymnasium.Env):
         return Trajectory(rows[:, 0] / 1e9, rows[:, 1], rows[:, 2], rows[:, 3])
 
     @property
+    def world(self):
+        """The current (or last) episode's :class:`components.world.World` (with
+        ``random_layout``, the layout drawn at its reset); the scenario's before the first."""
+        return self._episode_wiring().scenario.world
+
+    @property
     def episode_folder(self) -> Path | None:
         """The current (or last) episode's run folder (with ``record_dir``), else None."""
         return None if self._episode is None else self._episode.folder
@@ -243,21 +254,12 @@ class HectorEnv(gymnasium.Env):
             self._episode.close()
         self._ended = True
 
-    def _raise_or_end(self, handed: Handed) -> EpisodeEnd:
-        """The episode's end; its failure (a component's fault) is raised here."""
-        self._ended = True
-        if handed.error is not None:
-            raise handed.error
-        end: EpisodeEnd = handed.result
-        self.last_summary = end.summary
-        return end
-
     # -------------------------------------------------------------------- observations
     def _observe(self, handed: Handed) -> dict[str, Any]:
         wiring, inputs = self._episode_wiring(), handed.inputs
         observation: dict[str, Any] = {}
         for key, input_name in wiring.observed.items():
-            value = inputs[input_name]
+            value = np.array(inputs[input_name])  # the caller's own copy
             if key == "image" and self.image_shape is not None:
                 value = _downsample(value, self.image_shape)
             if value.dtype == np.bool_:

@@ -3,21 +3,21 @@
 :class:`AgentSlot` takes the place of the steering law's output in an in-process run. Its
 inputs are the signals the environment observes (connected from their producers, delay 0);
 its one output is the action (the replaced connection's target input, e.g. walknet's
-``command``). Each step hands its inputs to the environment's thread through an
-:class:`AgentLink` and waits for the action, which becomes the step's output: the lockstep
-engine runs on its own thread and is, between two ``env.step`` calls, blocked inside this
-block's step. The hand-over is strict (one side runs at a time), so a run is as deterministic
-as ``hector run``.
-
-The slot is stepped at the period of the block it replaces (the vision block's 50 ms) and is
+``command``), stepped at the period of the block it replaces (the vision block's 50 ms) and
 feedthrough: the action chosen from the frame at t is stamped t and reaches its consumer with
 the replaced connection's delay, exactly as the steering law's command would.
+
+The slot decides nothing itself. With the in-process pipeline its step at t is deferred until
+its consumer asks for the action (one loop delay later); in between, at a tick boundary, the
+environment takes the step's inputs as the observation (``InProcessOrchestrator.
+settle_inputs``) and puts the agent's action on the slot's :class:`AgentLink`, which the step
+then returns. Everything runs on the caller's thread, one tick after the other, so an
+episode is as deterministic as ``hector run``.
 """
 
 from __future__ import annotations
 
 import json
-import queue
 import threading
 import uuid
 from collections.abc import Mapping
@@ -31,22 +31,16 @@ from components.sdk.protocol import Causality, Component, ComponentDescription, 
 
 @dataclass(frozen=True)
 class Handed:
-    """What the engine's thread hands the environment's: an observation (``inputs`` by slot
-    input name, at simulated time ``t_ns``), the episode's end (``result``) or its failure
-    (``error``)."""
+    """One step's inputs (by slot input name) at simulated time ``t_ns``: an observation."""
 
-    t_ns: int = 0
-    inputs: Mapping[str, np.ndarray] | None = None
-    result: Any = None
-    error: BaseException | None = None
+    t_ns: int
+    inputs: Mapping[str, np.ndarray]
 
 
 class AgentLink:
-    """The hand-over between the engine's thread (the slot's step) and the environment's.
-
-    ``ended`` is set once the run's stop rule has decided (or the environment abandons the
-    episode): later slot steps (the pipeline finishing the steps it deferred) keep the last
-    action without asking, and only their inputs are kept as :attr:`last`."""
+    """What an environment and its slot share: the action the slot's next step returns
+    (:attr:`action`; the output's start value before the first) and the inputs of the slot's
+    latest step (:attr:`last`: the observation of the latest frame, also after the end)."""
 
     #: live links by token: the slot finds its link from its ``link`` parameter
     open_links: ClassVar[dict[str, AgentLink]] = {}
@@ -54,12 +48,8 @@ class AgentLink:
 
     def __init__(self) -> None:
         self.token = uuid.uuid4().hex
-        self._to_agent: queue.SimpleQueue[Handed] = queue.SimpleQueue()
-        self._to_engine: queue.SimpleQueue[np.ndarray] = queue.SimpleQueue()
-        self.ended = False
-        self.abandoned = False
-        self.last: Handed | None = None  # the latest observation the slot saw
-        self.action: np.ndarray | None = None  # the latest action given
+        self.action: np.ndarray | None = None
+        self.last: Handed | None = None
         with self._lock:
             self.open_links[self.token] = self
 
@@ -77,34 +67,6 @@ class AgentLink:
                 f"{token!r}): make one with hector.env.make_env"
             )
         return link
-
-    # ------------------------------------------------------------- the engine's thread
-    def ask(self, t_ns: int, inputs: Mapping[str, np.ndarray], start: np.ndarray) -> np.ndarray:
-        """The action for the observation ``inputs`` at ``t_ns`` (the slot's step): hand them
-        over and wait; after the end, the last action (``start`` before any)."""
-        handed = Handed(t_ns, {name: np.array(value) for name, value in inputs.items()})
-        self.last = handed
-        if self.ended:
-            return self.action if self.action is not None else start
-        self._to_agent.put(handed)
-        return self._to_engine.get()
-
-    def finish(self, result: Any) -> None:
-        """The episode ended (``result``: what the episode's thread returns)."""
-        self._to_agent.put(Handed(result=result))
-
-    def fail(self, error: BaseException) -> None:
-        self._to_agent.put(Handed(error=error))
-
-    # -------------------------------------------------------- the environment's thread
-    def answer(self, action: np.ndarray) -> None:
-        """Give the action the slot waits for."""
-        self.action = action
-        self._to_engine.put(action)
-
-    def receive(self) -> Handed:
-        """The next observation, or the episode's end or failure."""
-        return self._to_agent.get()
 
 
 def port_table(variables: Mapping[str, Variable]) -> str:
@@ -160,7 +122,9 @@ class AgentSlot(Component):
         return None
 
     def step(self, t_ns, dt_ns, inputs):
-        return {self.output["name"]: self.link.ask(t_ns, inputs, self.start)}
+        self.link.last = Handed(t_ns, inputs)
+        action = self.link.action
+        return {self.output["name"]: self.start if action is None else action}
 
 
 def _port(port: Mapping[str, Any], causality: Causality) -> Variable:

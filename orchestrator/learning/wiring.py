@@ -45,7 +45,8 @@ class Wiring:
     ``observed``: observation key (a named observation or ``component.output``) -> the slot's
     input that carries it; ``goal_input``: the slot input with the body pose; ``action``: the
     target input's variable (dtype, shape, unit of the action); ``period_ns``: the slot's
-    period (one environment step)."""
+    period (one environment step); ``delay_ns``: the replaced connection's delay (the action
+    of frame t reaches its consumer at t + delay)."""
 
     scenario: Scenario
     plan: Plan
@@ -55,6 +56,7 @@ class Wiring:
     action: Variable
     target: SignalRef
     period_ns: int
+    delay_ns: int
 
 
 def wire_agent(
@@ -77,6 +79,16 @@ def wire_agent(
                 "action_target",
                 f"no connection drives {action_target} in this scenario",
                 "name the input that the steering law's output drives (e.g. walknet.command)",
+                base.file,
+            )
+        )
+    if replaced is not None and replaced.delay_ns == 0:
+        problems.append(
+            Problem(
+                "action_target",
+                f"the connection into {action_target} has no delay: the agent chooses between "
+                "ticks, so its action can take effect one base step later at the earliest",
+                "give that connection a delay (the paper's loop: one camera frame, 0.05)",
                 base.file,
             )
         )
@@ -165,7 +177,17 @@ def wire_agent(
     scenario = parse_scenario(
         data, file=base.file, base_dir=Path(base.file).parent, text=base.source_text
     )
-    return Wiring(scenario, check(scenario), slot, inputs, goal_input, action, target, period_ns)
+    return Wiring(
+        scenario,
+        check(scenario),
+        slot,
+        inputs,
+        goal_input,
+        action,
+        target,
+        period_ns,
+        replaced.delay_ns,
+    )
 
 
 def _signal(
