@@ -1,10 +1,11 @@
 """Learn a steering law on the EMD nearness map with the cross-entropy method (numpy only), then
 compare it with the paper's controller on the same seeds (docs/learning.md).
 
-The policy is linear in six numbers: the elevation-mean nearness map, pooled into four azimuth
-sectors (far left, left, right, far right) and log-compressed, the goal's direction [rad], and
-a constant. It walks at the paper's 0.2 m/s and turns at ``clip(theta . features, +-0.4)``
-rad/s. The cross-entropy method samples ``--population`` parameter vectors around a mean,
+The policy is linear in four numbers, a Braitenberg vehicle with a goal: the elevation-mean
+nearness map is pooled into four azimuth sectors (far left, left, right, far right) and
+log-compressed; the features are the far-left less the far-right sector, the left less the
+right one, the goal's direction [rad] and a constant. It walks at the paper's 0.2 m/s and
+turns at ``clip(theta . features, +-0.4)`` rad/s (+ = left). The cross-entropy method samples ``--population`` parameter vectors around a mean,
 runs one training episode each (``--episode-time`` s of ``hector/SingleCylinder-v0``, the
 iteration's seed, the same for every candidate), and moves the mean and spread to the best
 ``--elite``. Training seeds (1000 + iteration) are not evaluation seeds (0 .. ``--seeds`` - 1).
@@ -36,11 +37,13 @@ SECTORS = 4
 
 
 def features(observation: dict) -> np.ndarray:
-    """log1p of the elevation-mean nearness in four azimuth sectors (column 0 = left), the
-    goal's direction [rad] (+ = left) and 1."""
+    """From the elevation-mean nearness in four azimuth sectors (column 0 = left), log1p:
+    far left less far right, left less right; the goal's direction [rad] (+ = left); 1."""
     profile = observation["nearness"].mean(axis=0)
-    sectors = [float(s.mean()) for s in np.array_split(profile, SECTORS)]
-    return np.array([*np.log1p(sectors), observation["goal"][0], 1.0])
+    far_left, left, right, far_right = np.log1p(
+        [float(s.mean()) for s in np.array_split(profile, SECTORS)]
+    )
+    return np.array([far_left - far_right, left - right, observation["goal"][0], 1.0])
 
 
 def linear_policy(theta: np.ndarray):
@@ -65,7 +68,7 @@ def episode(env, policy, seed: int) -> dict:
 def train(args) -> tuple[np.ndarray, list[dict]]:
     """The cross-entropy method's mean parameters after ``args.iterations`` and its curve."""
     rng = np.random.default_rng(args.seed)
-    size = SECTORS + 2
+    size = 4
     mean, spread = np.zeros(size), np.full(size, args.spread)
     curve = []
     env = gymnasium.make(
@@ -136,12 +139,12 @@ def table(rows: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="folder for the results")
-    parser.add_argument("--iterations", type=int, default=4)
+    parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--population", type=int, default=8)
     parser.add_argument("--elite", type=int, default=2)
-    parser.add_argument("--spread", type=float, default=0.3, help="initial spread per number")
+    parser.add_argument("--spread", type=float, default=0.5, help="initial spread per number")
     parser.add_argument("--spread-floor", type=float, default=0.02)
-    parser.add_argument("--episode-time", type=float, default=40.0, help="training episode [s]")
+    parser.add_argument("--episode-time", type=float, default=60.0, help="training episode [s]")
     parser.add_argument("--seeds", type=int, default=10, help="evaluation seeds 0 .. N-1")
     parser.add_argument("--eval-time", type=float, default=None, help="evaluation stop_time")
     parser.add_argument("--seed", type=int, default=0, help="the method's own generator")

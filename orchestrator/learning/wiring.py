@@ -29,7 +29,7 @@ from components.sdk.protocol import Variable
 from orchestrator.learning.slot import AgentSlot, port_table
 from orchestrator.scenario import Scenario
 from orchestrator.scenario.graph import Plan, check
-from orchestrator.scenario.model import SignalRef
+from orchestrator.scenario.model import Connection, SignalRef
 from orchestrator.scenario.reader import parse_scenario
 
 #: the slot's class, as a scenario names it
@@ -71,61 +71,9 @@ def wire_agent(
     ``action_target``)."""
     plan = check(base)
     problems: list[Problem] = []
-    target = _signal(action_target, "action_target", plan, "input", problems)
-    replaced = next((c for c in base.connections if target and c.target == target), None)
-    if target is not None and replaced is None:
-        problems.append(
-            Problem(
-                "action_target",
-                f"no connection drives {action_target} in this scenario",
-                "name the input that the steering law's output drives (e.g. walknet.command)",
-                base.file,
-            )
-        )
-    if replaced is not None and replaced.delay_ns == 0:
-        problems.append(
-            Problem(
-                "action_target",
-                f"the connection into {action_target} has no delay: the agent chooses between "
-                "ticks, so its action can take effect one base step later at the earliest",
-                "give that connection a delay (the paper's loop: one camera frame, 0.05)",
-                base.file,
-            )
-        )
-    vision = _vision_instance(base)
+    target, replaced = _replaced_connection(base, plan, action_target, problems)
     truth = _free_name(base.components, "truth")
-    sources: dict[str, SignalRef] = {}  # observation key -> producer
-    for name in observation:
-        if name not in NAMED_OBSERVATIONS:
-            problems.append(
-                Problem(
-                    "observation",
-                    f"unknown observation {name!r}",
-                    f"use {', '.join(NAMED_OBSERVATIONS)}; any block output goes in signals",
-                    base.file,
-                )
-            )
-        elif vision is None:
-            problems.append(
-                Problem(
-                    "observation",
-                    f"{name!r} needs a vision block (component: vision) in the scenario",
-                    "observe the blocks' outputs by name instead (signals=[...])",
-                    base.file,
-                )
-            )
-        elif name == "nearness":
-            sources[name] = SignalRef(vision, "nearness")
-        elif name == "image":
-            image = _source_of(base, SignalRef(vision, "image"))
-            if image is not None:
-                sources[name] = image
-        else:
-            sources[name] = SignalRef(truth, "nearness")
-    for text in signals:
-        ref = _signal(text, "signals", plan, "output", problems)
-        if ref is not None:
-            sources[text] = ref
+    sources = _sources(base, plan, observation, signals, truth, problems)
     body_pose = base.robot.body_pose
     if body_pose is None or base.world is None or base.world.goal is None:
         problems.append(
@@ -146,16 +94,14 @@ def wire_agent(
         for entry, connection in zip(data["connections"], base.connections, strict=True)
         if connection is not replaced
     ]
+    vision = _vision_instance(base)
     if "true_nearness" in observation:
         connections += _add_truth(data, base, vision, truth)
     inputs = {key: _input_name(ref) for key, ref in sources.items()}
     goal_input = _input_name(body_pose)
     wired = {**{inputs[key]: ref for key, ref in sources.items()}, goal_input: body_pose}
-    vision_nearness = plan.variable(vision, "nearness") if vision else None
-    ports = {
-        name: vision_nearness
-        if ref.component == truth
-        else plan.variable(ref.component, ref.variable)
+    ports = {  # the truth block is the vision block's type
+        name: plan.variable(vision if ref.component == truth else ref.component, ref.variable)
         for name, ref in wired.items()
     }
     action = plan.variable(target.component, target.variable)
@@ -188,6 +134,86 @@ def wire_agent(
         period_ns,
         replaced.delay_ns,
     )
+
+
+def _replaced_connection(
+    base: Scenario, plan: Plan, action_target: str, problems: list[Problem]
+) -> tuple[SignalRef | None, Connection | None]:
+    """The action's target input and the connection into it (with a delay), or problems."""
+    target = _signal(action_target, "action_target", plan, "input", problems)
+    replaced = next((c for c in base.connections if target and c.target == target), None)
+    if target is not None and replaced is None:
+        problems.append(
+            Problem(
+                "action_target",
+                f"no connection drives {action_target} in this scenario",
+                "name the input that the steering law's output drives (e.g. walknet.command)",
+                base.file,
+            )
+        )
+    if replaced is not None and replaced.delay_ns == 0:
+        problems.append(
+            Problem(
+                "action_target",
+                f"the connection into {action_target} has no delay: the agent chooses between "
+                "ticks, so its action can take effect one base step later at the earliest",
+                "give that connection a delay (the paper's loop: one camera frame, 0.05)",
+                base.file,
+            )
+        )
+    return target, replaced
+
+
+def _sources(
+    base: Scenario,
+    plan: Plan,
+    observation: tuple[str, ...],
+    signals: tuple[str, ...],
+    truth: str,
+    problems: list[Problem],
+) -> dict[str, SignalRef]:
+    """Observation key -> the output that carries it (``truth``: the true-nearness block)."""
+    vision = _vision_instance(base)
+    sources: dict[str, SignalRef] = {}
+    for name in observation:
+        if name not in NAMED_OBSERVATIONS:
+            problems.append(
+                Problem(
+                    "observation",
+                    f"unknown observation {name!r}",
+                    f"use {', '.join(NAMED_OBSERVATIONS)}; any block output goes in signals",
+                    base.file,
+                )
+            )
+        elif vision is None:
+            problems.append(
+                Problem(
+                    "observation",
+                    f"{name!r} needs a vision block (component: vision) in the scenario",
+                    "observe the blocks' outputs by name instead (signals=[...])",
+                    base.file,
+                )
+            )
+        elif name == "nearness":
+            sources[name] = SignalRef(vision, "nearness")
+        elif name == "true_nearness":
+            sources[name] = SignalRef(truth, "nearness")
+        elif (image := _source_of(base, SignalRef(vision, "image"))) is not None:
+            sources[name] = image
+        else:
+            problems.append(
+                Problem(
+                    "observation",
+                    f"'image' needs the vision block's image connected ({vision}.image)",
+                    "connect a renderer's image to it",
+                    base.file,
+                )
+            )
+    for text in signals:
+        ref = _signal(text, "signals", plan, "output", problems)
+        if ref is not None:
+            sources[text] = ref
+    return sources
 
 
 def _signal(

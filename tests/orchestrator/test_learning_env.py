@@ -204,6 +204,7 @@ def test_recorded_episodes_are_run_folders(tmp_path):
         second = env.episode_folder
     finally:
         env.close()  # ends the second episode early
+    assert not env._episode.engine.hosts  # every block terminated (the GL context released)
     assert (first.name, second.name) == ("001", "002")
     assert json.loads((first / "summary.json").read_text())["outcome"] == "time_limit"
     assert json.loads((second / "summary.json").read_text())["outcome"] == "truncated"
@@ -276,3 +277,19 @@ def test_a_fork_after_an_episode_is_refused_in_one_line(paper_episode):
             vector.reset(seed=0)
     finally:
         vector.close(terminate=True)
+
+
+def test_a_scenario_with_a_block_of_ones_own_serves_as_an_environment():
+    # the guide's centring block in the vision slot: its command is an observed signal, and
+    # driving with it walks the path of hector run for that scenario
+    scenario = "examples/centring/single_cylinder.yaml"
+    env = make_env(scenario, observation=(), signals=["vision.command"], set={"stop_time": 1.0})
+    try:
+        observations, *_ = drive(env, lambda o: o["vision.command"], seed=2)
+        trajectory = env.trajectory
+    finally:
+        env.close()
+    assert set(observations[0]) == {"vision.command", "goal"}
+    with hector.run(scenario, seed=2, set={"stop_time": 1.0}) as result:
+        _, pose = result.signals("dynamics.body_pose")
+    assert np.array_equal(trajectory.xy, pose[:, :2])
