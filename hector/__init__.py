@@ -43,6 +43,16 @@ from orchestrator.learning.registry import register_environments
 
 register_environments()  # gymnasium.make("hector/SingleCylinder-v0"): hector.env
 
+
+def __getattr__(name: str):
+    """``hector.env`` loaded when first used (it imports the co-simulation and Gymnasium)."""
+    if name == "env":
+        import importlib
+
+        return importlib.import_module("hector.env")
+    raise AttributeError(f"module 'hector' has no attribute {name!r}")
+
+
 __all__ = [
     "Causality",
     "Component",
