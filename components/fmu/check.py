@@ -5,8 +5,10 @@ In order: a readable zip archive, with a ``modelDescription.xml``, that parses a
 ``fmiModelDescription`` of FMI 2.0 or 3.0, has a ``<CoSimulation>`` element, a binary for this
 platform (``binaries/<platform>/<modelIdentifier>.<so|dll|dylib>``; the platform is fmpy's
 ``platform`` for FMI 2.0, e.g. ``linux64``, and its ``platform_tuple`` for FMI 3.0, e.g.
-``x86_64-linux``), passes fmpy's schema validation of its version and has a usable
-``DefaultExperiment stepSize`` (if any).
+``x86_64-linux``), passes fmpy's schema validation of its version, has a usable
+``DefaultExperiment stepSize`` (if any) and a binary that loads here as a shared library
+exporting ``fmi2DoStep`` / ``fmi3DoStep`` (a file that is no library, or one built against a
+library this host lacks, fails here rather than at the run).
 """
 
 from __future__ import annotations
@@ -108,4 +110,27 @@ def _check(path: str, size: int, mtime_ns: int) -> tuple[str, str] | None:
                     f"DefaultExperiment stepSize {experiment.stepSize}: {message}",
                     "fix the FMU's stepSize (its default period)",
                 )
+        problem = _load(archive, binary, "fmi3DoStep" if version.startswith("3") else "fmi2DoStep")
+        if problem is not None:
+            return f"its binary {binary} {problem}", f"build the FMU for {platform}"
+    return None
+
+
+def _load(archive: zipfile.ZipFile, binary: str, symbol: str) -> str | None:
+    """Why ``binary`` of ``archive`` does not load as a shared library exporting ``symbol``
+    (a copy in a temporary folder, loaded with ``ctypes``; its constructors run, as at the
+    run), None if it does."""
+    import ctypes
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="hector_fmu_check_") as folder:
+        target = os.path.join(folder, os.path.basename(binary))
+        with open(target, "wb") as file:
+            file.write(archive.read(binary))
+        try:
+            library = ctypes.CDLL(target)
+        except OSError as error:
+            return f"does not load: {one_line(error).replace(target, os.path.basename(binary))}"
+        if not hasattr(library, symbol):
+            return f"does not export {symbol}"
     return None

@@ -1,15 +1,21 @@
 """An external FMI 2.0 or FMI 3.0 co-simulation FMU in the component slot, through fmpy.
 
-Its variables come from the FMU's ``modelDescription.xml``. Every variable with causality
-``parameter``, ``input`` or ``output`` of a type in :data:`FMI2_TYPES` / :data:`FMI3_TYPES`
-becomes a port (or parameter) of the same name: FMI 2.0 variables are scalars; FMI 3.0 variables
-keep their ``<Dimension>`` shape (fixed ``start`` dimensions, or a structural parameter's start
-value); a 2-D UInt8 or UInt16 array is an image port (it connects to a camera's image), and so
-is a 2-D integer array declared within 0..255 or 0..65535 (an image this project exported as
-Int32); every other array is a tensor. Strings are parameters only; other types are not mapped. The default step
-period is the FMU's ``DefaultExperiment stepSize`` (else 10 ms). ``step(t, dt)`` sets the
-inputs, calls ``doStep(t, dt)`` and returns the outputs, which are at ``t + dt`` (no
-feedthrough, the FMI convention). The extra parameter ``fmu`` is the FMU file path (the scenario's ``fmu:`` field).
+Its variables come from the FMU's ``modelDescription.xml``: every variable with causality
+``parameter``, ``input`` or ``output`` becomes a port (or parameter) of the same name, with the
+dtype, shape and kind :mod:`components.fmu.ports` maps it to (a variable of a type that cannot
+be a port refuses the FMU, naming it). FMI 2.0 variables are scalars; FMI 3.0 variables keep
+their ``<Dimension>`` shape. The default step period is the FMU's ``DefaultExperiment stepSize``
+(else 10 ms). The extra parameter ``fmu`` is the FMU file path (the scenario's ``fmu:`` field).
+Parameters and inputs are checked against their FMI type and declared min / max: a parameter
+out of range is refused before set-up (``check_parameters``), an input out of range is a
+one-line fault of the step.
+
+Stepping, the FMI convention: ``step(t, dt)`` sets the inputs at ``t``, calls ``doStep(t, dt)``
+and returns the outputs, which are at ``t + dt`` (no feedthrough). An FMU whose ModelStructure
+declares an output depending on an input (``<Output dependencies="...">`` naming an input) is a
+feedthrough component instead: set-up leaves it in initialisation mode, and each step sets the
+inputs at ``t`` (the first also leaves initialisation mode, so that the connected inputs are set
+before it, as fmpy initialises), reads the outputs at ``t`` and then calls ``doStep(t, dt)``.
 
 An FMU that ends the simulation ends the run (:class:`SimulationTerminated`, outcome
 ``terminated``): FMI 2.0 ``fmi2DoStep`` answering ``fmi2Discard`` with the status
@@ -24,33 +30,14 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Mapping
-from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from components.fmu.check import check_fmu
+from components.fmu.ports import Port, ports, range_problem, unsupported
 from components.sdk.protocol import Causality, Component, ComponentDescription, Variable
-
-#: FMI 2.0 type -> port dtype (Integer parameters are int64, ports int32)
-FMI2_TYPES = {"Real": "float64", "Integer": "int32", "Boolean": "bool", "String": "str"}
-#: FMI 3.0 type -> port dtype; the narrow integers travel as int32 (lossless)
-FMI3_TYPES = {
-    "Float64": "float64",
-    "Float32": "float32",
-    "Int8": "int32",
-    "Int16": "int32",
-    "Int32": "int32",
-    "UInt8": "uint8",
-    "UInt16": "uint16",
-    "Int64": "int64",
-    "Boolean": "bool",
-    "String": "str",
-}
-_SETTERS2 = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean"}
-#: dtypes that only parameters may have (components.sdk.protocol.PARAMETER_DTYPES)
-PARAMETER_ONLY = ("int64", "str")
 
 
 class SimulationTerminated(RuntimeError):
@@ -60,22 +47,6 @@ class SimulationTerminated(RuntimeError):
     def __init__(self, reason: str):
         self.reason = reason
         super().__init__(reason)
-
-
-@dataclass(frozen=True)
-class _Port:
-    """How one mapped variable is read and written: FMI type, value reference, shape."""
-
-    name: str
-    fmi_type: str
-    reference: int
-    dtype: str
-    shape: tuple[int, ...]
-    causality: str
-
-    @property
-    def size(self) -> int:
-        return int(np.prod(self.shape, dtype=np.int64)) if self.shape else 1
 
 
 @lru_cache(maxsize=16)
@@ -110,51 +81,14 @@ def _parse_start(text: Any, dtype: str, shape: tuple[int, ...]):
     return np.array(values, dtype=dtype).reshape(shape).tolist()
 
 
-def _ports(model) -> list[tuple[Any, _Port]]:
-    """The mapped variables of ``model``: (fmpy's variable, how to access it)."""
-    fmi3 = model.fmiVersion.startswith("3")
-    types = FMI3_TYPES if fmi3 else FMI2_TYPES
-    ports = []
-    for v in model.modelVariables:
-        if v.causality not in ("parameter", "input", "output") or v.type not in types:
-            continue
-        dtype = types[v.type]
-        if v.causality == "parameter" and dtype == "int32" and not fmi3:
-            dtype = "int64"
-        if v.causality != "parameter" and dtype in PARAMETER_ONLY:
-            continue
-        shape = tuple(int(s) for s in (v.shape or ())) if fmi3 else ()
-        if len(shape) == 2 and dtype == "int32" and v.causality != "parameter":
-            dtype = _image_dtype(v) or dtype
-        port = _Port(v.name, v.type, int(v.valueReference), dtype, shape, v.causality)
-        ports.append((v, port))
-    return ports
-
-
-def _image_dtype(variable) -> str | None:
-    """uint8 / uint16 for a 2-D integer array whose declared range is 0..255 / 0..65535 (how
-    this project's FMI 3.0 export writes an image: Int32 with min and max), else None."""
-    try:
-        low, high = int(variable.min), int(variable.max)
-    except (TypeError, ValueError):
-        return None
-    if low < 0:
-        return None
-    return "uint8" if high <= 255 else "uint16" if high <= 65535 else None
-
-
-def _is_image(port: _Port) -> bool:
-    """A 2-D UInt8 / UInt16 port is an image (a camera frame: foxglove.RawImage on the bus),
-    so that it connects to an image port such as the renderer's."""
-    return (
-        port.causality != "parameter"
-        and len(port.shape) == 2
-        and port.dtype
-        in (
-            "uint8",
-            "uint16",
-        )
-    )
+def feedthrough(model) -> bool:
+    """Whether an output of ``model`` depends directly on an input: its ModelStructure lists an
+    input among an ``<Output>``'s ``dependencies``. An output without the attribute is taken as
+    the FMI convention's (its value after ``doStep(t, h)`` is at ``t + h``)."""
+    for unknown in model.outputs:
+        if any(d.causality == "input" for d in unknown.dependencies or ()):
+            return True
+    return False
 
 
 class FmuComponent(Component):
@@ -169,10 +103,16 @@ class FmuComponent(Component):
         if problem is not None:
             raise ValueError(f"{path}: {problem[0]}")
         model = _model_description(path)
+        cannot = unsupported(model)
+        if cannot:
+            raise ValueError(
+                f"{path}: variables of types the FMU slot cannot carry: {', '.join(cannot)} "
+                "(ports are numbers and booleans; strings are parameters only)"
+            )
         variables = [
             Variable("fmu", Causality.PARAMETER, "str", start=path, description="FMU file")
         ]
-        for v, port in _ports(model):
+        for v, port in ports(model):
             variables.append(
                 Variable(
                     v.name,
@@ -182,7 +122,7 @@ class FmuComponent(Component):
                     unit=v.unit or (v.declaredType.unit if v.declaredType else None) or "1",
                     start=_parse_start(v.start, port.dtype, port.shape),
                     description=v.description or "",
-                    kind="image" if _is_image(port) else "tensor",
+                    kind=port.kind,
                 )
             )
         step = None
@@ -192,8 +132,23 @@ class FmuComponent(Component):
             model.modelName,
             tuple(variables),
             round((step or 0.01) * 1e9),
+            feedthrough=feedthrough(model),
             description=model.description or "",
         )
+
+    @classmethod
+    def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
+        """Each parameter outside its FMI type or its declared min / max, one line each."""
+        path = parameters.get("fmu")
+        if not isinstance(path, str) or check_fmu(path) is not None:
+            return []  # describe names what is wrong with the file
+        problems = []
+        for _, port in ports(_model_description(path)):
+            if port.causality == "parameter" and port.name in parameters:
+                why = range_problem(port, parameters[port.name], f"parameter {port.name!r}")
+                if why is not None:
+                    problems.append(why)
+        return problems
 
     def setup(self, parameters, seed, start_ns, world=None):
         from fmpy import extract
@@ -226,7 +181,7 @@ class FmuComponent(Component):
             )
             self._fmu.instantiate(callbacks=self._callbacks2(), loggingOn=True)
             self._fmu.setupExperiment(startTime=start_ns * 1e-9)
-        self._ports = {port.name: port for _, port in _ports(model)}
+        self._ports = {port.name: port for _, port in ports(model)}
         for name, value in parameters.items():
             if name != "fmu" and name in self._ports:
                 self._set(self._ports[name], value)
@@ -234,10 +189,15 @@ class FmuComponent(Component):
             self._fmu.enterInitializationMode(startTime=start_ns * 1e-9)
         else:
             self._fmu.enterInitializationMode()
-        self._fmu.exitInitializationMode()
         description = self.describe(parameters)
         self._inputs = [self._ports[name] for name in description.inputs]
         self._outputs = [self._ports[name] for name in description.outputs]
+        self._feedthrough = description.feedthrough
+        if self._feedthrough:  # initialised at the first step, with the inputs at start_ns set
+            self._initialised = False
+            return None
+        self._fmu.exitInitializationMode()
+        self._initialised = True
         return self._read_outputs()
 
     # ------------------------------------------------------------------ the FMU's log
@@ -277,21 +237,23 @@ class FmuComponent(Component):
         return callbacks
 
     # ------------------------------------------------------------------ values
-    def _set(self, port: _Port, value) -> None:
+    def _set(self, port: Port, value) -> None:
         if port.dtype == "str":
             self._fmu.setString([port.reference], [str(value)])
             return
+        why = range_problem(port, value, f"{port.causality} {port.name!r}")
+        if why is not None:
+            raise ValueError(why)
         kind = float if port.dtype.startswith("float") else bool if port.dtype == "bool" else int
         values = [kind(x) for x in np.asarray(value).reshape(-1).tolist()]
-        name = _SETTERS2[port.fmi_type] if not self._fmi3 else f"set{port.fmi_type}"
-        getattr(self._fmu, name)([port.reference], values)
+        getattr(self._fmu, f"set{port.accessor(self._fmi3)}")([port.reference], values)
 
-    def _get(self, port: _Port):
+    def _get(self, port: Port):
         fmu = self._fmu
+        getter = getattr(fmu, f"get{port.accessor(self._fmi3)}")
         if not self._fmi3:
-            getter = getattr(fmu, _SETTERS2[port.fmi_type].replace("set", "get", 1))
             return np.array(getter([port.reference])[0], dtype=port.dtype)
-        values = getattr(fmu, f"get{port.fmi_type}")([port.reference], nValues=port.size)
+        values = getter([port.reference], nValues=port.size)
         array = np.array(values, dtype=port.dtype)
         return array.reshape(port.shape) if port.shape else array.reshape(())
 
@@ -304,13 +266,27 @@ class FmuComponent(Component):
             raise SimulationTerminated(self._pending)
         for port in self._inputs:
             self._set(port, inputs[port.name])
-        self._messages.clear()
         t, h = t_ns * 1e-9, dt_ns * 1e-9
+        if not self._feedthrough:
+            self._messages.clear()
+            self._do_step(t, h)
+            return self._read_outputs()
+        if not self._initialised:  # the inputs at the start are set: as fmpy initialises
+            self._fmu.exitInitializationMode()
+            self._initialised = True
+        outputs = self._read_outputs()  # at t, of the inputs at t
+        self._messages.clear()
+        try:
+            self._do_step(t, h)
+        except SimulationTerminated as ended:  # the outputs at t stand; the run ends next step
+            self._pending = ended.reason
+        return outputs
+
+    def _do_step(self, t: float, h: float) -> None:
         if self._fmi3:
             self._do_step3(t, h)
         else:
             self._do_step2(t, h)
-        return self._read_outputs()
 
     def _reason(self, t: float, default: str) -> str:
         said = [m.strip() for m in self._messages if m.strip()]

@@ -47,9 +47,19 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-#: dtypes a port may carry; parameters may additionally be ``int64`` and ``str``.
-PORT_DTYPES = ("float64", "float32", "int32", "uint8", "uint16", "bool")
-PARAMETER_DTYPES = PORT_DTYPES + ("int64", "str")
+#: dtypes a port may carry; parameters may additionally be ``str``.
+PORT_DTYPES = (
+    "float64",
+    "float32",
+    "int32",
+    "uint8",
+    "uint16",
+    "uint32",
+    "int64",
+    "uint64",
+    "bool",
+)
+PARAMETER_DTYPES = PORT_DTYPES + ("str",)
 IMAGE_DTYPES = ("uint8", "uint16", "float32")
 KINDS = ("tensor", "image", "pose")
 

@@ -434,10 +434,7 @@ def serve(
                         except Exception as error:  # reported for this step; no more steps
                             reply = wire.Reply(ok=False, error=error_line(error))
                             failed = f"its step at t = {request.t_ns / 1e9:.3f} s failed"
-                            if isinstance(error, SampleEnded):  # a producer's fault, not ours
-                                print(f"{name}: {error}", file=sys.stderr, flush=True)
-                            else:
-                                traceback.print_exc(file=sys.stderr)
+                            _log_failure(name, error)
                             # the consumers stepping ahead in their batches stop waiting for
                             # this step's outputs and all later ones
                             first = host.output_stamp(request.t_ns, request.dt_ns)
@@ -466,7 +463,7 @@ def serve(
                     raise ValueError(f"unknown control operation {op!r}")
             except Exception as error:  # reported to the orchestrator, which names us
                 reply = wire.Reply(ok=False, error=error_line(error))
-                traceback.print_exc(file=sys.stderr)
+                _log_failure(name, error)
             _answer(query, reply, op, *signed)
             query.drop()
             if op == "terminate":
@@ -496,6 +493,18 @@ def _answer(
     message = reply.SerializeToString()
     attachment = key.sign_reply(run_id, name, op, sequence, message)
     query.reply(query.key_expr, message, express=True, attachment=attachment)
+
+
+def _log_failure(name: str, error: Exception) -> None:
+    """A failed call in the component's log: one line for a producer's fault (``SampleEnded``)
+    and for a component that ended the simulation (an FMU's ``SimulationTerminated``, a normal
+    end of the run), the traceback for anything else."""
+    if isinstance(error, SampleEnded):
+        print(f"{name}: {error}", file=sys.stderr, flush=True)
+    elif type(error).__name__ == "SimulationTerminated":
+        print(f"{name}: ended the simulation: {error}", file=sys.stderr, flush=True)
+    else:
+        traceback.print_exc(file=sys.stderr)
 
 
 def _step(host: ComponentHost, data: DataPlane, request: wire.StepRequest) -> wire.Reply:

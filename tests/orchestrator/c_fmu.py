@@ -197,20 +197,23 @@ MODEL_DESCRIPTION = f"""<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-def stubs() -> str:
+def stubs(implemented=IMPLEMENTED) -> str:
     """Every other FMI 3.0 function, answering fmi3Error (its arguments are not read)."""
     names = re.findall(
         r"^#define (fmi3\w+)\s+fmi3FullName", (HEADERS / "fmi3Functions.h").read_text(), re.M
     )
-    return "".join(f"int {n}(void) {{ return 3; }}\n" for n in names if n not in IMPLEMENTED)
+    return "".join(f"int {n}(void) {{ return 3; }}\n" for n in names if n not in implemented)
 
 
-def build_image_stats(folder: Path) -> Path:
-    """Compile ImageStats for x86_64-linux and package it as ``folder/ImageStats.fmu``."""
+def build_c_fmu(
+    folder: Path, identifier: str, source: str, model_description: str, implemented
+) -> Path:
+    """Compile ``source`` (with stubs for the FMI 3.0 functions not ``implemented``) for
+    x86_64-linux and package it with ``model_description`` as ``folder/<identifier>.fmu``."""
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "model.c").write_text(SOURCE)
-    (folder / "stubs.c").write_text(stubs())
-    library = folder / "ImageStats.so"
+    (folder / "model.c").write_text(source)
+    (folder / "stubs.c").write_text(stubs(implemented))
+    library = folder / f"{identifier}.so"
     subprocess.run(
         [
             "gcc",
@@ -227,9 +230,14 @@ def build_image_stats(folder: Path) -> Path:
         capture_output=True,
         timeout=120,
     )
-    path = folder / "ImageStats.fmu"
+    path = folder / f"{identifier}.fmu"
     with zipfile.ZipFile(path, "w") as archive:
-        archive.writestr("modelDescription.xml", MODEL_DESCRIPTION)
-        archive.write(library, "binaries/x86_64-linux/ImageStats.so")
-        archive.writestr("sources/model.c", SOURCE)
+        archive.writestr("modelDescription.xml", model_description)
+        archive.write(library, f"binaries/x86_64-linux/{identifier}.so")
+        archive.writestr("sources/model.c", source)
     return path
+
+
+def build_image_stats(folder: Path) -> Path:
+    """Compile ImageStats for x86_64-linux and package it as ``folder/ImageStats.fmu``."""
+    return build_c_fmu(folder, "ImageStats", SOURCE, MODEL_DESCRIPTION, IMPLEMENTED)

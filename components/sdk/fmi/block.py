@@ -163,6 +163,47 @@ def add_unit_definitions(root, units) -> None:
     root.insert(position, definitions)
 
 
+#: the prefix of the declared types that carry a port's kind and dtype through an FMI 3.0 export
+DECLARED_TYPE_PREFIX = "hector."
+#: dtypes an FMI 3.0 export widens (float32 -> Float64, uint8 / uint16 -> Int32, uint32 -> Int64)
+WIDENED_DTYPES = ("float32", "uint8", "uint16", "uint32")
+
+
+def declared_type(variable: Variable) -> str | None:
+    """The FMI 3.0 ``declaredType`` that carries a port's kind and dtype through an export:
+    ``hector.<kind>.<dtype>`` (``hector.pose.float64``, ``hector.image.uint16``,
+    ``hector.tensor.float32``) for an input or output that is not a tensor of its FMI type's
+    own dtype; None for the others (a float64 tensor is a Float64 as it is) and parameters."""
+    if variable.causality.value == "parameter":
+        return None
+    if variable.kind == "tensor" and variable.dtype not in WIDENED_DTYPES:
+        return None
+    return f"{DECLARED_TYPE_PREFIX}{variable.kind}.{variable.dtype}"
+
+
+def read_declared_type(name: str | None) -> tuple[str, str] | None:
+    """``(kind, dtype)`` of a :func:`declared_type` name, None for any other name."""
+    if not name or not name.startswith(DECLARED_TYPE_PREFIX):
+        return None
+    kind, _, dtype = name[len(DECLARED_TYPE_PREFIX) :].partition(".")
+    return (kind, dtype) if kind and dtype else None
+
+
+def add_type_definitions(root, types: Mapping[str, str]) -> None:
+    """Declare ``types`` (declared type name -> element, e.g. ``Float64Type``) in the FMI 3.0
+    modelDescription ``root``'s ``<TypeDefinitions>``, which the schema places after
+    ``<UnitDefinitions>`` and before ``<LogCategories>``, ``<DefaultExperiment>`` and
+    ``<ModelVariables>``."""
+    if not types:
+        return
+    definitions = root.makeelement("TypeDefinitions", {})
+    for name in sorted(types):
+        definitions.append(definitions.makeelement(types[name], {"name": name}))
+    tags = [child.tag for child in root]
+    later = ("LogCategories", "DefaultExperiment", "Annotations", "ModelVariables")
+    root.insert(next(tags.index(t) for t in later if t in tags), definitions)
+
+
 def double_text(value: float) -> str:
     """An xs:double that reads back as exactly ``value``: the shortest round-trip ``repr``, and
     XML Schema's spelling of the special values (``NaN``, ``INF``, ``-INF``)."""

@@ -39,6 +39,8 @@ FMI_VERSIONS = (2, 3)
 DEFAULT_FMI = 3
 #: at most this many scalar FMI 2.0 variables for one array port
 FMI2_MAX_ELEMENTS = 1024
+#: port dtypes that FMI 2.0's 32-bit Integer cannot hold
+WIDE_INTEGERS = ("uint32", "int64", "uint64")
 COMPONENTS = Path(__file__).resolve().parents[2]  # the components package
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.md")
 
@@ -65,6 +67,10 @@ def export_problems(description: ComponentDescription, fmi: int) -> list[tuple[s
                     f"{what} would be {size} FMI 2.0 scalars (at most {FMI2_MAX_ELEMENTS})",
                     "export it as FMI 3.0 (--fmi 3)",
                 )
+            )
+        elif fmi == 2 and v.causality.value != "parameter" and v.dtype in WIDE_INTEGERS:
+            problems.append(
+                (f"{what} does not fit FMI 2.0's 32-bit Integer", "export it as FMI 3.0")
             )
         elif fmi == 2 and v.dtype == "int64" and v.start is not None:
             start = np.asarray(v.start)

@@ -4,7 +4,11 @@
 
 Types: float64 -> Float64; float32 -> Float64 (exact); int32 -> Int32; uint8, uint16 -> Int32
 with ``min="0"`` and ``max`` 255 / 65535 (lossless; the slot reads a 2-D one back as an
-image); int64 (parameters) -> Int64; bool -> Boolean; str (parameters) -> String. The
+image); uint32 -> Int64 (lossless); int64 -> Int64; uint64 -> UInt64; bool -> Boolean; str (parameters) -> String. A port
+whose kind is not ``tensor`` (an image, a pose) or whose dtype was widened (float32, uint8,
+uint16) names both in a ``declaredType`` ``hector.<kind>.<dtype>`` (``hector.pose.float64``,
+``hector.image.uint16``), a ``<TypeDefinitions>`` entry, so that this project's slot reads the
+port back as it was (:func:`components.sdk.fmi.block.declared_type`). The
 widening is pythonfmu3's: its binary implements the accessors of Float64, Int32, Int64, UInt64,
 Boolean and String only. Parameters are ``fixed``, inputs carry their start values (every
 element), outputs are ``calculated``; start values are written as the shortest text that reads
@@ -27,11 +31,14 @@ from pythonfmu3 import (
     Int32,
     Int64,
     String,
+    UInt64,
 )
 
 from components.sdk.fmi.block import (
     Block,
+    add_type_definitions,
     add_unit_definitions,
+    declared_type,
     double_text,
     python_type,
     variable_text,
@@ -44,7 +51,9 @@ TYPES = {
     "int32": Int32,
     "uint8": Int32,
     "uint16": Int32,
+    "uint32": Int64,
     "int64": Int64,
+    "uint64": UInt64,
     "bool": Boolean,
     "str": String,
 }
@@ -140,18 +149,23 @@ class ComponentSlave3(Fmi3Slave):
     def to_xml(self, model_options=dict()):  # noqa: B006 (pythonfmu3's signature)
         root = super().to_xml(model_options)
         by_name = {v.name: v for v in self.block.variables}
-        units = []
+        units, types = [], {}
         for element in root.find("ModelVariables"):
             variable = by_name.get(element.get("name"))
             if variable is None:
                 continue
             if "start" in element.attrib:
                 element.set("start", start_text(self.block.values[variable.name]))
-            if variable.dtype in ("uint8", "uint16"):  # Int32 holding them: their range
+            if variable.dtype in ("uint8", "uint16", "uint32"):  # wider integers: their range
                 element.set("min", "0")
                 element.set("max", str(np.iinfo(variable.dtype).max))
             if element.tag == "Float64" and variable.unit not in ("", "1"):
                 element.set("unit", variable.unit)
                 units.append(variable.unit)
+            kind = declared_type(variable)
+            if kind is not None:  # the port's kind and dtype, for an importer to read back
+                element.set("declaredType", kind)
+                types[kind] = f"{element.tag}Type"
         add_unit_definitions(root, units)
+        add_type_definitions(root, types)
         return root
