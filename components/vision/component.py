@@ -21,11 +21,14 @@ Ports:
 * output ``command``: [forward speed v [m/s], turn rate omega [rad/s], + = counter-clockwise
   (left)], the walking command the walknet controller consumes.
 
-The filters are discretised for the ``dt`` of each step (the component period, 50 ms = 20 Hz,
-by default). The active gaze counts frames: ``translation_s`` and ``averaging_s`` become frames
-at the block's period (:func:`frames_at`; 80 and 60 at 20 Hz), taken from the first step's
-``dt`` (the period in a co-simulation) or given by :meth:`Vision.set_period` (the free-running
-block, which measures its camera's period).
+The camera's period is the first step's ``dt`` (the period in a co-simulation) or given by
+:meth:`Vision.set_period` (the free-running block, which measures its camera's period). With
+``emd_rate`` ``paper`` (default) the block runs the paper's 20 Hz model whatever that period:
+the frames nearest a 50 ms grid, the filters discretised for 50 ms, the active gaze counting
+20 Hz frames (``translation_s`` and ``averaging_s`` as frames at 50 ms, :func:`frames_at`: 80
+and 60), the frames between repeating the outputs; a camera slower than 20 Hz is refused
+(:mod:`components.vision.rate`). With ``camera`` the filters are discretised for each step's
+``dt`` and the gaze counts frames at the camera's period.
 """
 
 from __future__ import annotations
@@ -60,6 +63,14 @@ from components.vision.controller import (
     yaw_from_pose,
 )
 from components.vision.emd import DISCRETISATIONS, NEARNESS_TRANSFORMS, EMDArray, EMDConfig
+from components.vision.rate import (
+    EMD_RATES,
+    MODEL_PERIOD_NS,
+    SLOWEST_PERIOD_NS,
+    Grid,
+    rate_line,
+    refusal,
+)
 from components.vision.retina import Retina, RetinaConfig
 from components.vision.true_nearness import TrueNearness
 from components.world import quaternion_matrix
@@ -168,6 +179,14 @@ PARAMETERS: tuple[tuple[str, str, Any, str, str], ...] = (
         "1",
         "EMD filter discretisation: 'zoh' (exact step-invariant) or 'recursive' (tau/(tau+dt))",
     ),
+    (
+        "emd_rate",
+        "str",
+        "paper",
+        "1",
+        "'paper': the 20 Hz EMD on the frames nearest a 50 ms grid (a faster camera's others "
+        "repeat the outputs; a slower camera refused), 'camera': the EMD at every frame",
+    ),
     ("tau_hp", "float64", 0.020, "s", "time constant of the photoreceptor high-pass"),
     ("tau_lp", "float64", 0.035, "s", "time constant of the EMD delay low-pass"),
     ("forward_speed", "float64", 0.2, "m/s", "walking speed in the translation phase"),
@@ -258,10 +277,13 @@ class Vision(Component):
         "nearness_normalisation": NORMALISATIONS,
         "nearness_source": NEARNESS_SOURCES,
         "goal_outside_view": GOAL_OUTSIDE_VIEW,
+        "emd_rate": EMD_RATES,
     }
     #: the frames' intensity conversion, for a host that has only the class (the free-running
     #: block's start line); the module's function of the same name
     intensity_factors = staticmethod(intensity_factors)
+    #: what the block does with the camera's rate, one line (the free-running start line)
+    rate_line = staticmethod(rate_line)
 
     @classmethod
     def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
@@ -392,6 +414,12 @@ class Vision(Component):
         self._gaze_times = (float(p["translation_s"]), float(p["averaging_s"]))
         self._gaze_frames = (int(p["translation_frames"]), int(p["averaging_frames"]))
         self.period_ns: int | None = None  # set by set_period or the first step's dt
+        self.emd_rate = p["emd_rate"]
+        self._grid = Grid()
+        self._held: dict[str, Any] = {}
+        self._previous: tuple[int, np.ndarray] | None = (
+            None  # (t [ns], receptors) of the last frame
+        )
         goal = getattr(world, "goal", None) if world is not None else None
         self.goal_xy = None if goal is None else tuple(float(c) for c in goal.position[:2])
         self._scaled = np.empty((n, n), np.float32)
@@ -421,32 +449,56 @@ class Vision(Component):
         return self._scaled
 
     def set_period(self, period_ns: int) -> None:
-        """The frame period [ns] the active gaze's frame counts derive from (``translation_s``,
-        ``averaging_s``; explicit ``*_frames`` parameters stay). A translation under way keeps
-        the frames it has walked and ends at the new count (at once if already past it)."""
+        """The camera's frame period [ns]. ``emd_rate`` ``paper``: the 20 Hz model's grid takes
+        the frames nearest its points (:class:`components.vision.rate.Grid`), a period above
+        ``SLOWEST_PERIOD_NS`` is refused (``ValueError`` naming the rate factor), and the
+        active gaze's frame counts are at 20 Hz; ``camera``: they are at this period. Explicit
+        ``*_frames`` parameters stay. A translation under way keeps the frames it has walked
+        and ends at the new count (at once if already past it)."""
         self.period_ns = int(period_ns)
+        gaze_period = self.period_ns
+        if self.emd_rate == "paper":
+            if self.period_ns > SLOWEST_PERIOD_NS:
+                raise ValueError(refusal(self.period_ns))
+            self._grid.period_ns = self.period_ns
+            gaze_period = MODEL_PERIOD_NS
         translation, averaging = self._gaze_frames
-        translation = translation or frames_at(self._gaze_times[0], self.period_ns)
-        averaging = min(averaging or frames_at(self._gaze_times[1], self.period_ns), translation)
+        translation = translation or frames_at(self._gaze_times[0], gaze_period)
+        averaging = min(averaging or frames_at(self._gaze_times[1], gaze_period), translation)
         self.gaze.set_frames(translation, averaging)
 
     def step(self, t_ns: int, dt_ns: int, inputs: Mapping[str, np.ndarray]) -> Mapping[str, Any]:
         if self.period_ns is None:
             self.set_period(dt_ns)
+        if self.emd_rate == "camera":
+            if self.true is not None:
+                return self._decide(self._true_map(inputs, dt_ns / NS_PER_S), inputs)
+            return self._decide(self.emd.step(self._receptors(inputs), dt_ns / NS_PER_S), inputs)
+        steps, scale = self._grid.take(t_ns)
+        if steps == 0:  # not the frame nearest a grid point: the last outputs again
+            return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._held.items()}
+        dt = steps * MODEL_PERIOD_NS / NS_PER_S
         if self.true is not None:
-            nearness = self._true_map(inputs, dt_ns / NS_PER_S)
+            nearness = self._true_map(inputs, dt)
         else:
-            image = np.asarray(inputs["image"])
-            factor = self._factors.get(image.dtype.name)
-            if factor is None:
-                raise ValueError(
-                    f"image: {image.dtype} frames are not counts (uint8 or uint16 only)"
-                )
-            receptors = self.retina(image)
-            if factor != 1.0:
-                np.multiply(receptors, factor, out=self._scaled)
-                receptors = self._scaled
-            nearness = self.emd.step(receptors, dt_ns / NS_PER_S)
+            nearness = self.emd.step(self._receptors(inputs), dt, scale)
+        self._held = self._decide(nearness, inputs)
+        return self._held
+
+    def _receptors(self, inputs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The frame's receptor signals in 10-bit counts (a buffer, overwritten next frame)."""
+        image = np.asarray(inputs["image"])
+        factor = self._factors.get(image.dtype.name)
+        if factor is None:
+            raise ValueError(f"image: {image.dtype} frames are not counts (uint8 or uint16 only)")
+        receptors = self.retina(image)
+        if factor != 1.0:
+            np.multiply(receptors, factor, out=self._scaled)
+            receptors = self._scaled
+        return receptors
+
+    def _decide(self, nearness: np.ndarray, inputs: Mapping[str, np.ndarray]) -> dict[str, Any]:
+        """The controller and the active gaze on one nearness map; every output."""
         pose = np.asarray(inputs["body_pose"], dtype=np.float64)
         alpha = goal_direction(pose, self.goal_xy)
         heading = self.controller(nearness, alpha)

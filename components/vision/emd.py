@@ -154,8 +154,13 @@ class EMDArray:
         assert self._coefficients is not None
         return self._coefficients
 
-    def step(self, receptors: np.ndarray, dt: float) -> np.ndarray:
-        """Advance by one frame of receptor intensities (rows, cols); return ``mu`` (buffer)."""
+    def step(self, receptors: np.ndarray, dt: float, scale: float = 1.0) -> np.ndarray:
+        """Advance by one frame of receptor intensities (rows, cols); return ``mu`` (buffer).
+
+        ``scale`` multiplies the frame difference ``x[k] - x[k-1]`` that drives the high-pass
+        (the only way the frames enter: the detector sees their differences), e.g. 50 ms / the
+        frames' interval, so that a difference over another interval counts as one over the
+        model's (:mod:`components.vision.rate`)."""
         x = receptors
         if x.shape != self.shape:
             raise ValueError(f"receptor array has shape {x.shape}, expected {self.shape}")
@@ -172,9 +177,13 @@ class EMDArray:
             # high-pass: hp[k] = a hp[k-1] + x[k] - x[k-1]
             hp *= a_hp
             np.subtract(x, self.previous, out=tmp, casting="unsafe")
+            if scale != 1.0:
+                tmp *= np.float32(scale)
             hp += tmp
         else:  # recursive (backward Euler): hp[k] = a (hp[k-1] + x[k] - x[k-1])
             np.subtract(x, self.previous, out=tmp, casting="unsafe")
+            if scale != 1.0:
+                tmp *= np.float32(scale)
             hp += tmp
             hp *= a_hp
             # lp[k] = a lp[k-1] + (1 - a) hp[k]

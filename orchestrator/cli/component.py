@@ -351,6 +351,9 @@ def _free_running_start_lines(runner, component_class, args) -> tuple[str, ...]:
             f"{runner.parameters.get('intensity_scale', 1.0):g} included); float encodings "
             "(32FC1) refused as malformed"
         )
+    rate_of = getattr(component_class, "rate_line", None)  # what it does with the rate
+    if rate_of is not None:
+        lines.append(rate_of(runner.parameters))
     if args.period is None:
         lines.append(
             "period: measured from the frames' stamps (the median interval of the first "

@@ -122,8 +122,11 @@ def test_translation_lasts_4_s_at_10_20_and_30_hz_and_turns_alike():
     turns, translations = {}, {}
     for hz in (10, 20, 30):
         lines = []
-        runner = FreeRunner(Vision, "image", {"max_turn_rate": 10.0}, world=parse_goal("10,0"),
-                            outputs=["command", "phase"], log=lines.append)  # fmt: skip
+        # 10 Hz is slower than the EMD model's 20 Hz: only the camera's own rate takes it
+        rate = "camera" if hz == 10 else "paper"
+        runner = FreeRunner(Vision, "image", {"max_turn_rate": 10.0, "emd_rate": rate},
+                            world=parse_goal("10,0"), outputs=["command", "phase"],
+                            log=lines.append)  # fmt: skip
         runner.on_sample("body_pose", wire.encode(POSE, [0, 0, 0.4, 0, 0, 0, 1], 0))
         for stamp, frame in drifting(hz, 4.5):
             out = runner.on_sample("image", wire.encode(IMAGE, frame, stamp))
@@ -155,7 +158,7 @@ def test_a_fixed_period_reports_intervals_off_it_and_a_lasting_change_is_followe
     assert runner.counters.off_period == 2 and runner.period_ns == 50 * MS
     assert sum("more than 10 % off the fixed period 50.0 ms" in line for line in lines) == 1
     lines.clear()
-    runner = FreeRunner(Vision, "image", log=lines.append)
+    runner = FreeRunner(Vision, "image", {"emd_rate": "camera"}, log=lines.append)  # 10 Hz
     stamps = [k * 50 for k in range(21)] + [1000 + k * 100 for k in range(1, 26)]
     for stamp in stamps:  # 20 Hz for 1 s, then 10 Hz for 2.5 s
         runner.on_sample("image", wire.encode(IMAGE, frame, stamp * MS))
@@ -372,6 +375,7 @@ def test_a_restarted_ros_client_gets_commands_at_once(tmp_path, reap, spawn):
     assert "50 frames, 50 steps" in last and "1 lost on the way" in last
     assert "2 robot sessions" in last and "0 out of order" in last
     assert "intensities to 10-bit counts" in text and "at bit depth 10 x 1" in text
+    assert "EMD rate: the paper's 20 Hz (emd_rate paper): the frame nearest each 50 ms" in text
 
 
 @pytest.mark.parametrize(
