@@ -22,8 +22,11 @@ What is checked, in order (the first violation ends the check, named in one line
    outputs, bit for bit (NaN equal to NaN).
 
 The inputs of the steps are the inputs' start values (fresh writable copies each step), at
-times ``start_ns + k period`` with ``dt`` = the description's period. The report gives the
-wall time of set-up and of each step (``time.perf_counter``), for information only.
+times ``start_ns + k period`` with ``dt`` = the description's period; or, where the caller
+gives ``inputs`` (one mapping per step, e.g. what a slot of a scenario received in a short run:
+:mod:`orchestrator.check_component`), fresh copies of those, an input missing from them at its
+start value. The report says which (``on``) and gives the wall time of set-up and of each step
+(``time.perf_counter``), for information only.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from __future__ import annotations
 import copy
 import json
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,6 +50,8 @@ from components.sdk.protocol import (
 
 #: steps per instance: enough for filters and delays to show a seed's effect, few for speed
 STEPS = 3
+#: what the steps are given by default
+START_VALUES = "the inputs' start values"
 #: a value no string parameter takes, for the choices check
 NOT_A_CHOICE = "__not_one_of_the_choices__"
 
@@ -70,10 +75,12 @@ class CheckReport:
     setup_s: float
     first_step_s: float
     mean_step_s: float  # over the steps after the first
+    on: str = START_VALUES  # what the steps were given
 
     def line(self) -> str:
         return (
-            f"{self.name}: ok ({self.outputs} outputs, {self.steps} steps x 2 instances; set-up "
+            f"{self.name}: ok ({self.outputs} outputs, {self.steps} steps x 2 instances on "
+            f"{self.on}; set-up "
             f"{self.setup_s * 1e3:.1f} ms, first step {self.first_step_s * 1e3:.2f} ms, then "
             f"{self.mean_step_s * 1e3:.2f} ms per step)"
         )
@@ -120,11 +127,16 @@ def _copy(values: Mapping[str, Any]) -> dict[str, Any]:
     return {name: np.array(value, copy=True) for name, value in values.items()}
 
 
-def _input_values(description: ComponentDescription) -> dict[str, np.ndarray]:
-    """Each input's start value (zeros where it has none) as a fresh writable array."""
+def _input_values(
+    description: ComponentDescription, given: Mapping[str, Any] | None = None
+) -> dict[str, np.ndarray]:
+    """Each input's value in ``given``, else its start value (zeros where it has none), as a
+    fresh writable array."""
     values = {}
     for name, variable in description.inputs.items():
-        start = variable.start_array()
+        start = None if given is None else given.get(name)
+        if start is None:
+            start = variable.start_array()
         if start is None:
             start = np.zeros(variable.shape, dtype=variable.dtype)
         values[name] = np.array(start, copy=True)
@@ -139,11 +151,16 @@ def check_component(
     steps: int = STEPS,
     refused: Mapping[str, Any] | None = None,
     start_ns: int = 0,
+    inputs: Sequence[Mapping[str, Any]] | None = None,
+    on: str = START_VALUES,
+    period_ns: int | None = None,
 ) -> CheckReport:
     """Check ``component_class`` against the protocol (the module docstring lists the checks)
     with the scenario-style ``parameters`` and ``world``; raise :class:`CheckFailed` at the
     first problem. ``refused`` maps parameter names to values that must be refused before
-    set-up (out of range, say)."""
+    set-up (out of range, say). ``inputs``: the input values of each step (then as many steps
+    as there are), described by ``on`` in the report; ``period_ns``: the steps' period (default:
+    the description's)."""
     if not (isinstance(component_class, type) and issubclass(component_class, Component)):
         raise CheckFailed("class", f"{component_class!r} is not a Component subclass")
     given = dict(parameters or {})
@@ -154,12 +171,15 @@ def check_component(
         description, values = host_parameters(component_class, given)
     except ValueError as error:
         raise CheckFailed("parameters", f"the parameters given are refused: {error}") from None
-    period = int(description.period_ns)
-    times = [int(start_ns) + k * period for k in range(max(1, int(steps)))]
-
+    period = int(period_ns or description.period_ns)
+    count = len(inputs) if inputs is not None else max(1, int(steps))
+    times = [int(start_ns) + k * period for k in range(count)]
+    given = list(inputs) if inputs is not None else [None] * count
     runs, timing = [], None
     for _ in range(2):  # two instances, the same seed
-        outputs, seconds = _run(component_class, description, values, seed, world, times, start_ns)
+        outputs, seconds = _run(
+            component_class, description, values, seed, world, times, start_ns, given, period
+        )
         runs.append(outputs)
         timing = timing or seconds
     for k, (first, second) in enumerate(zip(runs[0], runs[1], strict=True)):
@@ -180,6 +200,7 @@ def check_component(
         setup_s=setup_s,
         first_step_s=step_s[0],
         mean_step_s=float(np.mean(later)),
+        on=on,
     )
 
 
@@ -266,9 +287,12 @@ def _run(
     world: Any,
     times: list[int],
     start_ns: int,
+    given: list[Mapping[str, Any] | None],
+    period: int,
 ) -> tuple[list[dict[str, Any]], tuple[float, list[float]]]:
-    """One instance set up and stepped at ``times``: [set-up outputs, each step's outputs]
-    (copies) and the wall times (set-up, [each step])."""
+    """One instance set up and stepped at ``times`` (on ``given``, one per step, at
+    ``period``): [set-up outputs, each step's outputs] (copies) and the wall times (set-up,
+    [each step])."""
     outputs = description.outputs
     component = component_class()
     kept_values = copy.deepcopy(values)
@@ -295,10 +319,9 @@ def _run(
     step_s: list[float] = []
     previous: dict[str, Any] = {}
     previous_copy: dict[str, Any] = {}
-    period = int(description.period_ns)
     try:
         for k, t in enumerate(times):
-            inputs = _input_values(description)
+            inputs = _input_values(description, given[k])
             kept_inputs = _copy(inputs)
             started = time.perf_counter()
             try:
