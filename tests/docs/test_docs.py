@@ -30,7 +30,8 @@ RUN_ELSEWHERE = {
     ("docs/protocol.md", "import zenoh"): ("tests/hil/test_protocol_doc.py", "protocol.md"),
     # opt-in (-m slow): the first cargo build takes ~10 minutes
     ("docs/protocol.md", "cargo build"): ("tests/hil/test_rust_client.py", "rust_client"),
-    # the guide's controller, its check, its unit test, its run and its comparison
+    # the guide's controller, its check, its unit test, its run and its comparison; its
+    # history block and its check on a scenario's inputs; the robot's geometry
     **{
         ("docs/writing-a-component.md", contains): (
             "tests/docs/test_writing_a_component.py",
@@ -38,8 +39,10 @@ RUN_ELSEWHERE = {
         )
         for contains in (
             "class Centring",
+            "class Looming",
             "set_up(block",
             "check-component",
+            "robot_geometry.py",
             "hector run",
             "compare.py",
         )

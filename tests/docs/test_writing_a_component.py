@@ -19,6 +19,7 @@ from orchestrator.recording.mcap_file import read_signals
 ROOT = Path(__file__).resolve().parents[2]
 GUIDE = ROOT / "docs" / "writing-a-component.md"
 EXAMPLE = ROOT / "examples" / "centring"
+LOOMING = ROOT / "examples" / "looming" / "looming.py"
 
 
 def guide_blocks(language: str) -> list[str]:
@@ -52,10 +53,13 @@ def test_the_guides_controller_is_the_example_file():
 
 
 def test_the_guides_check_passes_and_reports_the_step_time():
-    done = shell(block("bash", "check-component"))
+    done = shell(block("bash", "--refuse forward_speed=0"))
     assert done.returncode == 0, done.stderr
     line = done.stdout.strip()
-    assert line.startswith("examples.centring.centring:Centring: centring: ok (2 outputs, 3 steps")
+    assert line.startswith(
+        "examples.centring.centring:Centring: centring: ok (2 outputs, 3 steps x 2 instances on "
+        "the inputs' start values; "
+    )
     assert re.search(r"then \d+\.\d\d ms per step\)$", line), line
 
 
@@ -116,5 +120,35 @@ def test_the_guides_comparison_prints_one_table(tmp_path):
     ]
     assert all(float(r[3]) > 0.2 and r[-1] == "2.0 |" for r in rows)
     # the guide's table: both controllers, seeds 0-2, in the same columns
-    table = [line for line in GUIDE.read_text().splitlines() if line.startswith("| ")]
-    assert table[0] == lines[0] and len(table) == 1 + 6
+    guide = GUIDE.read_text().splitlines()
+    start = guide.index(lines[0])
+    rows = [line for line in guide[start + 2 : start + 8] if line.startswith("| ")]
+    assert len(rows) == 6 and not guide[start + 8].startswith("| ")  # header, rule, 6 rows
+
+
+def _printed(contains: str) -> str:
+    """The guide's ``text`` block that contains ``contains`` (what a command prints)."""
+    return block("text", contains).strip()
+
+
+def test_the_guides_history_block_is_the_example_file():
+    assert block("python", "class Looming") == LOOMING.read_text()
+
+
+def test_the_guides_check_on_a_scenarios_inputs_prints_what_it_shows():
+    done = shell(block("bash", "--slot vision"))
+    assert done.returncode == 0, done.stderr
+    line = done.stdout.strip()
+    documented = _printed("looming: ok")
+    cut = documented.index("; set-up")  # the wall times differ from run to run
+    assert line[:cut] == documented[:cut]
+    assert re.search(r"then \d+\.\d\d ms per step\)$", line), line
+
+
+def test_the_guides_robot_geometry_is_what_the_measurement_prints():
+    done = shell(block("bash", "robot_geometry.py"))
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == _printed("standing feet:")
+    # the figures the guide's text draws on
+    assert "the body turns about x 0.251" in done.stdout
+    assert "the camera is 0.40 m ahead of it and moves sideways at 0.197 m/s" in done.stdout
