@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from components.fmu.component import FmuComponent
+from components.sdk.fmi.block import FEEDTHROUGH_NOTE
 from components.sdk.fmi.export import export_fmu
 from components.sdk.protocol import set_up
 from components.vision.component import Vision
@@ -68,6 +69,7 @@ def test_the_exported_vision_block_keeps_its_image_and_pose_kinds(fmu_loop):
     assert described.inputs["body_pose"].kind == "pose"
     assert described.inputs["image"].type_signature() == "image uint16[400x400]"
     assert not described.feedthrough  # the FMI convention: outputs after doStep, at t + P
+    assert described.description.endswith(f"({FEEDTHROUGH_NOTE})")  # the FMU says so
 
 
 def test_the_exported_vision_block_runs_the_closed_loop_one_period_late(fmu_loop, read_recording):

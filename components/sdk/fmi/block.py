@@ -135,6 +135,20 @@ class Block:
             component.terminate()
 
 
+#: what the FMU's description adds for a feedthrough component
+FEEDTHROUGH_NOTE = (
+    "feedthrough block: the outputs after doStep(t, h) are those of the inputs at t, which an "
+    "FMI importer reports at t + h (one step later than the block in a scenario)"
+)
+
+
+def fmu_description(description: ComponentDescription) -> str:
+    """The FMU's ``description``: the component's, and for a feedthrough component the
+    period's lag an FMI importer gives it (:data:`FEEDTHROUGH_NOTE`)."""
+    text = description.description or description.name
+    return f"{text} ({FEEDTHROUGH_NOTE})" if description.feedthrough else text
+
+
 def python_type(dtype: str) -> type:
     """The Python type an FMI getter returns for a port of ``dtype``: float, bool or int."""
     if dtype.startswith("float"):

@@ -40,6 +40,7 @@ from components.sdk.fmi.block import (
     add_unit_definitions,
     declared_type,
     double_text,
+    fmu_description,
     python_type,
     variable_text,
 )
@@ -76,7 +77,7 @@ class ComponentSlave3(Fmi3Slave):
         super().__init__(**kwargs)
         self.block = Block(self.resources)
         description = self.block.description
-        self.description = description.description or description.name
+        self.description = fmu_description(description)
         self.author = "hector-cosim"
         self.default_experiment = DefaultExperiment(
             start_time=0.0, step_size=self.block.spec.period_ns / 1e9
