@@ -282,8 +282,12 @@ class Vision(Component):
     #: the frames' intensity conversion, for a host that has only the class (the free-running
     #: block's start line); the module's function of the same name
     intensity_factors = staticmethod(intensity_factors)
-    #: what the block does with the camera's rate, one line (the free-running start line)
-    rate_line = staticmethod(rate_line)
+
+    @classmethod
+    def rate_line(cls, parameters: Mapping[str, Any]) -> str:
+        """What the block does with the camera's rate, one line (the free-running start
+        line; :func:`components.vision.rate.rate_line`)."""
+        return rate_line(parameters, cls)
 
     @classmethod
     def check_parameters(cls, parameters: Mapping[str, Any]) -> list[str]:
@@ -459,7 +463,7 @@ class Vision(Component):
         gaze_period = self.period_ns
         if self.emd_rate == "paper":
             if self.period_ns > SLOWEST_PERIOD_NS:
-                raise ValueError(refusal(self.period_ns))
+                raise ValueError(refusal(self.period_ns, type(self)))
             self._grid.period_ns = self.period_ns
             gaze_period = MODEL_PERIOD_NS
         translation, averaging = self._gaze_frames

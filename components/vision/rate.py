@@ -72,13 +72,15 @@ class Grid:
         return steps, scale
 
 
-def rate_line(parameters: Mapping[str, Any]) -> str:
-    """What the block does with the camera's rate, one line (the free-running start line)."""
+def rate_line(parameters: Mapping[str, Any], component_class) -> str:
+    """What a vision block (``component_class``) does with the camera's rate, one line (the
+    free-running start line)."""
     if parameters.get("emd_rate", "paper") == "camera":
+        slow, fast = (rate_factor(p, component_class) for p in (100_000_000, 33_333_333))
         return (
             "EMD rate: the camera's (emd_rate camera): the filters at each frame's interval; "
-            f"CAN x {rate_factor(100_000_000):.2g} of the 20 Hz one at 10 Hz, "
-            f"x {rate_factor(33_333_333):.2g} at 30 Hz, so n0 means the paper's at 20 Hz only"
+            f"CAN x {slow:.2g} of the 20 Hz one at 10 Hz, x {fast:.2g} at 30 Hz, so n0 means "
+            "the paper's at 20 Hz only"
         )
     return (
         "EMD rate: the paper's 20 Hz (emd_rate paper): the frame nearest each 50 ms point "
@@ -88,12 +90,14 @@ def rate_line(parameters: Mapping[str, Any]) -> str:
     )
 
 
-def refusal(period_ns: int) -> str:
-    """Why the ``paper`` rate refuses a camera period [ns] (slower than 20 Hz), one line."""
+def refusal(period_ns: int, component_class) -> str:
+    """Why the ``paper`` rate of a vision block (``component_class``) refuses a camera period
+    [ns] (slower than 20 Hz), one line."""
     hz = NS_PER_S / period_ns
+    factor = rate_factor(period_ns, component_class)
     return (
         f"emd_rate paper: a {hz:.3g} Hz camera is slower than the EMD model's 20 Hz; at "
-        f"{hz:.3g} Hz the same image motion gives {rate_factor(period_ns):.2f} x the 20 Hz CAN "
+        f"{hz:.3g} Hz the same image motion gives {factor:.2f} x the 20 Hz CAN "
         "(measured on a drifting pattern), so n0 would not be the paper's (fix: a camera of "
         "20 Hz or faster, or emd_rate camera with threshold scaled by that factor)"
     )
@@ -118,6 +122,7 @@ def drifting(
 
 
 def mean_can(
+    component_class,
     hz: float,
     emd_rate: str = "paper",
     seconds: float = 4.0,
@@ -125,13 +130,13 @@ def mean_can(
     speed_px_s: float = 60.0,
     seed: int = 5,
 ) -> float:
-    """The vision block's mean ``can_measured`` over the frames of :func:`drifting` at ``hz``
-    after ``settle_s`` [s] (each output counted once per frame, so a repeated output weighs as
-    long as it stands)."""
+    """The mean ``can_measured`` of a vision block (``component_class``, set up with
+    ``emd_rate`` and a translation longer than the run) over the frames of :func:`drifting` at
+    ``hz`` after ``settle_s`` [s] (each output counted once per frame, so a repeated output
+    weighs as long as it stands)."""
     from components.sdk.protocol import set_up
-    from components.vision.component import Vision
 
-    block = Vision()
+    block = component_class()
     set_up(block, {"emd_rate": emd_rate, "translation_s": 10.0, "averaging_s": 3.0})
     period = round(NS_PER_S / hz)
     block.set_period(period)
@@ -145,7 +150,8 @@ def mean_can(
 
 
 @lru_cache(maxsize=16)
-def rate_factor(period_ns: int) -> float:
-    """CAN at a camera period [ns] with the EMD at the camera's rate over CAN at 20 Hz, on
-    :func:`drifting` frames (about 0.2 s to measure; cached)."""
-    return mean_can(NS_PER_S / period_ns, "camera") / mean_can(20.0, "camera")
+def rate_factor(period_ns: int, component_class) -> float:
+    """CAN at a camera period [ns] with the EMD at the camera's rate over CAN at 20 Hz, of a
+    vision block (``component_class``) on :func:`drifting` frames (about 0.2 s; cached)."""
+    at_rate = mean_can(component_class, NS_PER_S / period_ns, "camera")
+    return at_rate / mean_can(component_class, 20.0, "camera")

@@ -9,24 +9,29 @@ import pytest
 
 from components.sdk.protocol import set_up
 from components.vision.component import Vision
-from components.vision.rate import Grid, drifting, mean_can, rate_line
+from components.vision.rate import Grid, drifting, mean_can
 
 POSE = np.array([0.0, 0.0, 0.4, 0.0, 0.0, 0.0, 1.0])
 
 
+def can(hz, emd_rate="paper", **options):
+    """The vision block's mean CAN on the drifting pattern at ``hz``."""
+    return mean_can(Vision, hz, emd_rate, **options)
+
+
 @pytest.mark.parametrize("speed", [30.0, 60.0])
 def test_can_at_30_and_60_hz_is_the_20_hz_can_within_10_percent(speed):
-    base = mean_can(20.0, "paper", speed_px_s=speed)
+    base = can(20.0, "paper", speed_px_s=speed)
     assert base > 1.0  # the pattern moves: a CAN well above the static scene's 0
     for hz in (30.0, 60.0):
-        ratio = mean_can(hz, "paper", speed_px_s=speed) / base
+        ratio = can(hz, "paper", speed_px_s=speed) / base
         assert ratio == pytest.approx(1.0, abs=0.10), (speed, hz, ratio)
         # the EMD at the camera's own rate is far off: what the grid is for
-        assert mean_can(hz, "camera", speed_px_s=speed) / base < 0.7, (speed, hz)
+        assert can(hz, "camera", speed_px_s=speed) / base < 0.7, (speed, hz)
 
 
 def test_a_camera_slower_than_20_hz_is_refused_naming_its_factor():
-    factor = mean_can(10.0, "camera") / mean_can(20.0, "camera")
+    factor = can(10.0, "camera") / can(20.0, "camera")
     assert factor == pytest.approx(2.67, abs=0.01)  # measured: 10 Hz is 2.67 x the 20 Hz CAN
     block = Vision()
     set_up(block, {})
@@ -92,10 +97,10 @@ def test_the_grid_takes_the_frame_nearest_each_50_ms_point():
 
 
 def test_the_start_line_says_what_the_block_does_with_the_rate():
-    assert rate_line({"emd_rate": "paper"}).startswith(
+    assert Vision.rate_line({"emd_rate": "paper"}).startswith(
         "EMD rate: the paper's 20 Hz (emd_rate paper): the frame nearest each 50 ms point"
     )
-    assert "a camera slower than 18.2 Hz is refused" in rate_line({})
-    camera = rate_line({"emd_rate": "camera"})
+    assert "a camera slower than 18.2 Hz is refused" in Vision.rate_line({})
+    camera = Vision.rate_line({"emd_rate": "camera"})
     assert camera.startswith("EMD rate: the camera's (emd_rate camera)")
     assert "CAN x 2.7 of the 20 Hz one at 10 Hz, x 0.52 at 30 Hz" in camera
