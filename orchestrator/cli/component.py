@@ -168,19 +168,22 @@ def _free_running(args, component_class) -> int:
     if unknown:
         raise ProblemsError([Problem("--input", f"{args.name} has no inputs {unknown}")])
     graph = None if node is None else RosGraph(node, runner.description, inputs, outputs)
-    return serve_free_running(
-        runner,
-        inputs,
-        outputs,
-        connect=args.connect,
-        listen=args.listen or ["tcp/127.0.0.1:0"],
-        alive_key=args.alive_key,
-        zenoh_config=args.zenoh_config,
-        ros=graph,
-        status_s=args.status_every,
-        start_lines=start_lines,
-        shared_memory=args.zenoh_shared_memory,
-    )
+    try:
+        return serve_free_running(
+            runner,
+            inputs,
+            outputs,
+            connect=args.connect,
+            listen=args.listen or ["tcp/127.0.0.1:0"],
+            alive_key=args.alive_key,
+            zenoh_config=args.zenoh_config,
+            ros=graph,
+            status_s=args.status_every,
+            start_lines=start_lines,
+            shared_memory=args.zenoh_shared_memory,
+        )
+    except ValueError as error:  # the block refused the measured period (vision: its EMD rate)
+        raise ProblemsError([Problem(args.name, str(error))]) from None
 
 
 def _yaml(text: str):

@@ -7,11 +7,14 @@ the factor its CAN would have; at 20 Hz it is bit for bit the EMD at every frame
 import numpy as np
 import pytest
 
+from components.sdk import wire
+from components.sdk.free_running import FreeRunner
 from components.sdk.protocol import set_up
 from components.vision.component import Vision
 from components.vision.rate import Grid, drifting, mean_can
 
 POSE = np.array([0.0, 0.0, 0.4, 0.0, 0.0, 0.0, 1.0])
+IMAGE = Vision.describe().inputs["image"]
 
 
 def can(hz, emd_rate="paper", **options):
@@ -46,6 +49,11 @@ def test_a_camera_slower_than_20_hz_is_refused_naming_its_factor():
     frame = np.zeros((400, 400), np.uint16)
     with pytest.raises(ValueError, match="a 10 Hz camera is slower than"):
         stepped.step(0, 100_000_000, {"image": frame, "body_pose": POSE})
+    measured = FreeRunner(Vision, "image", log=lambda line: None)  # the period from the stamps
+    with pytest.raises(ValueError, match="a 10 Hz camera is slower than"):
+        for stamp, frame in drifting(10.0, 1.5):
+            measured.on_sample("image", wire.encode(IMAGE, frame, stamp))
+    assert measured.counters.frames == 11  # refused once the first second is measured
     camera = Vision()  # emd_rate camera takes it, at the camera's rate
     set_up(camera, {"emd_rate": "camera"})
     camera.set_period(100_000_000)
