@@ -1,7 +1,8 @@
 """FMUs in the component slot, through fmpy: an FMI 2.0 FMU (built here with pythonfmu) next to
 a Python component; FMI 3.0 FMUs with array ports (this project's own exports) on the bus and
 in-process, equal to fmpy's simulation; FMUs that end the simulation (fmi2Discard + terminated,
-FMI 3.0 terminateSimulation) end the run with outcome ``terminated``, exit 0, nothing lost."""
+FMI 3.0 terminateSimulation) end the run with outcome ``terminated``, exit 0, nothing lost, one
+line in the FMU's log on the bus."""
 
 import json
 import subprocess
@@ -339,3 +340,7 @@ def test_a_c_written_fmi3_fmu_that_ends_the_simulation(image_stats, write_scenar
     assert summary["outcome"] == "terminated"
     assert summary["reason"] == "ImageStats reached t_end = 0.05 s"
     assert summary["simulated_time_s"] == 0.05 and summary["steps"] == {"stats": 5}
+    log = (tmp_path / "run" / "logs" / "stats.log").read_text()  # a normal end: one line
+    assert "Traceback" not in log
+    ended = [line for line in log.splitlines() if "ImageStats reached t_end" in line]
+    assert ended == ["stats: ended the simulation: ImageStats reached t_end = 0.05 s"], log

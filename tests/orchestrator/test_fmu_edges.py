@@ -3,9 +3,7 @@ c_fmu_edges.py): a direct-feedthrough FMU initialised on its connected inputs (t
 equal fmpy's); UInt32, Int64, UInt64 and Enumeration ports; a value outside an input's type
 or declared range a one-line fault naming port and value; a parameter beyond its declared max
 refused at validate; a type no port carries, or a binary that is no library, named at
-validate; a normally terminating FMU one line in its log."""
-
-import json
+validate (test_fmu.py: a normally terminating FMU is one line in its log)."""
 
 import numpy as np
 import pytest
@@ -144,28 +142,3 @@ def test_validate_names_a_parameter_beyond_its_max_an_unportable_type_and_a_bad_
         assert done.returncode == 2, (spec, done.stdout, done.stderr)
         assert expected in done.stdout + done.stderr, (spec, done.stdout, done.stderr)
         assert "Traceback" not in done.stdout + done.stderr
-
-
-def test_a_terminating_fmu_logs_one_line_on_the_bus(image_stats_c, write_scenario, tmp_path):
-    from orchestrator.runs import run_scenario
-    from orchestrator.scenario import load_scenario
-    from orchestrator.scenario.graph import check
-
-    path = write_scenario(
-        f"base_step: 0.01\nstop_time: 1\ncomponents:\n  stats: {{fmu: {image_stats_c}, "
-        "parameters: {t_end: 0.05}}\n"
-    )
-    summary = run_scenario(check(load_scenario(path)), tmp_path / "run", execution="bus")
-    assert summary["outcome"] == "terminated"
-    log = (tmp_path / "run" / "logs" / "stats.log").read_text()
-    assert "Traceback" not in log
-    ended = [line for line in log.splitlines() if "ImageStats reached t_end" in line]
-    assert ended == ["stats: ended the simulation: ImageStats reached t_end = 0.05 s"], log
-    assert json.loads((tmp_path / "run" / "summary.json").read_text())["steps"] == {"stats": 5}
-
-
-@pytest.fixture(scope="module")
-def image_stats_c(tmp_path_factory):
-    from tests.orchestrator.c_fmu import build_image_stats
-
-    return build_image_stats(tmp_path_factory.mktemp("c_fmu"))
