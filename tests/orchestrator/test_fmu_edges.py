@@ -115,9 +115,13 @@ def test_declared_ranges_are_enforced(edges):
     ]
     block = FmuComponent()
     set_up(block, {"fmu": str(edges)})
+    described = FmuComponent.describe({"fmu": str(edges)}).inputs
+    inputs = {name: v.start_array() for name, v in described.items()}  # as a host gives them
     try:
         with pytest.raises(ValueError, match=r"^input 'u' = -12.5 is below its declared min -10$"):
-            block.step(0, 10_000_000, {"u": np.float64(-12.5)})
+            block.step(0, 10_000_000, {**inputs, "u": np.float64(-12.5)})
+        with pytest.raises(ValueError, match=r"^input 'i16' = 70000 is outside Int16 \(-32768"):
+            block.step(0, 10_000_000, {**inputs, "i16": np.int32(70000)})
     finally:
         block.terminate()
 
