@@ -10,7 +10,7 @@ runs one training episode each (``--episode-time`` s of ``hector/SingleCylinder-
 iteration's seed, the same for every candidate), and moves the mean and spread to the best
 ``--elite``. Training seeds (1000 + iteration) are not evaluation seeds (0 .. ``--seeds`` - 1).
 
-    python examples/learn_steering.py --out runs/learned       # ~25 min on 2 cores
+    python examples/learn_steering.py --out runs/learned       # 12.5 min on 2 cores
     python examples/learn_steering.py --iterations 1 --population 2 --episode-time 1 \\
         --seeds 1 --eval-time 1 --out /tmp/learned            # seconds: the pipeline only
 

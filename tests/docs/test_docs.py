@@ -30,6 +30,9 @@ RUN_ELSEWHERE = {
     ("docs/protocol.md", "import zenoh"): ("tests/hil/test_protocol_doc.py", "protocol.md"),
     # opt-in (-m slow): the first cargo build takes ~10 minutes
     ("docs/protocol.md", "cargo build"): ("tests/hil/test_rust_client.py", "rust_client"),
+    # the environment's quick start and the worked example's short form
+    ("docs/learning.md", "gymnasium.make"): ("tests/docs/test_learning_doc.py", "learning.md"),
+    ("docs/learning.md", "--iterations 1"): ("tests/docs/test_learning_doc.py", "learning.md"),
     # the guide's controller, its check, its unit test, its run and its comparison; its
     # history block and its check on a scenario's inputs; the robot's geometry
     **{
