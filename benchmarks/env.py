@@ -14,8 +14,9 @@ before the robot reaches the cylinder), nothing recorded in either:
   spawn: this process has rendered), the policy the same: environment steps per wall second,
   both together.
 
-The closed loop and the single environment run ``PAIRS`` times back to back (the VM's speed
-drifts by up to 2 x within minutes) and their figures are medians; ``env_over_closed_loop`` is
+After an untimed warm-up run of each, the closed loop and the single environment run
+``PAIRS`` times back to back, in alternating order (the VM's speed drifts by up to 2 x within
+minutes), and their figures are medians; ``env_over_closed_loop`` is
 the median of the pairs' own ratios.
 
     python benchmarks/env.py     # last lines: RESULT env_steps_per_s (one environment),
@@ -45,14 +46,16 @@ from orchestrator.scenario.graph import check  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "single_cylinder.yaml"
 SIM_SECONDS = 12.0
-PAIRS = 3
+PAIRS = 4
+#: simulated seconds of the untimed warm-up run of each kind (imports, caches, GL driver)
+WARM_UP_SECONDS = 2.0
 VECTOR_STEPS = 120
 FRAME_S = 0.05
 
 
-def closed_loop_frames_per_s() -> tuple[float, np.ndarray]:
+def closed_loop_frames_per_s(seconds: float = SIM_SECONDS) -> tuple[float, np.ndarray]:
     """The in-process closed loop's camera frames per wall second; its body path (x, y)."""
-    scenario = load_scenario(SCENARIO, [f"stop_time={SIM_SECONDS}"], 0)
+    scenario = load_scenario(SCENARIO, [f"stop_time={seconds}"], 0)
     plan = check(scenario)
     metrics = RunMetrics(scenario)
     folder = Path(tempfile.mkdtemp(prefix="hector-bench-env-"))
@@ -66,12 +69,12 @@ def closed_loop_frames_per_s() -> tuple[float, np.ndarray]:
         engine.shutdown()
         shutil.rmtree(folder, ignore_errors=True)
     path = np.array([(x, y) for _, x, y, _ in metrics.trajectory])
-    return SIM_SECONDS / FRAME_S / wall, path
+    return seconds / FRAME_S / wall, path
 
 
-def env_steps_per_s() -> tuple[float, np.ndarray]:
+def env_steps_per_s(seconds: float = SIM_SECONDS) -> tuple[float, np.ndarray]:
     """One environment's steps per wall second under the paper's policy; its body path."""
-    env = make_env(SCENARIO, set={"stop_time": SIM_SECONDS}, signals=["vision.command"])
+    env = make_env(SCENARIO, set={"stop_time": seconds}, signals=["vision.command"])
     try:
         observation, _ = env.reset(seed=0)
         steps, done = 0, False
@@ -105,6 +108,8 @@ def vector_steps_per_s(count: int = 2) -> float:
 
 
 def main() -> None:
+    closed_loop_frames_per_s(WARM_UP_SECONDS)
+    env_steps_per_s(WARM_UP_SECONDS)
     pairs = []
     for index in range(PAIRS):
         order = ("loop", "env") if index % 2 == 0 else ("env", "loop")

@@ -98,6 +98,10 @@ class InProcessOrchestrator(LockstepEngine):
         self._unwritten: deque[tuple[int, list]] = deque()
         self._written_until = 0
         self._fault_t_ns: int | None = None  # the tick of the call that failed last
+        #: a deferrable component whose deferred step pauses the run (:meth:`running`) just
+        #: before it is finished, its inputs given (an agent's step: ``hector.env``)
+        self.pause_for: str | None = None
+        self._paused_job: _Job | None = None
 
     def start(self) -> None:
         self._open_outputs()
@@ -171,9 +175,16 @@ class InProcessOrchestrator(LockstepEngine):
     def step_tick(self, t_ns: int) -> None:
         if not self.pipeline:
             return super().step_tick(t_ns)
+        for _ in self._tick_steps(t_ns):  # a pause (pause_for) needs running(): not here
+            raise RuntimeError("step_tick cannot pause: step a run with pause_for by running()")
+
+    def _tick_steps(self, t_ns: int):
+        if not self.pipeline:
+            yield from super()._tick_steps(t_ns)
+            return
         self._fault_t_ns = None
         try:
-            self._pipeline_tick(t_ns)
+            yield from self._pipeline_tick(t_ns)
             self._write_finished_ticks()
             if len(self._unwritten) > MAX_UNWRITTEN_TICKS:  # a step nobody asks for: finish it
                 self._finish_steps_of(self._unwritten[0][1])
@@ -193,15 +204,18 @@ class InProcessOrchestrator(LockstepEngine):
         self.completed_ns = self._written_until
         return earlier or fault
 
-    def _pipeline_tick(self, t_ns: int) -> None:
+    def _pipeline_tick(self, t_ns: int):
         """Step the components due at ``t_ns`` in schedule order: a deferrable one is started
         (or only given its inputs, if one of them is itself unfinished) and left unfinished;
-        the others are stepped at once."""
+        the others are stepped at once. A generator: it yields where :attr:`pause_for`'s
+        step is about to be finished (:meth:`_pause_point`)."""
         entries: list = []  # per step, in schedule order: its records, or its job
         self._unwritten.append((t_ns, entries))
         for wave in self._waves_at(t_ns):
             stepped = []  # (name, its samples, its records) of the wave's undeferred steps
             for name in wave:
+                if self.pause_for is not None and (paused := self._pause_point(name, t_ns)):
+                    yield paused
                 previous = self._jobs.get(name)
                 if previous is not None:  # a component's steps run one at a time, in order
                     self._finish(previous)
@@ -305,11 +319,11 @@ class InProcessOrchestrator(LockstepEngine):
     def _recorded_until(self, t_ns: int) -> int:
         return self._written_until if self.pipeline else t_ns
 
-    def ticking(self, stop_check, before_tick=None):
+    def ticking(self, stop_check):
         if not self.pipeline:
-            return (yield from super().ticking(stop_check, before_tick))
+            return (yield from super().ticking(stop_check))
         try:
-            verdict = yield from super().ticking(stop_check, before_tick)
+            verdict = yield from super().ticking(stop_check)
         except KeyboardInterrupt:
             if stop_requested():  # stopped at a tick boundary: the ticks stepped count
                 self._drain()
@@ -317,23 +331,26 @@ class InProcessOrchestrator(LockstepEngine):
         self._drain()
         return verdict
 
-    def settle_inputs(self, name: str) -> tuple[int, dict] | None:
-        """Between ticks: the unfinished (deferred) step of ``name`` given every input, its
-        producers' unfinished steps finished first (they record in their ticks' places, as
-        when its consumer asks); (its time [ns], its inputs as arrays by name), or None when
-        ``name`` has no unfinished step. Its own step is still made when its outputs are
-        asked for (an agent's action is chosen in between: ``hector.env``)."""
-        job = self._jobs.get(name)
-        if job is None:
+    def _pause_point(self, name: str, t_ns: int) -> tuple[int, dict] | None:
+        """Whether stepping ``name`` at ``t_ns`` finishes :attr:`pause_for`'s deferred step
+        (``name`` takes its output, or is that component's next step): then that step's
+        inputs, its producers' unfinished steps finished first, as (its time [ns], its
+        inputs by name); the pause is taken once per step. Else None."""
+        job = self._jobs.get(self.pause_for)
+        if job is None or job.samples is not None or job is self._paused_job:
             return None
-        self._fault_t_ns = None
-        try:
-            for input_name, value in job.inputs.items():
-                if isinstance(value, _Pending):
-                    self._finish(value.job)
-                    job.inputs[input_name] = value.job.samples[value.variable].array()
-        except ComponentFault as fault:
-            raise self._recorded_fault(fault, job.t_ns) from None
+        if name != self.pause_for and not any(
+            connection is not None
+            and connection.source.component == self.pause_for
+            and job.stamp <= t_ns - connection.delay_ns
+            for _, _, connection in self._input_plan[name]
+        ):
+            return None
+        for input_name, value in job.inputs.items():
+            if isinstance(value, _Pending):
+                self._finish(value.job)
+                job.inputs[input_name] = value.job.samples[value.variable].array()
+        self._paused_job = job
         return job.t_ns, dict(job.inputs)
 
     def _timed(self, name: str, function, arguments) -> tuple[object, BaseException | None]:

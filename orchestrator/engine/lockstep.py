@@ -337,24 +337,18 @@ class LockstepEngine:
         return _finish(self.ticking(stop_check))
 
     def ticking(
-        self,
-        stop_check: Callable[[int], tuple[str, str] | None],
-        before_tick: Callable[[int], Any] | None = None,
-    ) -> Generator[Any, tuple[str, str] | None, tuple[str, str, int]]:
-        """:meth:`run_loop` as a generator that can pause between ticks: before each tick
-        ``before_tick(t_ns)`` is asked, and what it returns (unless None) is yielded; the
-        driver resumes the loop with ``send(None)`` (``next``), or ends it there with
-        ``send((outcome, reason))``. Returns (outcome, reason, end time)."""
+        self, stop_check: Callable[[int], tuple[str, str] | None]
+    ) -> Generator[Any, None, tuple[str, str, int]]:
+        """:meth:`run_loop` as a generator: whatever a tick's steps yield
+        (:meth:`_tick_steps`: an in-process run pausing for an agent, ``pause_for``) is
+        yielded to the driver, which resumes the tick with ``next``. Returns (outcome, reason,
+        end time)."""
         tick = self.plan.tick_ns
         stop = self.scenario.stop_time_ns
         t_ns = 0
         last_progress = 0.0
         wall_start = time.monotonic()
         while t_ns < stop:
-            if before_tick is not None and (paused := before_tick(t_ns)) is not None:
-                ended = yield paused
-                if ended is not None:
-                    return ended[0], ended[1], t_ns
             if _STOP_REQUESTED.is_set():
                 raise KeyboardInterrupt
             if self.realtime_speed:  # tick t starts at its wall-clock time, without drift
@@ -363,7 +357,7 @@ class LockstepEngine:
                     _wait_unless_stopped(-behind)
                 else:
                     self.worst_lag_s = max(self.worst_lag_s, behind)
-            self.step_tick(t_ns)
+            yield from self._tick_steps(t_ns)
             t_ns += tick
             self.completed_ns = self._recorded_until(t_ns)
             if t_ns % (tick * 64) == 0:
@@ -377,6 +371,12 @@ class LockstepEngine:
                 self.progress(t_ns, stop)
         return "time_limit", f"reached stop_time {stop / 1e9:g} s", t_ns
 
+    def _tick_steps(self, t_ns: int) -> Generator[Any, None, None]:
+        """:meth:`step_tick` as a generator; here it yields nothing (a subclass that can
+        pause inside a tick yields there)."""
+        self.step_tick(t_ns)
+        yield from ()
+
     def run(self, stop_check: Callable[[int], tuple[str, str] | None] | None = None) -> RunResult:
         """Start, step until a verdict (``stop_check``, ``stop_time``), shut down; the
         :class:`RunResult` (also kept as :attr:`result`). A component fault is raised after
@@ -384,20 +384,16 @@ class LockstepEngine:
         return _finish(self.running(stop_check))
 
     def running(
-        self,
-        stop_check: Callable[[int], tuple[str, str] | None] | None = None,
-        before_tick: Callable[[int], Any] | None = None,
-    ) -> Generator[Any, tuple[str, str] | None, RunResult]:
-        """:meth:`run` as a generator that pauses between ticks where ``before_tick`` says
-        (:meth:`ticking`): what the driver of an environment steps (``hector.env``)."""
+        self, stop_check: Callable[[int], tuple[str, str] | None] | None = None
+    ) -> Generator[Any, None, RunResult]:
+        """:meth:`run` as a generator that passes up what the ticks yield (:meth:`ticking`):
+        what an environment's driver steps (``hector.env``)."""
         started = time.monotonic()
         outcome, reason, end, component = "fault", "", 0, None
         unfinished: RecordingError | None = None
         try:
             self.start()
-            outcome, reason, end = yield from self.ticking(
-                stop_check or (lambda t: None), before_tick
-            )
+            outcome, reason, end = yield from self.ticking(stop_check or (lambda t: None))
         except ComponentFault as fault:
             ended = terminated_reason(fault)  # a component (an FMU) ended the simulation
             outcome, reason, end, component = (

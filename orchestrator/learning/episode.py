@@ -5,15 +5,15 @@ engine of ``hector run --in-process``, pipeline included) through
 :meth:`~orchestrator.engine.lockstep.LockstepEngine.running`, the lockstep loop as a generator
 that pauses between ticks, with the run's own metrics and stop rules
 (:class:`~orchestrator.metrics.RunMetrics`: goal, collision rules, ``stop_when``,
-``stop_time``). It pauses before the tick in which the slot's deferred step for frame t must
-be finished: t + min(loop delay, frame period), one camera period for the paper's loop. There
-the slot's inputs are settled (the camera chain of frame t finished, having rendered while
-the dynamics and Walknet stepped) and handed out as the observation; the next
-:meth:`Episode.step` sets the action and runs on to the next pause. Everything runs on the
-caller's thread.
+``stop_time``). The engine pauses (``pause_for`` the slot) where the slot's deferred step of
+frame t is about to be finished, i.e. where its consumer first asks for the action, one loop
+delay later: the schedule is exactly that of ``hector run --in-process``, the camera chain of
+frame t having rendered while the dynamics and Walknet stepped. There the slot's inputs, now
+settled, are handed out as the observation; the next :meth:`Episode.step` sets the action and
+runs on to the next pause. Everything runs on the caller's thread.
 
-An episode ended early (``reset()``, ``close()``) ends before the next tick with outcome
-``truncated``. With ``folder`` the episode is a whole run folder, as ``hector run --out``
+An episode ended early (``reset()``, ``close()``) ends at the end of the tick it paused in,
+with outcome ``truncated``. With ``folder`` the episode is a whole run folder, as ``hector run --out``
 writes it: recording.mcap (Foxglove opens it), summary.json, trajectory.csv and .png
 (:func:`orchestrator.runs.write_run_outputs`); without, nothing is written (a temporary folder
 holds the components' logs and is removed).
@@ -66,10 +66,9 @@ class Episode:
             record=folder is not None,
             pipeline=True,
         )
-        #: how long after a frame's tick its observation is taken: the last tick boundary
-        #: before the slot's step must be finished
-        self._offset_ns = min(wiring.delay_ns, wiring.period_ns)
+        self.engine.pause_for = wiring.slot
         self._loop = None
+        self._abandoned = False
         self.end: EpisodeEnd | None = None
 
     @property
@@ -86,35 +85,25 @@ class Episode:
                 "with spawn, e.g. gymnasium.vector.AsyncVectorEnv(env_fns, context='spawn')"
             )
         _EPISODES_RAN_IN = os.getpid()
-        self._loop = self.engine.running(self.metrics_verdict, self._before_tick)
-        return self._advance(None)
+        self._loop = self.engine.running(self._stop_check)
+        return self._advance()
 
     def step(self, action: np.ndarray) -> Handed | EpisodeEnd:
         """The action for the frame last handed out; the next frame's observation (or the
         end)."""
         self.link.action = action
-        return self._advance(None)
+        return self._advance()
 
-    def metrics_verdict(self, t_ns: int) -> tuple[str, str] | None:
+    def _stop_check(self, t_ns: int) -> tuple[str, str] | None:
+        if self._abandoned:
+            return ABANDONED
         return self.metrics.verdict(self.engine.latest)
 
-    def _before_tick(self, t_ns: int) -> Handed | None:
-        frame_ns = t_ns - self._offset_ns
-        if frame_ns < 0 or frame_ns % self.wiring.period_ns:
-            return None
-        settled = self.engine.settle_inputs(self.wiring.slot)
-        if settled is None or settled[0] != frame_ns:
-            raise RuntimeError(
-                f"the agent slot has no unfinished step of t = {frame_ns / 1e9:.3f} s at "
-                f"t = {t_ns / 1e9:.3f} s"
-            )
-        return Handed(*settled)
-
-    def _advance(self, ended: tuple[str, str] | None) -> Handed | EpisodeEnd:
-        """Run the loop on to its next pause (or its end; ``ended``: end it now). A fault is
-        raised here, the components shut down."""
+    def _advance(self) -> Handed | EpisodeEnd:
+        """Run the loop on to its next pause, or its end. A fault is raised here, the
+        components shut down."""
         try:
-            return self._loop.send(ended)
+            return Handed(*next(self._loop))
         except StopIteration as done:
             self.end = self._ended(done.value)
             return self.end
@@ -132,10 +121,12 @@ class Episode:
         return EpisodeEnd(result, summary, self.link.last)
 
     def abandon(self) -> None:
-        """End a running episode before its next tick (outcome ``truncated``); its folder
-        keeps what it recorded."""
-        if self.running:
-            self._advance(ABANDONED)
+        """End a running episode at the end of the tick it paused in (outcome
+        ``truncated``; the paused step keeps the last action); its folder keeps what it
+        recorded."""
+        self._abandoned = True
+        while self.running:  # the stop check ends it after this tick: no further pause
+            self._advance()
 
     def close(self) -> None:
         try:

@@ -45,8 +45,7 @@ class Wiring:
     ``observed``: observation key (a named observation or ``component.output``) -> the slot's
     input that carries it; ``goal_input``: the slot input with the body pose; ``action``: the
     target input's variable (dtype, shape, unit of the action); ``period_ns``: the slot's
-    period (one environment step); ``delay_ns``: the replaced connection's delay (the action
-    of frame t reaches its consumer at t + delay)."""
+    period (one environment step)."""
 
     scenario: Scenario
     plan: Plan
@@ -56,7 +55,6 @@ class Wiring:
     action: Variable
     target: SignalRef
     period_ns: int
-    delay_ns: int
 
 
 def wire_agent(
@@ -132,14 +130,13 @@ def wire_agent(
         action,
         target,
         period_ns,
-        replaced.delay_ns,
     )
 
 
 def _replaced_connection(
     base: Scenario, plan: Plan, action_target: str, problems: list[Problem]
 ) -> tuple[SignalRef | None, Connection | None]:
-    """The action's target input and the connection into it (with a delay), or problems."""
+    """The action's target input and the connection into it, or problems."""
     target = _signal(action_target, "action_target", plan, "input", problems)
     replaced = next((c for c in base.connections if target and c.target == target), None)
     if target is not None and replaced is None:
@@ -148,16 +145,6 @@ def _replaced_connection(
                 "action_target",
                 f"no connection drives {action_target} in this scenario",
                 "name the input that the steering law's output drives (e.g. walknet.command)",
-                base.file,
-            )
-        )
-    if replaced is not None and replaced.delay_ns == 0:
-        problems.append(
-            Problem(
-                "action_target",
-                f"the connection into {action_target} has no delay: the agent chooses between "
-                "ticks, so its action can take effect one base step later at the earliest",
-                "give that connection a delay (the paper's loop: one camera frame, 0.05)",
                 base.file,
             )
         )

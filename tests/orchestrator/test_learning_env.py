@@ -215,7 +215,7 @@ def test_recorded_episodes_are_run_folders(tmp_path):
     assert not [t for t in threading.enumerate() if "hector" in t.name]
 
 
-def test_bad_input_is_one_line_each(tmp_path):
+def test_bad_input_is_one_line_each():
     with pytest.raises(hector.ProblemsError) as error:
         make_env(SINGLE, observation=("nearnes",), signals=["vision.cam"], action_target="x.y")
     fields = [problem.field for problem in error.value.problems]
@@ -223,11 +223,6 @@ def test_bad_input_is_one_line_each(tmp_path):
     assert "'x.y' is no input of a block" in str(error.value)
     assert "unknown observation 'nearnes'" in str(error.value)
     assert "vision's outputs are vision.command" in str(error.value)
-    undelayed = tmp_path / "undelayed.yaml"
-    text = Path(SINGLE).read_text().replace("walknet.command, delay: 0.05}", "walknet.command}")
-    undelayed.write_text(text.replace("../docs/", "../../docs/"))
-    with pytest.raises(hector.ProblemsError, match="has no delay"):
-        make_env(undelayed)
     env = make_env(SINGLE, set={"stop_time": 0.2})
     try:
         with pytest.raises(RuntimeError, match="call reset"):
@@ -292,4 +287,23 @@ def test_a_scenario_with_a_block_of_ones_own_serves_as_an_environment():
     assert set(observations[0]) == {"vision.command", "goal"}
     with hector.run(scenario, seed=2, set={"stop_time": 1.0}) as result:
         _, pose = result.signals("dynamics.body_pose")
+    assert np.array_equal(trajectory.xy, pose[:, :2])
+
+
+def test_a_loop_without_delay_pauses_inside_the_tick(tmp_path):
+    # the command at t drives Walknet at t: the pause falls between the vision block's and
+    # Walknet's steps of one tick, and the paper's policy still walks hector run's path
+    undelayed = tmp_path / "undelayed.yaml"
+    text = Path(SINGLE).read_text().replace("walknet.command, delay: 0.05}", "walknet.command}")
+    undelayed.write_text(text.replace("../docs/", "../../docs/"))
+    env = make_env(undelayed, set={"stop_time": 1.0}, signals=["vision.command"])
+    try:
+        observations, *_ = drive(env, paper_policy)
+        trajectory = env.trajectory
+    finally:
+        env.close()
+    with hector.run(undelayed, set={"stop_time": 1.0}) as result:
+        _, pose = result.signals("dynamics.body_pose")
+    # frames 0 .. 0.95, and at the end the last frame's observation again (its tick ran)
+    assert len(observations) == 21 and observations[-1]["goal"][1] == observations[-2]["goal"][1]
     assert np.array_equal(trajectory.xy, pose[:, :2])
