@@ -12,6 +12,10 @@
 A sweep needs no ``if __name__ == "__main__":`` guard: its workers never import the caller's
 script (a plain script, stdin, ``python -c`` and a notebook all work).
 
+The co-simulation as a Gymnasium environment, the agent in the steering law's place::
+
+    env = gymnasium.make("hector/SingleCylinder-v0")   # or hector.env.make_env(scenario_file)
+
 A block of one's own is written against the same contract the built-in blocks use::
 
     from hector import Causality, Component, ComponentDescription, Variable
@@ -41,6 +45,19 @@ from orchestrator.api import (
 )
 from orchestrator.api_sweep import SweepResult, load_sweep, sweep
 from orchestrator.engine.faults import ComponentFault
+from orchestrator.learning.registry import register_environments
+
+register_environments()  # gymnasium.make("hector/SingleCylinder-v0"): hector.env
+
+
+def __getattr__(name: str):
+    """``hector.env`` loaded when first used (it imports the co-simulation and Gymnasium)."""
+    if name == "env":
+        import importlib
+
+        return importlib.import_module("hector.env")
+    raise AttributeError(f"module 'hector' has no attribute {name!r}")
+
 
 __all__ = [
     "Causality",

@@ -13,9 +13,10 @@ import json
 import threading
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -331,6 +332,17 @@ class LockstepEngine:
                 self.steps[name] += 1
 
     def run_loop(self, stop_check: Callable[[int], tuple[str, str] | None]) -> tuple[str, str, int]:
+        """Step tick after tick until ``stop_check(t_ns)`` (asked after every tick) gives a
+        verdict (outcome, reason) or ``stop_time`` is reached; (outcome, reason, end time)."""
+        return _finish(self.ticking(stop_check))
+
+    def ticking(
+        self, stop_check: Callable[[int], tuple[str, str] | None]
+    ) -> Generator[Any, None, tuple[str, str, int]]:
+        """:meth:`run_loop` as a generator: whatever a tick's steps yield
+        (:meth:`_tick_steps`: an in-process run pausing for an agent, ``pause_for``) is
+        yielded to the driver, which resumes the tick with ``next``. Returns (outcome, reason,
+        end time)."""
         tick = self.plan.tick_ns
         stop = self.scenario.stop_time_ns
         t_ns = 0
@@ -345,7 +357,7 @@ class LockstepEngine:
                     _wait_unless_stopped(-behind)
                 else:
                     self.worst_lag_s = max(self.worst_lag_s, behind)
-            self.step_tick(t_ns)
+            yield from self._tick_steps(t_ns)
             t_ns += tick
             self.completed_ns = self._recorded_until(t_ns)
             if t_ns % (tick * 64) == 0:
@@ -359,13 +371,29 @@ class LockstepEngine:
                 self.progress(t_ns, stop)
         return "time_limit", f"reached stop_time {stop / 1e9:g} s", t_ns
 
+    def _tick_steps(self, t_ns: int) -> Generator[Any, None, None]:
+        """:meth:`step_tick` as a generator; here it yields nothing (a subclass that can
+        pause inside a tick yields there)."""
+        self.step_tick(t_ns)
+        yield from ()
+
     def run(self, stop_check: Callable[[int], tuple[str, str] | None] | None = None) -> RunResult:
+        """Start, step until a verdict (``stop_check``, ``stop_time``), shut down; the
+        :class:`RunResult` (also kept as :attr:`result`). A component fault is raised after
+        the shutdown (the result holds the run up to it)."""
+        return _finish(self.running(stop_check))
+
+    def running(
+        self, stop_check: Callable[[int], tuple[str, str] | None] | None = None
+    ) -> Generator[Any, None, RunResult]:
+        """:meth:`run` as a generator that passes up what the ticks yield (:meth:`ticking`):
+        what an environment's driver steps (``hector.env``)."""
         started = time.monotonic()
         outcome, reason, end, component = "fault", "", 0, None
         unfinished: RecordingError | None = None
         try:
             self.start()
-            outcome, reason, end = self.run_loop(stop_check or (lambda t: None))
+            outcome, reason, end = yield from self.ticking(stop_check or (lambda t: None))
         except ComponentFault as fault:
             ended = terminated_reason(fault)  # a component (an FMU) ended the simulation
             outcome, reason, end, component = (
@@ -410,3 +438,12 @@ class LockstepEngine:
         if unfinished is not None:  # the run itself ended well, its recording did not
             raise unfinished
         return self.result
+
+
+def _finish(generator: Generator):
+    """Drive a generator that does not pause (nothing to yield) to its return value."""
+    try:
+        while True:
+            next(generator)
+    except StopIteration as done:
+        return done.value
