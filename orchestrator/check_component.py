@@ -53,7 +53,7 @@ def resolve_class(name: str) -> tuple[str, type[Component]]:
         return spec, load_class(spec)
     except (ImportError, AttributeError, TypeError, ValueError) as error:
         raise ProblemsError(
-            [Problem("component", f"cannot load {spec}: {error}", "check the module and class")]
+            [Problem("component", f"cannot load {spec}: {error}", registry.import_fix(spec, error))]
         ) from None
 
 

@@ -96,9 +96,12 @@ def listing() -> str:
     return ", ".join(str(r) for r in registrations())
 
 
-def import_fix(spec: str) -> str:
+def import_fix(spec: str, error: BaseException | None = None) -> str:
     """The fix for a ``module:Class`` whose module does not import: ``PYTHONPATH=.`` where the
-    module is a file or package of this folder (Python does not look there for a command)."""
+    module is a file or package of this folder (Python does not look there for a command);
+    for another ``error`` than a missing module (no such class), to check the names."""
+    if error is not None and not isinstance(error, ModuleNotFoundError):
+        return "check the module and class"
     top = spec.partition(":")[0].split(".")[0]
     if Path(f"{top}.py").is_file() or Path(top, "__init__.py").is_file():
         return f"{top} is in this folder: run with PYTHONPATH=. (e.g. PYTHONPATH=. hector ...)"

@@ -131,6 +131,11 @@ def test_describe_lists_a_blocks_parameters_units_defaults_and_ranges(tmp_path):
     assert mine.returncode == 0, mine.stderr
     assert mine.stdout.splitlines()[3:5] == ["parameters (1):", "  k: float64, default 2.0, finite"]
     assert "  u: float64 [m], start 0.0" in mine.stdout
+    checked = subprocess.run(
+        [str(Path(sys.executable).parent / "hector"), "check-component", "my_blocks:Doubler"],
+        capture_output=True, text=True, cwd=tmp_path, env=env,
+    )  # fmt: skip
+    assert checked.returncode == 2 and "run with PYTHONPATH=." in checked.stderr
     unknown = hector_cli("describe", "visoin")
     assert (
         unknown.returncode == 2
