@@ -133,7 +133,10 @@ def export_fmu(
         raise ProblemsError(
             [
                 Problem(
-                    "component", str(error).replace("\n", " "), "check the class and --set", where
+                    "component",
+                    str(error).replace("\n", " "),
+                    "check the class and --set (a module of this folder needs PYTHONPATH=.)",
+                    where,
                 )
             ]
         ) from None
