@@ -134,7 +134,11 @@ RUNS = readme("bash", "--out runs/first_sweep")
 (READ_SIGNALS,) = [
     b for b in SNIPPETS if b.doc == "docs/architecture.md" and "read_signals(" in b.text
 ]
+(FMU_EXPORTS,) = [
+    b for b in SNIPPETS if b.doc == "docs/fmu.md" and "export-fmu my_blocks:Doubler" in b.text
+]
 RUN_HERE = {
+    FMU_EXPORTS,
     API,
     OWN_BLOCK,
     OWN_RUN,
@@ -183,6 +187,7 @@ def test_the_list_of_blocks_is_what_the_documents_hold():
         "README.md",
         "docs/reproduction.md",
         "docs/architecture.md",
+        "docs/fmu.md",
     }
     assert any(is_cheap_cli(b) for b in by_doc["README.md"])
 
@@ -263,6 +268,22 @@ def test_the_readme_own_block_runs_in_its_scenario(tmp_path):
     assert run.outcome == "time_limit" and len(doubled) == 100
     # y(t) = 2 u(t): each y is twice the count it was given (the same tick's sample)
     assert (doubled[1:] == 2 * counted[1 : len(doubled)]).all()
+
+
+def test_the_fmu_exports_work_as_written(tmp_path):
+    """docs/fmu.md's exports, in its order: the built-ins, the README's own block (my_blocks.py
+    in this folder) and the vision block as it runs in a scenario; each FMU is written."""
+    folder = in_checkout_copy(tmp_path)
+    (folder / "my_blocks.py").write_text(OWN_BLOCK.text)
+    text = FMU_EXPORTS.text
+    if not (ROOT / ".venv" / "bin" / "hector").exists():
+        text = text.replace(".venv/bin/hector", f"{sys.executable} -m orchestrator.cli")
+    done = _bash(text, folder)
+    assert done.returncode == 0, done.stderr
+    written = sorted(path.name for path in folder.glob("*.fmu"))
+    assert written == [
+        "counter.fmu", "doubler.fmu", "vision.fmu", "walknet-fmi2.fmu", "walknet.fmu"
+    ]  # fmt: skip
 
 
 def test_the_documented_figure3_command_draws_fig3_from_the_committed_data(tmp_path):
