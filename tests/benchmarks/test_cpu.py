@@ -77,7 +77,8 @@ def test_a_zenoh_sessions_runtime_threads_count_as_zenoh():
         while not {"app-0", "net-0"} <= names() and time.monotonic() < deadline:
             time.sleep(0.05)
         runtime = {name for name in names() if thread_kind(name) == "zenoh"}
-        assert {"app-0", "net-0"} <= runtime  # the session's runtimes are there, as zenoh
+        # the session's runtimes are there, as zenoh (the names seen, if not)
+        assert {"app-0", "net-0"} <= runtime, sorted(names())
         assert "zenoh" in thread_cpu_seconds(os.getpid())
     finally:
         session.close()
