@@ -82,12 +82,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from components.world import yaw_from_pose
+from components.world import goal_direction, wrap_angle, yaw_from_pose  # noqa: F401
 
 TRANSLATION = 0
 ROTATION = 1
@@ -102,26 +101,6 @@ COMANV_AZIMUTHS = ("camera", "stretched")
 NORMALISATIONS = ("none", "minmax")
 #: what happens to CAN while the goal lies outside the array's view (module docstring)
 GOAL_OUTSIDE_VIEW = ("can_zero", "keep_can")
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle [rad] to (-pi, pi]."""
-    wrapped = math.remainder(float(angle), 2.0 * math.pi)
-    return math.pi if wrapped <= -math.pi else wrapped
-
-
-def goal_direction(pose: Sequence[float], goal_xy: Sequence[float] | None) -> float:
-    """alpha: direction to the goal relative to the body heading [rad], +left, in (-pi, pi].
-
-    0 if there is no goal or the body stands on it.
-    """
-    if goal_xy is None:
-        return 0.0
-    dx = float(goal_xy[0]) - float(pose[0])
-    dy = float(goal_xy[1]) - float(pose[1])
-    if dx == 0.0 and dy == 0.0:
-        return 0.0
-    return wrap_angle(math.atan2(dy, dx) - yaw_from_pose(pose))
 
 
 def weight(can: float, threshold: float, gain: float) -> float:

@@ -24,9 +24,11 @@ from components.world.model import (
     Room,
     Texture,
     World,
+    goal_direction,
     load_mesh_triangles,
     mesh_vertices_world,
     quaternion_matrix,
+    wrap_angle,
     yaw_from_pose,
 )
 
@@ -45,5 +47,7 @@ __all__ = [
     "load_mesh_triangles",
     "mesh_vertices_world",
     "quaternion_matrix",
+    "goal_direction",
+    "wrap_angle",
     "yaw_from_pose",
 ]

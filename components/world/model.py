@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -435,3 +435,23 @@ def forget_mesh(path: str) -> None:
     """Drop ``path``'s triangles from :func:`load_mesh_triangles`' cache (a file that read
     but is no usable mesh)."""
     _MESH_CACHE.pop(path, None)
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle [rad] to (-pi, pi]."""
+    wrapped = math.remainder(float(angle), 2.0 * math.pi)
+    return math.pi if wrapped <= -math.pi else wrapped
+
+
+def goal_direction(pose: Sequence[float], goal_xy: Sequence[float] | None) -> float:
+    """alpha: direction to the goal relative to the body heading [rad], +left, in (-pi, pi].
+
+    0 if there is no goal or the body stands on it.
+    """
+    if goal_xy is None:
+        return 0.0
+    dx = float(goal_xy[0]) - float(pose[0])
+    dy = float(goal_xy[1]) - float(pose[1])
+    if dx == 0.0 and dy == 0.0:
+        return 0.0
+    return wrap_angle(math.atan2(dy, dx) - yaw_from_pose(pose))

@@ -59,7 +59,7 @@ from gymnasium import spaces
 
 from components.sdk.problems import Problem, ProblemsError
 from components.sdk.protocol import Variable
-from components.world import yaw_from_pose
+from components.world import goal_direction
 from orchestrator.learning.episode import Episode, EpisodeEnd
 from orchestrator.learning.slot import AgentLink, Handed
 from orchestrator.learning.wiring import NAMED_OBSERVATIONS, Wiring, wire_agent
@@ -292,12 +292,10 @@ class HectorEnv(gymnasium.Env):
 
 def goal_vector(world, body_pose: np.ndarray) -> np.ndarray:
     """``[direction rad, distance m]`` of the goal from the body: the direction relative to
-    the heading (+ = left, in (-pi, pi]), the distance as the run metrics measure it."""
+    the heading (+ = left, in (-pi, pi]; the vision block's alpha), the distance as the run
+    metrics measure it."""
     x, y = float(body_pose[0]), float(body_pose[1])
-    gx, gy = world.goal.position
-    direction = math.atan2(gy - y, gx - x) - yaw_from_pose(body_pose)
-    direction = math.pi - (math.pi - direction) % (2 * math.pi)  # (-pi, pi]
-    return np.array([direction, world.goal_distance((x, y))])
+    return np.array([goal_direction(body_pose, world.goal.position), world.goal_distance((x, y))])
 
 
 def _end_info(end: EpisodeEnd) -> dict[str, Any]:
