@@ -334,7 +334,7 @@ class LockstepEngine:
     def run_loop(self, stop_check: Callable[[int], tuple[str, str] | None]) -> tuple[str, str, int]:
         """Step tick after tick until ``stop_check(t_ns)`` (asked after every tick) gives a
         verdict (outcome, reason) or ``stop_time`` is reached; (outcome, reason, end time)."""
-        return _finish(self.ticking(stop_check))
+        return _drive(self.ticking(stop_check))
 
     def ticking(
         self, stop_check: Callable[[int], tuple[str, str] | None]
@@ -381,7 +381,7 @@ class LockstepEngine:
         """Start, step until a verdict (``stop_check``, ``stop_time``), shut down; the
         :class:`RunResult` (also kept as :attr:`result`). A component fault is raised after
         the shutdown (the result holds the run up to it)."""
-        return _finish(self.running(stop_check))
+        return _drive(self.running(stop_check))
 
     def running(
         self, stop_check: Callable[[int], tuple[str, str] | None] | None = None
@@ -440,7 +440,7 @@ class LockstepEngine:
         return self.result
 
 
-def _finish(generator: Generator):
+def _drive(generator: Generator):
     """Drive a generator that does not pause (nothing to yield) to its return value."""
     try:
         while True:

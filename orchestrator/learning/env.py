@@ -154,7 +154,6 @@ class HectorEnv(gymnasium.Env):
         self.observation_space = self._observation_space(self._wiring)
         self._episode: Episode | None = None
         self._last_distance = math.nan
-        self._ended = True
         self.last_summary: dict | None = None  #: the last ended episode's summary
 
     # --------------------------------------------------------------------- Gymnasium
@@ -178,17 +177,15 @@ class HectorEnv(gymnasium.Env):
         )
         folder = new_run_folder(self.record_dir) if self.record_dir is not None else None
         self._episode = Episode(wiring, link, folder)
-        self._ended = False
         handed = self._episode.start()
         if isinstance(handed, EpisodeEnd):
-            self._ended = True
             raise RuntimeError(f"the episode ended before its first frame: {handed.result.reason}")
         observation = self._observe(handed)
         self._last_distance = float(observation["goal"][1])
         return observation, self._info(handed, observation)
 
     def step(self, action):
-        if self._episode is None or self._ended:
+        if self._episode is None or not self._episode.running:
             raise RuntimeError("the episode has ended: call reset() first")
         command = np.asarray(action, dtype=self.action_space.dtype)
         if command.shape != self.action_space.shape:
@@ -196,14 +193,9 @@ class HectorEnv(gymnasium.Env):
                 f"action must have shape {self.action_space.shape}, got {command.shape}"
             )
         command = np.clip(command, self.action_space.low, self.action_space.high)
-        try:
-            handed = self._episode.step(command)
-        except BaseException:  # a component's fault: the episode is over, its parts shut down
-            self._ended = True
-            raise
+        handed = self._episode.step(command)  # a fault is raised, the episode then over
         end = handed if isinstance(handed, EpisodeEnd) else None
         if end is not None:
-            self._ended = True
             self.last_summary = end.summary
             handed = end.last
         observation = self._observe(handed)
@@ -252,7 +244,6 @@ class HectorEnv(gymnasium.Env):
     def _close_episode(self) -> None:
         if self._episode is not None:
             self._episode.close()
-        self._ended = True
 
     # -------------------------------------------------------------------- observations
     def _observe(self, handed: Handed) -> dict[str, Any]:
