@@ -4,6 +4,7 @@ the kind it is: the interpreter's threads as Python, Zenoh's runtimes as Zenoh."
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -67,18 +68,26 @@ def test_the_recorders_writer_thread_counts_as_recorder(tmp_path):
 
 
 def test_a_zenoh_sessions_runtime_threads_count_as_zenoh():
+    """Zenoh's runtimes are process-wide and number their threads with one counter each, so
+    which numbers are alive depends on what ran before (a pool thread that idled out leaves a
+    gap, e.g. net-1 without net-0): the test looks for each runtime's prefix, not a number."""
+
     def names() -> set[str]:
         return {(task / "comm").read_text().strip() for task in Path("/proc/self/task").iterdir()}
+
+    def runtimes_seen() -> set[str]:
+        return {name.split("-")[0] for name in names() if re.fullmatch(r"(app|net)-\d+", name)}
 
     session = bus.open_session(listen=[f"tcp/127.0.0.1:{bus.free_loopback_port()}"])
     try:
         # the runtime threads take their names when they first run: wait for them (bounded)
         deadline = time.monotonic() + 10.0
-        while not {"app-0", "net-0"} <= names() and time.monotonic() < deadline:
+        while runtimes_seen() != {"app", "net"} and time.monotonic() < deadline:
             time.sleep(0.05)
-        runtime = {name for name in names() if thread_kind(name) == "zenoh"}
-        # the session's runtimes are there, as zenoh (the names seen, if not)
-        assert {"app-0", "net-0"} <= runtime, sorted(names())
+        assert runtimes_seen() == {"app", "net"}, sorted(names())
+        runtime = [name for name in names() if re.fullmatch(r"(app|net)-\d+", name)]
+        # every thread of the session's runtimes is counted as zenoh
+        assert all(thread_kind(name) == "zenoh" for name in runtime), sorted(names())
         assert "zenoh" in thread_cpu_seconds(os.getpid())
     finally:
         session.close()
