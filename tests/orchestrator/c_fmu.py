@@ -197,22 +197,31 @@ MODEL_DESCRIPTION = f"""<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-def stubs(implemented=IMPLEMENTED) -> str:
-    """Every other FMI 3.0 function, answering fmi3Error (its arguments are not read)."""
+def stubs(implemented=IMPLEMENTED, version: int = 3) -> str:
+    """Every other FMI ``version`` (2 or 3) function, answering Error (its arguments are not
+    read): fmpy loads all of them."""
     names = re.findall(
-        r"^#define (fmi3\w+)\s+fmi3FullName", (HEADERS / "fmi3Functions.h").read_text(), re.M
+        rf"^#define (fmi{version}\w+)\s+fmi{version}FullName",
+        (HEADERS / f"fmi{version}Functions.h").read_text(),
+        re.M,
     )
     return "".join(f"int {n}(void) {{ return 3; }}\n" for n in names if n not in implemented)
 
 
 def build_c_fmu(
-    folder: Path, identifier: str, source: str, model_description: str, implemented
+    folder: Path,
+    identifier: str,
+    source: str,
+    model_description: str,
+    implemented,
+    version: int = 3,
 ) -> Path:
-    """Compile ``source`` (with stubs for the FMI 3.0 functions not ``implemented``) for
-    x86_64-linux and package it with ``model_description`` as ``folder/<identifier>.fmu``."""
+    """Compile ``source`` (with stubs for the FMI ``version`` functions not ``implemented``)
+    for x86_64 Linux and package it with ``model_description`` as ``folder/<identifier>.fmu``
+    (the binary in FMI 3.0's ``binaries/x86_64-linux``, FMI 2.0's ``binaries/linux64``)."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "model.c").write_text(source)
-    (folder / "stubs.c").write_text(stubs(implemented))
+    (folder / "stubs.c").write_text(stubs(implemented, version))
     library = folder / f"{identifier}.so"
     subprocess.run(
         [
@@ -233,7 +242,8 @@ def build_c_fmu(
     path = folder / f"{identifier}.fmu"
     with zipfile.ZipFile(path, "w") as archive:
         archive.writestr("modelDescription.xml", model_description)
-        archive.write(library, f"binaries/x86_64-linux/{identifier}.so")
+        platform = "x86_64-linux" if version == 3 else "linux64"
+        archive.write(library, f"binaries/{platform}/{identifier}.so")
         archive.writestr("sources/model.c", source)
     return path
 

@@ -1,9 +1,11 @@
-"""The FMU slot at its edges, with a C-written FMI 3.0 FMU built here (tests/orchestrator/
-c_fmu_edges.py): a direct-feedthrough FMU initialised on its connected inputs (t = 0 outputs
-equal fmpy's); UInt32, Int64, UInt64 and Enumeration ports; a value outside an input's type
-or declared range a one-line fault naming port and value; a parameter beyond its declared max
-refused at validate; a type no port carries, or a binary that is no library, named at
-validate (test_fmu.py: a normally terminating FMU is one line in its log)."""
+"""The FMU slot at its edges, with C-written FMUs built here: FMI 3.0 ``Edges``
+(tests/orchestrator/c_fmu_edges.py), a direct-feedthrough FMU initialised on its connected
+inputs (t = 0 outputs equal fmpy's); UInt32, Int64, UInt64 and Enumeration ports; a value
+outside an input's type or declared range a one-line fault naming port and value; a parameter
+beyond its declared max refused at validate; a type no port carries, or a binary that is no
+library, named at validate. FMI 2.0 ``Gain2`` (tests/orchestrator/c_fmu2.py): feedthrough
+declared by dependency index, and the one-period lag without it (test_fmu.py: a normally
+terminating FMU is one line in its log)."""
 
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ import pytest
 from components.fmu.check import check_fmu
 from components.fmu.component import FmuComponent
 from components.sdk.protocol import set_up
+from tests.orchestrator.c_fmu2 import build_gain2
 from tests.orchestrator.c_fmu_edges import BINARY_VARIABLE, build_edges, model_description, variant
 from tests.orchestrator.fmpy_run import simulate
 
@@ -87,6 +90,46 @@ def test_a_feedthrough_fmu_starts_on_its_connected_inputs_as_fmpy_does(
     assert [float(y[k * 10_000_000]) for k in range(1, 5)] == [
         0.5 * (-0.35 + k) for k in range(1, 5)
     ]
+
+
+def _gain_run(fmu, write_scenario, read_recording, out):
+    """Gain2 fed the counter from -0.35 (count(t) = -0.35 + t / 10 ms) for 50 ms: y by stamp."""
+    path = write_scenario(
+        "base_step: 0.01\nstop_time: 0.05\ncomponents:\n"
+        "  src: {component: counter, parameters: {initial: -0.35}}\n"
+        f"  gain: {{fmu: {fmu}}}\n"
+        "connections:\n  - {from: src.count, to: gain.u}\n"
+    )
+    assert _run_in_process(path, out)["outcome"] == "time_limit"
+    return {t: float(y) for t, y in read_recording(out / "recording.mcap")["/gain/y"]}
+
+
+def test_an_fmi2_feedthrough_fmu_starts_on_its_connected_inputs_as_fmpy_does(
+    tmp_path, write_scenario, read_recording
+):
+    """FMI 2.0 names an output's dependencies by variable index: Gain2's y on u makes it a
+    feedthrough block, initialised on the counter's first value, as fmpy initialises it."""
+    gain2 = build_gain2(tmp_path / "fmu")
+    assert FmuComponent.describe({"fmu": str(gain2)}).feedthrough
+    y = _gain_run(gain2, write_scenario, read_recording, tmp_path / "run")
+    count = np.zeros(1, dtype=[("time", float), ("u", float)])
+    count[0] = (0.0, -0.35)
+    reference = simulate(str(gain2), stop_time=0.01, output_interval=0.01, input=count)
+    assert reference["time"][0] == 0.0 and reference["y"][0] == -0.175
+    assert y[0] == reference["y"][0]
+    # y(t) = k u(t), the counter's count at t
+    assert [y[k * 10_000_000] for k in range(1, 5)] == [0.5 * (-0.35 + k) for k in range(1, 5)]
+
+
+def test_an_fmi2_output_without_dependencies_lags_one_period(
+    tmp_path, write_scenario, read_recording
+):
+    """The same model without the dependencies attribute: the FMI convention, y after
+    doStep(t, h) at t + h, so y(t + 10 ms) = k u(t)."""
+    plain = build_gain2(tmp_path / "fmu", dependencies=False)
+    assert not FmuComponent.describe({"fmu": str(plain)}).feedthrough
+    y = _gain_run(plain, write_scenario, read_recording, tmp_path / "run")
+    assert [y[(k + 1) * 10_000_000] for k in range(4)] == [0.5 * (-0.35 + k) for k in range(4)]
 
 
 def test_an_integer_outside_its_fmi_type_is_a_one_line_fault(edges, write_scenario, tmp_path):
