@@ -20,6 +20,7 @@ import hector
 from components.sdk.problems import ProblemsError
 from components.sdk.wire.hector_pb2 import Tensor
 from orchestrator.metrics import read_trajectory
+from tests.scenarios import counting
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE = ROOT / "scenarios" / "single_cylinder.yaml"
@@ -29,14 +30,7 @@ SETTINGS = {"vision.gain": 2, "stop_time": 2}
 #: summary fields that differ between any two runs (the run's id, its wall clock, its folder)
 PER_RUN = ("run_id", "wall_time_s", "real_time_factor", "recording")
 
-COUNTING = """
-base_step: 0.01
-stop_time: 1.0
-components:
-  c: {component: counter}
-stop_when:
-  - {signal: c.count, op: ">=", value: 5}
-"""
+COUNTING = counting(stop_at=5)
 
 
 def hector_cli(*args) -> subprocess.CompletedProcess:

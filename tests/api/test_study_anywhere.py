@@ -13,18 +13,12 @@ from pathlib import Path
 import pytest
 
 import hector
+from tests.scenarios import counting
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE = ROOT / "scenarios" / "single_cylinder.yaml"
 
-COUNTING = """
-base_step: 0.01
-stop_time: 1.0
-components:
-  c: {component: counter}
-stop_when:
-  - {signal: c.count, op: ">=", value: 5}
-"""
+COUNTING = counting(stop_at=5)
 
 #: a study without an ``if __name__ == "__main__":`` guard, as a new user writes it
 STUDY = """
@@ -173,7 +167,7 @@ def _on_a_terminal(code: str) -> str:
 
 def test_a_progress_bar_on_a_terminal_none_when_quiet(tmp_path):
     scenario = tmp_path / "s.yaml"
-    scenario.write_text(COUNTING.replace("value: 5", "value: 1000"))
+    scenario.write_text(counting(stop_at=1000))
     shown = _on_a_terminal(f"import hector; hector.run({str(scenario)!r}).close()")
     assert "1.00/1.00 sim s" in shown  # the bar at its end: 1 s of simulated time
     quiet = _on_a_terminal(f"import hector; hector.run({str(scenario)!r}, quiet=True).close()")

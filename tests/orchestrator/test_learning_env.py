@@ -262,6 +262,10 @@ def test_wiring_replaces_only_the_steering_connection():
     assert wiring.period_ns == 50_000_000 and wiring.action.shape == (2,)
 
 
+# gymnasium reports the worker's error as warnings before it raises it: that error is the test's
+@pytest.mark.filterwarnings(
+    "ignore:.*(Received the following error|Traceback|Raising the last):UserWarning"
+)
 def test_a_fork_after_an_episode_is_refused_in_one_line(paper_episode):
     # this process has rendered (paper_episode): a forked child's GL context would hang
     vector = gymnasium.vector.AsyncVectorEnv(

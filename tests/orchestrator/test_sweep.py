@@ -16,15 +16,9 @@ from components.sdk import bus
 from components.sdk.problems import ProblemsError
 from orchestrator.recording.mcap_file import read_metadata
 from orchestrator.sweep import Axis, grid, mean_path_lengths, run_sweep
+from tests.scenarios import counting
 
-COUNTING = """
-base_step: 0.01
-stop_time: 1.0
-components:
-  c: {component: counter}
-stop_when:
-  - {signal: c.count, op: ">=", value: 5}
-"""
+COUNTING = counting(stop_at=5)
 
 
 def test_axis_parsing():
@@ -160,7 +154,7 @@ def test_local_cluster_grid_resumes_by_run_key(write_scenario, tmp_path):
         run_sweep(path, GRID[:1], out, trials=1, workers=1, log=lines.append)
     assert len(refused.value.problems) == 1
     assert str(refused.value).startswith("--out: holds a sweep made with other settings: --vary")
-    (path).write_text(COUNTING.replace("stop_time: 1.0", "stop_time: 2.0"))  # new content: new keys
+    path.write_text(counting(stop_time=2.0, stop_at=5))  # new content: new keys
     lines.clear()
     run_sweep(path, GRID, out, trials=1, workers=1, log=lines.append)
     assert lines[0] == "4 runs: 0 already complete, 4 to run"
@@ -234,9 +228,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130(write_scenario, tmp_path):
     import sys
     import time
 
-    path = write_scenario(
-        COUNTING.replace('stop_when:\n  - {signal: c.count, op: ">=", value: 5}\n', "")
-    )
+    path = write_scenario(counting())
     out = tmp_path / "sweep"
     sweep = subprocess.Popen(
         [sys.executable, "-m", "orchestrator.cli", "sweep", str(path), "--out", str(out),

@@ -15,15 +15,11 @@ from pathlib import Path
 import pytest
 
 from components.sdk import bus
+from tests.scenarios import counting
 
 ROOT = Path(__file__).resolve().parents[2]
 
-COUNTING = """
-base_step: 0.01
-stop_time: 1.0
-components:
-  c: {component: counter}
-"""
+COUNTING = counting()
 
 
 def _agreement(out: Path) -> tuple[dict, dict]:

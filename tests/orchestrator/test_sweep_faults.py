@@ -19,16 +19,13 @@ import pytest
 from components.sdk.problems import ProblemsError
 from orchestrator.recording.mcap_file import read_metadata
 from orchestrator.sweep import Axis, check_sweep, sweep_task
+from tests.scenarios import counting
 
 ROOT = Path(__file__).resolve().parents[2]
 #: a counter, one output every 10 ms of simulated time, for ``stop_time`` (set per test)
-COUNTING = """
-base_step: 0.01
-stop_time: 1.0
-components:
-  c: {component: counter}
-"""
-FAULTY = COUNTING + "  f: {component: faulty}\n"
+COUNTING = counting()
+FAULTY_BLOCK = "  f: {component: faulty}\n"
+FAULTY = counting(blocks=FAULTY_BLOCK)
 #: how long the processes of a run may outlive their worker [s] (the issue's bound)
 ORPHAN_LIMIT_S = 2.0
 
@@ -236,7 +233,7 @@ def test_wrong_values_and_grids_without_runs_are_problems(write_scenario):
 
 def test_a_sweep_with_a_failed_run_exits_1_with_every_row(write_scenario, tmp_path):
     """One run faults, the other finishes: both rows are written and the sweep exits 1."""
-    path = write_scenario(FAULTY.replace("stop_time: 1.0", "stop_time: 0.1"))
+    path = write_scenario(counting(stop_time=0.1, blocks=FAULTY_BLOCK))
     out = tmp_path / "sweep"
     sweep = _sweep(out, str(path), "--vary", "f.fail_at=-1,0.02", "--trials", "1",
                    "--workers", "2")  # fmt: skip
