@@ -37,7 +37,7 @@ fisheye intensity frames are left out), and then, **from the recording alone**:
    * the ratio CAN_EMD / CAN_1/d (|COMANV| of each, eq. 4; units (10-bit counts)^2 m): how the
      scale of the EMD's nearness depends on the texture.
 
-    .venv/bin/python experiments/nearness_vs_true.py --doc docs/nearness-vs-true.md  # ~1.5 min
+    .venv/bin/python experiments/nearness_vs_true.py --doc docs/nearness-vs-true.md  # ~30 s
     .venv/bin/python experiments/nearness_vs_true.py --analyse-only   # re-read the recordings
     .venv/bin/python experiments/nearness_vs_true.py --frequencies 2 --stop-time 2
 
@@ -446,7 +446,7 @@ def write_doc(path: Path, lines: list[str], command: str, results: list[dict], a
         f"the first {args.stop_time:g} s of simulated time, seed of the scenario.",
         "",
         "Measured with (`experiments/nearness_vs_true.py`, its docstring has the details; "
-        "`--doc` rewrites this page, about 1.5 min):",
+        "`--doc` rewrites this page, about 30 s):",
         "",
         "<!-- not run -->",
         "```bash",

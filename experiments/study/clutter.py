@@ -18,11 +18,13 @@ from experiments.study.plumbing import (
     FOREST,
     STARTS,
     Study,
+    csv_rows,
     num,
     overrides_of,
     read_rows,
     scenario_for,
     study_overrides,
+    study_rows,
     wilson_interval,
 )
 from experiments.study.readings import paired_readings
@@ -141,8 +143,15 @@ def paired_worlds(rows_a: list[dict], rows_b: list[dict], camera_rule: bool = Fa
 def cmd_paired(args) -> None:
     """Pair a random-world study's runs (``--study``, one candidate) with another's
     (``--against`` csv, its ``--against-candidate``) layout by layout."""
-    mine = read_rows(args.out / args.study / "results.csv")
-    other = [r for r in read_rows(args.against) if r["candidate"] == args.against_candidate]
+    mine = study_rows(args.out, args.study)
+    against = csv_rows(args.against)
+    other = [r for r in against if r["candidate"] == args.against_candidate]
+    if not other:
+        found = ", ".join(sorted({r["candidate"] for r in against})) or "no runs"
+        raise SystemExit(
+            f"error: {args.against} has no runs of --against-candidate "
+            f"{args.against_candidate!r} (it has: {found})"
+        )
     for rule, camera in (("contact rule", False), ("camera rule", True)):
         r = paired_worlds(mine, other, camera)
         print(
@@ -179,7 +188,7 @@ def print_cluttered(rows: list[dict]) -> None:
 
 
 def cmd_table(args) -> None:
-    rows = read_rows(args.out / args.study / "results.csv")
+    rows = study_rows(args.out, args.study)
     if rows and rows[0]["point"].startswith("world"):
         print_worlds(rows)
     elif rows and rows[0]["scenario"].startswith(("cluttered", "forest")):

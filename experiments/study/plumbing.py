@@ -252,10 +252,30 @@ def num(value) -> str:
 
 
 def read_rows(path: Path) -> list[dict]:
+    """The rows of a results csv; none if there is no such file (a study not begun)."""
     if not path.is_file():
         return []
     with open(path, newline="") as stream:
         return list(csv.DictReader(stream))
+
+
+def study_rows(out: Path, name: str) -> list[dict]:
+    """The rows of the study ``name`` under ``out`` (``out/name/results.csv``); a study that is
+    not there ends in one line (a csv's path given as the name included)."""
+    path = out / name / "results.csv"
+    if not path.is_file():
+        hint = ""
+        if name.endswith(".csv") or "/" in name:
+            hint = f"; --study takes a study's name, the folder under {out}"
+        raise SystemExit(f"error: no study {name} under {out} (no results.csv there){hint}")
+    return read_rows(path)
+
+
+def csv_rows(path: Path) -> list[dict]:
+    """The rows of a results csv named on the command line; a missing file ends in one line."""
+    if not path.is_file():
+        raise SystemExit(f"error: {path} does not exist (give a study's results csv)")
+    return read_rows(path)
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:

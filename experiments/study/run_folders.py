@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 import hector
-from experiments.study.plumbing import Study, read_rows
+from experiments.study.plumbing import Study, read_rows, study_rows
 
 
 def collision_anatomy(run_dir: Path) -> dict:
@@ -101,13 +101,11 @@ def cmd_trajectories(args) -> None:
 
     from orchestrator.sweep import plot_point_trajectories
 
-    folder = args.out / args.study
-    if not (folder / "results.csv").is_file():
-        raise SystemExit(f"error: no study {args.study} under {args.out} (no results.csv there)")
+    rows = study_rows(args.out, args.study)
     study = Study(args.out, args.study)
     groups: dict[tuple[str, str], list[dict]] = {}
     missing = 0
-    for row in read_rows(study.results):
+    for row in rows:
         row = {**row, "run_dir": str(study.folder.joinpath(*study.run_key(row["run_dir"])))}
         if not all(
             (Path(row["run_dir"]) / f).is_file() for f in ("trajectory.csv", "recording.mcap")

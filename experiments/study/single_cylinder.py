@@ -22,6 +22,7 @@ from experiments.study.plumbing import (
     read_rows,
     scenario_for,
     study_overrides,
+    study_rows,
 )
 
 
@@ -180,7 +181,7 @@ def cmd_heatmap(args) -> None:
             "path_length_m": float(r["path_length_m"] or "nan"),
             "seed": int(r["seed"]),
         }
-        for r in read_rows(args.out / args.study / "results.csv")
+        for r in study_rows(args.out, args.study)
         if args.seeds is None or int(r["seed"]) in args.seeds
     ]
     if not rows:

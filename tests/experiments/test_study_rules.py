@@ -128,3 +128,39 @@ def test_figure3_from_runs_draws_the_studies_it_is_named(tmp_path, capsys):
         SystemExit, match="give KIND=NAME, KIND one of grid, claims, cluttered, forest"
     ):
         figure3.study_names(["claim=my_claims"])
+
+
+def test_a_study_named_by_its_csv_or_a_candidate_not_in_the_csv_is_one_line(tmp_path, capsys):
+    from experiments.study import clutter
+
+    committed = ROOT / "docs" / "reproduction" / "worlds_per_object.csv"
+    # --study takes a name: a csv's path was 0 layouts and p = 1, said as a result
+    table = argparse.Namespace(out=tmp_path, study="docs/reproduction/worlds_stretched.csv")
+    with pytest.raises(SystemExit) as refused:
+        clutter.cmd_table(table)
+    assert str(refused.value) == (
+        f"error: no study docs/reproduction/worlds_stretched.csv under {tmp_path} (no "
+        f"results.csv there); --study takes a study's name, the folder under {tmp_path}"
+    )
+    mine = tmp_path / "worlds_stretched" / "results.csv"
+    mine.parent.mkdir()
+    mine.write_text((ROOT / "docs" / "reproduction" / "worlds_stretched.csv").read_text())
+    paired = argparse.Namespace(
+        out=tmp_path, study="worlds_stretched", against=committed, against_candidate="nosuch"
+    )
+    with pytest.raises(SystemExit) as refused:
+        clutter.cmd_paired(paired)
+    assert str(refused.value) == (
+        f"error: {committed} has no runs of --against-candidate 'nosuch' "
+        "(it has: stretched_opposite_comanv)"
+    )
+    paired.against = tmp_path / "none.csv"
+    with pytest.raises(SystemExit, match=r"none\.csv does not exist \(give a study's results"):
+        clutter.cmd_paired(paired)
+    # named as the docs name them: the committed pairing (docs/reproduction.md)
+    paired.against, paired.against_candidate = committed, "stretched_opposite_comanv"
+    clutter.cmd_paired(paired)
+    assert capsys.readouterr().out.splitlines()[0] == (
+        "contact rule: 100 layouts: both 56, only worlds_stretched 8, only "
+        "stretched_opposite_comanv 20, neither 16; exact McNemar p = 0.0357"
+    )
