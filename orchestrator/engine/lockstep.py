@@ -10,7 +10,6 @@ subclass's: :class:`orchestrator.engine.bus.Orchestrator` (processes on the bus)
 from __future__ import annotations
 
 import json
-import threading
 import time
 import uuid
 from collections.abc import Callable, Generator
@@ -28,26 +27,37 @@ from orchestrator.environment import software_environment
 from orchestrator.recording.mcap_file import Recorder
 from orchestrator.scenario.graph import Plan
 
-#: set by :func:`request_stop` (the CLI's Ctrl-C / SIGTERM handler); the lockstep loop checks
-#: it between ticks, so an interrupted run ends at a tick boundary, never inside a call
-_STOP_REQUESTED = threading.Event()
+
+class _StopRequest:
+    """Whether a stop was requested in this process: set by :func:`request_stop` (the CLI's
+    Ctrl-C / SIGTERM handler), read by the lockstep loop between ticks, so an interrupted run
+    ends at a tick boundary, never inside a call. A plain attribute, so setting it takes no
+    lock: the handler runs in the main thread between any two of its lines, and a lock the
+    interrupted code holds (``threading.Event``'s, inside its own ``wait``) would never be
+    released."""
+
+    requested: bool = False
+
+
+_STOP = _StopRequest()
 
 
 def stop_requested() -> bool:
     """Whether :func:`request_stop` has been called in this process."""
-    return _STOP_REQUESTED.is_set()
+    return _STOP.requested
 
 
 def request_stop() -> bool:
     """Ask the running lockstep loop to stop at the next tick boundary (outcome
-    ``interrupted``); returns True if a stop had already been requested."""
-    already = _STOP_REQUESTED.is_set()
-    _STOP_REQUESTED.set()
+    ``interrupted``); returns True if a stop had already been requested. Safe in a signal
+    handler: it takes no lock."""
+    already = _STOP.requested
+    _STOP.requested = True
     return already
 
 
-#: the longest a realtime run's wait sleeps at once [s]: a signal that another thread took is
-#: handled by the main thread only between two sleeps, so Ctrl-C is seen within this
+#: the longest a realtime run's wait sleeps at once [s]: a stop is seen within this (a signal
+#: interrupts the sleep only to run its handler, and the sleep then goes on)
 STOP_POLL_S = 0.05
 
 
@@ -55,9 +65,12 @@ def _wait_unless_stopped(seconds: float) -> None:
     """Sleep ``seconds`` (a realtime run's wait for its tick), waking within
     :data:`STOP_POLL_S` of :func:`request_stop` (then KeyboardInterrupt)."""
     deadline = time.monotonic() + seconds
-    while (remaining := deadline - time.monotonic()) > 0:
-        if _STOP_REQUESTED.wait(min(remaining, STOP_POLL_S)):
-            raise KeyboardInterrupt
+    while not _STOP.requested:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return
+        time.sleep(min(remaining, STOP_POLL_S))
+    raise KeyboardInterrupt
 
 
 @dataclass
@@ -349,7 +362,7 @@ class LockstepEngine:
         last_progress = 0.0
         wall_start = time.monotonic()
         while t_ns < stop:
-            if _STOP_REQUESTED.is_set():
+            if _STOP.requested:
                 raise KeyboardInterrupt
             if self.realtime_speed:  # tick t starts at its wall-clock time, without drift
                 behind = time.monotonic() - (wall_start + t_ns / 1e9 / self.realtime_speed)

@@ -171,3 +171,35 @@ def test_a_free_running_blocks_flags_are_checked_before_its_endpoint_is_probed(h
     )  # fmt: skip
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert done.stderr.startswith("command topic: '/cmd__vel' is not a ROS 2 topic name")
+
+
+#: the realtime wait with a stop requested between every two lines the main thread runs (where
+#: a signal handler may run): it must end with KeyboardInterrupt, never wait on itself
+STOP_BETWEEN_EVERY_LINE = """
+import sys
+from orchestrator.engine import lockstep
+
+def stop_between_lines(frame, event, arg):
+    if event == "line":
+        lockstep.request_stop()
+    return stop_between_lines
+
+sys.settrace(stop_between_lines)
+try:
+    lockstep._wait_unless_stopped(5.0)
+except KeyboardInterrupt:
+    sys.settrace(None)
+    print("interrupted")
+"""
+
+
+def test_a_stop_requested_at_any_line_of_the_realtime_wait_ends_it():
+    """The Ctrl-C handler requests the stop in the main thread, between any two of its lines,
+    including those of the wait it interrupts: a request that took the wait's own lock
+    (threading.Event.set while Event.wait held it) hung the run for good, about once in a
+    hundred Ctrl-Cs."""
+    done = subprocess.run(
+        [sys.executable, "-c", STOP_BETWEEN_EVERY_LINE],
+        cwd=ROOT, capture_output=True, text=True, timeout=20,
+    )  # fmt: skip
+    assert (done.returncode, done.stdout) == (0, "interrupted\n"), done.stderr
