@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-REPEATS = 5
+REPEATS = 3
 
 
 def time_to_exit(speed: str, signum: int, folder: Path) -> float:
@@ -39,7 +39,14 @@ def time_to_exit(speed: str, signum: int, folder: Path) -> float:
     time.sleep(0.5)  # well inside the run: at 1e-6 in its wait, at 1 stepping
     sent = time.monotonic()
     child.send_signal(signum)
-    child.wait(timeout=60)
+    try:
+        child.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        child.kill()  # never left behind: a run that did not end is the benchmark's failure
+        child.wait()
+        raise RuntimeError(
+            f"the run at --speed {speed} did not end within 60 s of {signum!r}"
+        ) from None
     return time.monotonic() - sent
 
 

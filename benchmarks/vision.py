@@ -78,14 +78,20 @@ def main() -> None:
                 stages["filter"].append(t2 - t1)
                 stages["emd"].append(t3 - t2)
                 stages["controller"].append(t4 - t3)
+    vision = Vision()  # a block of its own: the stages above stepped the first one's parts
+    set_up(vision, {}, 0, 0, world)
     for repeat in range(REPEATS):
         vision.emd.reset()
         for k in range(FRAMES):
             inputs = {"image": images[k], "body_pose": poses[k]}
+            frame = repeat * FRAMES + k  # time goes on: the 20 Hz grid takes every frame
             t0 = clock()
-            vision.step(k * DT_NS, DT_NS, inputs)
+            out = vision.step(frame * DT_NS, DT_NS, inputs)
             if repeat > 0:
                 stages["component"].append(clock() - t0)
+    # the last frame was computed, not repeated (a repeat keeps the frame counter)
+    assert vision._grid.taken == REPEATS * FRAMES - 1, vision._grid.taken
+    assert np.isfinite(out["can_measured"])
     print(f"vision block, {lens.width} x {lens.height} fisheye -> 116 x 116 receptors, 1 thread")
     print(f"{'stage':12s} {'median ms':>10s} {'p90 ms':>8s}")
     for name, values in stages.items():
