@@ -26,9 +26,8 @@ import numpy as np
 from components.lens import EquisolidLens
 from components.sdk.protocol import set_up
 from components.vision.component import Vision
-from components.vision.controller import goal_direction, yaw_from_pose
 from components.vision.synthetic import FisheyeRayCaster, Scene, SolidTexture
-from components.world import Goal, World
+from components.world import Goal, World, goal_direction, yaw_from_pose
 
 FRAMES = 40
 REPEATS = 25

@@ -59,8 +59,6 @@ from components.vision.controller import (
     ControllerConfig,
     DirectionController,
     GazeConfig,
-    goal_direction,
-    yaw_from_pose,
 )
 from components.vision.emd import DISCRETISATIONS, NEARNESS_TRANSFORMS, EMDArray, EMDConfig
 from components.vision.rate import (
@@ -73,7 +71,7 @@ from components.vision.rate import (
 )
 from components.vision.retina import Retina, RetinaConfig
 from components.vision.true_nearness import TrueNearness
-from components.world import quaternion_matrix
+from components.world import goal_direction, quaternion_matrix, yaw_from_pose
 
 PERIOD_NS = 50_000_000
 #: what the controller steers by (``nearness_source``)

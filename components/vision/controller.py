@@ -86,7 +86,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from components.world import goal_direction, wrap_angle, yaw_from_pose  # noqa: F401
+from components.world import wrap_angle
 
 TRANSLATION = 0
 ROTATION = 1

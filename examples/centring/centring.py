@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from components.lens import EquisolidLens
-from components.vision.controller import goal_direction
 from components.vision.emd import EMDArray
 from components.vision.retina import Retina, RetinaConfig
+from components.world import goal_direction
 from hector import Causality, Component, ComponentDescription, Variable
 
 P, I, O = Causality.PARAMETER, Causality.INPUT, Causality.OUTPUT

@@ -10,10 +10,7 @@ import pytest
 from components.vision.controller import (
     ControllerConfig,
     DirectionController,
-    goal_direction,
     weight,
-    wrap_angle,
-    yaw_from_pose,
 )
 from components.vision.retina import Retina
 
@@ -113,19 +110,6 @@ def test_keep_can_leaves_the_avoidance_on_while_the_goal_is_behind():
     assert outside.gamma == pytest.approx(expected)
     with pytest.raises(ValueError, match="goal_outside_view must be one of"):
         ControllerConfig(goal_outside_view="ignore")
-
-
-def test_goal_direction_and_yaw():
-    assert yaw_from_pose(pose(yaw=1.0)) == pytest.approx(1.0)
-    assert goal_direction(pose(yaw=math.pi / 2), (0.0, 10.0)) == pytest.approx(0.0)
-    assert goal_direction(pose(), (0.0, 10.0)) == pytest.approx(math.pi / 2)  # left = +
-    assert goal_direction(pose(), (0.0, -10.0)) == pytest.approx(-math.pi / 2)
-    assert goal_direction(pose(1.0, 1.0, math.radians(170)), (0.0, 0.0)) == pytest.approx(
-        math.radians(55.0)
-    )  # wraps: bearing -135 deg minus yaw 170 deg = -305 deg = +55 deg
-    assert goal_direction(pose(), None) == 0.0
-    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
-    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
 
 
 def two_column_map(left_col, right_col, left_value=50.0, right_value=50.0):

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from components.world import (
@@ -22,6 +23,9 @@ from components.world import (
     Room,
     Texture,
     World,
+    goal_direction,
+    wrap_angle,
+    yaw_from_pose,
 )
 from components.world.reader import parse_world
 
@@ -173,3 +177,21 @@ def test_the_model_imports_nothing_of_the_framework():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[] False"
+
+
+def pose(x=0.0, y=0.0, yaw=0.0):
+    """A body pose [x, y, z, qx, qy, qz, qw] at (x, y) with heading ``yaw`` [rad]."""
+    return np.array([x, y, 0.3, 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
+
+
+def test_goal_direction_and_yaw():
+    assert yaw_from_pose(pose(yaw=1.0)) == pytest.approx(1.0)
+    assert goal_direction(pose(yaw=math.pi / 2), (0.0, 10.0)) == pytest.approx(0.0)
+    assert goal_direction(pose(), (0.0, 10.0)) == pytest.approx(math.pi / 2)  # left = +
+    assert goal_direction(pose(), (0.0, -10.0)) == pytest.approx(-math.pi / 2)
+    assert goal_direction(pose(1.0, 1.0, math.radians(170)), (0.0, 0.0)) == pytest.approx(
+        math.radians(55.0)
+    )  # wraps: bearing -135 deg minus yaw 170 deg = -305 deg = +55 deg
+    assert goal_direction(pose(), None) == 0.0
+    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
