@@ -29,7 +29,8 @@ like yaw), 0 straight ahead along the optical axis / body heading.
   zero-order-hold filters of :mod:`components.vision.emd`, 10-bit intensities (std 205
   counts) and a 2 cycles/m texture, ``"mean"`` puts the paper's n0 = 12 between 3 m and 2 m
   from the single cylinder's centre, where avoidance must start (README, "The eq. 2
-  reading and the measured CAN scale"; DESIGN.md section 6, whose probe used a lossier high-pass discretisation).
+  reading and the measured CAN scale"; DESIGN.md section 6, whose probe used a lossier
+  high-pass discretisation).
 * ``CAD_fov`` (eq. 3), "the inverse of the COMANV vector, scaled to the horizontal field of
   view theta of the photoreceptor array" (theta = 174 deg), psi = atan2(COMANV_y, COMANV_x).
   The text admits more than one formula; ``cad_reading`` picks one (:data:`CAD_READINGS`):
