@@ -75,8 +75,11 @@ def test_a_zenoh_sessions_runtime_threads_count_as_zenoh():
     def names() -> set[str]:
         return {(task / "comm").read_text().strip() for task in Path("/proc/self/task").iterdir()}
 
+    def runtime_threads() -> list[str]:
+        return [name for name in names() if re.fullmatch(r"(app|net)-\d+", name)]
+
     def runtimes_seen() -> set[str]:
-        return {name.split("-")[0] for name in names() if re.fullmatch(r"(app|net)-\d+", name)}
+        return {name.split("-")[0] for name in runtime_threads()}
 
     session = bus.open_session(listen=[f"tcp/127.0.0.1:{bus.free_loopback_port()}"])
     try:
@@ -85,9 +88,8 @@ def test_a_zenoh_sessions_runtime_threads_count_as_zenoh():
         while runtimes_seen() != {"app", "net"} and time.monotonic() < deadline:
             time.sleep(0.05)
         assert runtimes_seen() == {"app", "net"}, sorted(names())
-        runtime = [name for name in names() if re.fullmatch(r"(app|net)-\d+", name)]
         # every thread of the session's runtimes is counted as zenoh
-        assert all(thread_kind(name) == "zenoh" for name in runtime), sorted(names())
+        assert all(thread_kind(n) == "zenoh" for n in runtime_threads()), sorted(names())
         assert "zenoh" in thread_cpu_seconds(os.getpid())
     finally:
         session.close()
