@@ -23,6 +23,11 @@ def edges(tmp_path_factory):
     return build_edges(tmp_path_factory.mktemp("edges"))
 
 
+@pytest.fixture(scope="module")
+def gain2(tmp_path_factory):
+    return build_gain2(tmp_path_factory.mktemp("gain2"))
+
+
 def _run_in_process(path, out):
     from orchestrator.runs import run_scenario
     from orchestrator.scenario import load_scenario
@@ -69,55 +74,33 @@ def test_the_ports_keep_every_integer_width_and_the_feedthrough(edges):
     assert (out["n"], later["n"]) == (0, 1)  # steps made before each read
 
 
-def test_a_feedthrough_fmu_starts_on_its_connected_inputs_as_fmpy_does(
-    edges, write_scenario, read_recording, tmp_path
-):
+def _fed_by_the_counter(fmu, write_scenario, read_recording, out) -> dict[int, float]:
+    """The FMU's y by stamp [ns], its u fed the counter from -0.35 (count(t) = -0.35 + t /
+    10 ms) for 50 ms, in-process."""
     path = write_scenario(
         "base_step: 0.01\nstop_time: 0.05\ncomponents:\n"
         "  src: {component: counter, parameters: {initial: -0.35}}\n"
-        f"  edges: {{fmu: {edges}}}\n"
-        "connections:\n  - {from: src.count, to: edges.u}\n"
-    )
-    summary = _run_in_process(path, tmp_path / "run")
-    assert summary["outcome"] == "time_limit"
-    y = dict(read_recording(tmp_path / "run" / "recording.mcap")["/edges/y"])
-    count = np.zeros(1, dtype=[("time", float), ("u", float)])
-    count[0] = (0.0, -0.35)
-    reference = simulate(str(edges), stop_time=0.01, output_interval=0.01, input=count)
-    assert reference["time"][0] == 0.0 and reference["y"][0] == -0.175
-    assert float(y[0]) == reference["y"][0]  # was 0.0, the input's start value, before
-    # later: y(t) = k u(t), the counter's count at t (-0.35 + k)
-    assert [float(y[k * 10_000_000]) for k in range(1, 5)] == [
-        0.5 * (-0.35 + k) for k in range(1, 5)
-    ]
-
-
-def _gain_run(fmu, write_scenario, read_recording, out):
-    """Gain2 fed the counter from -0.35 (count(t) = -0.35 + t / 10 ms) for 50 ms: y by stamp."""
-    path = write_scenario(
-        "base_step: 0.01\nstop_time: 0.05\ncomponents:\n"
-        "  src: {component: counter, parameters: {initial: -0.35}}\n"
-        f"  gain: {{fmu: {fmu}}}\n"
-        "connections:\n  - {from: src.count, to: gain.u}\n"
+        f"  block: {{fmu: {fmu}}}\n"
+        "connections:\n  - {from: src.count, to: block.u}\n"
     )
     assert _run_in_process(path, out)["outcome"] == "time_limit"
-    return {t: float(y) for t, y in read_recording(out / "recording.mcap")["/gain/y"]}
+    return {t: float(y) for t, y in read_recording(out / "recording.mcap")["/block/y"]}
 
 
-def test_an_fmi2_feedthrough_fmu_starts_on_its_connected_inputs_as_fmpy_does(
-    tmp_path, write_scenario, read_recording
+# Edges is FMI 3.0 (y's dependencies by value reference), Gain2 FMI 2.0 (by variable index)
+@pytest.mark.parametrize("fmu", ["edges", "gain2"])
+def test_a_feedthrough_fmu_starts_on_its_connected_inputs_as_fmpy_does(
+    fmu, request, write_scenario, read_recording, tmp_path
 ):
-    """FMI 2.0 names an output's dependencies by variable index: Gain2's y on u makes it a
-    feedthrough block, initialised on the counter's first value, as fmpy initialises it."""
-    gain2 = build_gain2(tmp_path / "fmu")
-    assert FmuComponent.describe({"fmu": str(gain2)}).feedthrough
-    y = _gain_run(gain2, write_scenario, read_recording, tmp_path / "run")
+    path = request.getfixturevalue(fmu)
+    assert FmuComponent.describe({"fmu": str(path)}).feedthrough
+    y = _fed_by_the_counter(path, write_scenario, read_recording, tmp_path / "run")
     count = np.zeros(1, dtype=[("time", float), ("u", float)])
     count[0] = (0.0, -0.35)
-    reference = simulate(str(gain2), stop_time=0.01, output_interval=0.01, input=count)
+    reference = simulate(str(path), stop_time=0.01, output_interval=0.01, input=count)
     assert reference["time"][0] == 0.0 and reference["y"][0] == -0.175
-    assert y[0] == reference["y"][0]
-    # y(t) = k u(t), the counter's count at t
+    assert y[0] == reference["y"][0]  # was 0.0, the input's start value, before
+    # later: y(t) = k u(t), the counter's count at t (-0.35 + k)
     assert [y[k * 10_000_000] for k in range(1, 5)] == [0.5 * (-0.35 + k) for k in range(1, 5)]
 
 
@@ -128,7 +111,7 @@ def test_an_fmi2_output_without_dependencies_lags_one_period(
     doStep(t, h) at t + h, so y(t + 10 ms) = k u(t)."""
     plain = build_gain2(tmp_path / "fmu", dependencies=False)
     assert not FmuComponent.describe({"fmu": str(plain)}).feedthrough
-    y = _gain_run(plain, write_scenario, read_recording, tmp_path / "run")
+    y = _fed_by_the_counter(plain, write_scenario, read_recording, tmp_path / "run")
     assert [y[(k + 1) * 10_000_000] for k in range(4)] == [0.5 * (-0.35 + k) for k in range(4)]
 
 
